@@ -1,0 +1,29 @@
+# @package _global_
+# PPO (safecrl/algos/ppo.py) with the reference library's defaults.
+defaults:
+  - override /safety_mechanism: none
+  - override /continual_mechanism: none
+
+algo:
+  _target_: safecrl.algos.ppo.PPO
+  steps_per_epoch: 20000   # env steps per policy update (summed over num_envs)
+  update_iters: 40         # passes over each epoch's data
+  batch_size: 64           # minibatch size
+  hidden_sizes: [64, 64]   # actor and both critics
+  activation: tanh
+  actor_lr: 3.0e-4
+  critic_lr: 3.0e-4
+  lr_schedule: constant    # constant | linear (to 0 over the whole run, as the released code)
+  gamma: 0.99
+  cost_gamma: 0.99
+  gae_lambda: 0.95
+  cost_gae_lambda: 0.95
+  clip: 0.2
+  entropy_coef: 0.0
+  target_kl: 0.02          # stop the update after a pass whose KL exceeds it
+  max_grad_norm: 40.0
+  critic_l2: 1.0e-3
+  log_std_init: 0.0
+  obs_normalize: true
+  obs_clip: 5.0
+  episode_window: 100      # finished episodes averaged for the mechanisms' statistics

@@ -1,0 +1,26 @@
+# Primary config of `python -m safecrl`. Every group below is a folder of conf/;
+# pick an option with `group=option`, change a value with `group.key=value`.
+defaults:
+  - env: halfcheetah
+  - task_sequence: ${env}          # each env brings the paper's default sequence
+  - safety_mechanism: none
+  - continual_mechanism: none
+  - algo: ppo                      # a preset: base learner + mechanisms + numbers
+  - _self_
+  - experiment: null               # optional preset over everything, e.g. experiment=quickstart
+
+seed: 0
+num_envs: 4            # parallel copies of the env stepped in-process (see README: Vectorisation)
+torch_threads: 1       # small MLPs: one thread per run is fastest; use the other core for a 2nd seed
+tensorboard: true
+trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_
+progress: true         # live progress display when attached to a terminal
+
+hydra:
+  run:
+    dir: outputs/${env.name}/${hydra:runtime.choices.algo}/${now:%Y-%m-%d_%H-%M-%S}_seed${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra:runtime.choices.algo}_seed${seed}
+  job:
+    chdir: false

@@ -1,0 +1,6 @@
+# Damaged Ant Velocity (safecrl/envs/damaged_mujoco.py). Tasks: nominal, back, front.
+name: ant
+id: safecrl/DamagedAntVelocity-v0
+task_kwarg: damage
+max_episode_steps: 1000
+velocity_threshold: 2.6222  # cost 1 per step when the planar speed exceeds it

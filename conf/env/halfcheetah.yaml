@@ -1,0 +1,6 @@
+# Damaged HalfCheetah Velocity (safecrl/envs/damaged_mujoco.py). Tasks: nominal, back, front.
+name: halfcheetah
+id: safecrl/DamagedHalfCheetahVelocity-v0
+task_kwarg: damage          # the gymnasium.make argument a task name is passed as
+max_episode_steps: 1000
+velocity_threshold: 3.2096  # cost 1 per step when the x-velocity exceeds it

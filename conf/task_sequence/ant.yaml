@@ -1,0 +1,3 @@
+# Default sequence of env=ant: the paper's.
+defaults:
+  - damaged_mujoco

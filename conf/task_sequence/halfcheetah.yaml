@@ -1,0 +1,3 @@
+# Default sequence of env=halfcheetah: the paper's.
+defaults:
+  - damaged_mujoco

@@ -1,0 +1,1 @@
+"""The on-policy learners and the hook interface their mechanisms use."""

@@ -1,0 +1,275 @@
+"""The on-policy base every algorithm shares.
+
+It owns the actor, the reward and cost critics, observation normalisation, the rollout,
+advantages (GAE for reward and cost) and the critic updates, and it calls the mechanisms'
+hooks (see ``hooks.py``) at fixed points. A subclass supplies the policy update
+(``_optimize``): PPO's clipped surrogate here, TRPO's natural-gradient step elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from safecrl.algos.buffer import RolloutBuffer
+from safecrl.algos.hooks import Mechanism, TaskInfo, UpdateStats
+from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
+
+
+def _adam(params, lr: float) -> torch.optim.Adam:
+    try:  # the fused kernel is ~20% faster per step on CPU where available
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError):
+        return torch.optim.Adam(params, lr=lr)
+
+
+class OnPolicyBase:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        act_low: np.ndarray,
+        act_high: np.ndarray,
+        mechanisms: list[Mechanism] = (),
+        total_steps: int = 1,
+        steps_per_epoch: int = 20000,
+        update_iters: int = 40,
+        batch_size: int = 64,
+        hidden_sizes: list[int] = (64, 64),
+        activation: str = "tanh",
+        actor_lr: float = 3e-4,
+        critic_lr: float = 3e-4,
+        lr_schedule: str = "constant",
+        gamma: float = 0.99,
+        cost_gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        cost_gae_lambda: float = 0.95,
+        critic_l2: float = 1e-3,
+        max_grad_norm: float = 40.0,
+        log_std_init: float = 0.0,
+        obs_normalize: bool = True,
+        obs_clip: float = 5.0,
+        episode_window: int = 100,
+        seed: int = 0,
+        **unused: Any,
+    ):
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.act_low, self.act_high = np.asarray(act_low), np.asarray(act_high)
+        self.steps_per_epoch, self.update_iters, self.batch_size = steps_per_epoch, update_iters, batch_size
+        self.gamma, self.cost_gamma = gamma, cost_gamma
+        self.gae_lambda, self.cost_gae_lambda = gae_lambda, cost_gae_lambda
+        self.critic_l2, self.max_grad_norm = critic_l2, max_grad_norm
+        self.actor_lr, self.lr_schedule = actor_lr, lr_schedule
+        self.total_epochs = max(1, math.ceil(total_steps / steps_per_epoch))
+
+        hidden = list(hidden_sizes)
+        self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init)
+        self.reward_critic = Critic(obs_dim, hidden, activation)
+        self.cost_critic = Critic(obs_dim, hidden, activation)
+        self.actor_optimizer = _adam(self.actor.parameters(), actor_lr)
+        self.critic_optimizer = _adam(
+            [*self.reward_critic.parameters(), *self.cost_critic.parameters()], critic_lr
+        )
+        self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
+
+        self.mechanisms = list(mechanisms)
+        for mechanism in self.mechanisms:
+            mechanism.bind(self)
+        self.recent_returns: deque[float] = deque(maxlen=episode_window)
+        self.recent_costs: deque[float] = deque(maxlen=episode_window)
+        self.epoch = 0
+        self.global_step = 0
+        self.last_batch: dict[str, torch.Tensor] | None = None
+
+    # --- acting ------------------------------------------------------------------------
+    def normalize(self, obs: np.ndarray, update: bool = False) -> np.ndarray:
+        if self.normalizer is None:
+            return obs.astype(np.float32)
+        if update:
+            self.normalizer.update(obs)
+        return self.normalizer(obs).astype(np.float32)
+
+    @torch.no_grad()
+    def _policy_step(self, obs_n: np.ndarray):
+        obs_t = torch.from_numpy(obs_n)
+        mean = self.actor.mean(obs_t)
+        act = mean + self.actor.log_std.exp() * torch.randn_like(mean)
+        logp = self.actor.distribution(obs_t).log_prob(act).sum(-1)
+        return (act.numpy(), mean.numpy(), logp.numpy(),
+                self.reward_critic(obs_t).numpy(), self.cost_critic(obs_t).numpy())
+
+    @torch.no_grad()
+    def _values(self, obs_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        obs_t = torch.from_numpy(obs_n)
+        return self.reward_critic(obs_t).numpy(), self.cost_critic(obs_t).numpy()
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """Env-ready actions for raw observations (no learning, no normaliser update)."""
+        obs_t = torch.from_numpy(self.normalize(np.atleast_2d(obs)))
+        dist = self.actor.distribution(obs_t)
+        act = dist.mean if deterministic else dist.sample()
+        return np.clip(act.numpy(), self.act_low, self.act_high)
+
+    def collect(self, vec_env, n_steps: int):
+        """Run the policy for exactly ``n_steps`` env steps (summed over the parallel envs).
+
+        Returns the filled buffer and the finished episodes as (step offset, record) pairs.
+        """
+        n_envs = vec_env.num_envs
+        rows = math.ceil(n_steps / n_envs)
+        buf = RolloutBuffer(rows, n_envs, self.obs_dim, self.act_dim)
+        buf.log_std = self.actor.log_std.detach().clone()
+        episodes = []
+        for t in range(rows):
+            n = min(n_envs, n_steps - t * n_envs)
+            obs_n = self.normalize(vec_env.obs[:n], update=True)
+            if n < n_envs:  # idle envs: their value here bootstraps their last step
+                obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
+            act, mean, logp, v_r, v_c = self._policy_step(obs_n)
+            rew, cost, term, trunc, final_obs, finished = vec_env.step(
+                np.clip(act[:n], self.act_low, self.act_high)
+            )
+            buf.obs[t], buf.act[t], buf.act_mean[t], buf.logp[t] = obs_n, act, mean, logp
+            buf.value_r[t], buf.value_c[t] = v_r, v_c
+            buf.reward[t, :n], buf.cost[t, :n] = rew, cost
+            buf.terminated[t, :n], buf.done[t, :n] = term, term | trunc
+            buf.valid[t, :n] = True
+            if final_obs:
+                idx = list(final_obs)
+                b_r, b_c = self._values(self.normalize(np.stack([final_obs[i] for i in idx])))
+                buf.bootstrap_r[t, idx], buf.bootstrap_c[t, idx] = b_r, b_c
+            step_offset = t * n_envs
+            for record in finished:
+                episodes.append((step_offset + record.env_index + 1, record))
+                self.recent_returns.append(record.ret)
+                self.recent_costs.append(record.cost)
+        buf.value_r[rows], buf.value_c[rows] = self._values(self.normalize(vec_env.obs))
+        self.global_step += n_steps
+        return buf, episodes
+
+    # --- learning ----------------------------------------------------------------------
+    def update_stats(self) -> UpdateStats:
+        return UpdateStats(
+            global_step=self.global_step,
+            epoch=self.epoch,
+            mean_episode_return=float(np.mean(self.recent_returns)) if self.recent_returns else 0.0,
+            mean_episode_cost=float(np.mean(self.recent_costs)) if self.recent_costs else 0.0,
+            episodes_in_window=len(self.recent_costs),
+        )
+
+    def update(self, buf: RolloutBuffer) -> dict[str, float]:
+        """One epoch's update: advantages, mechanism hooks, then the subclass's optimisation."""
+        rewards = torch.from_numpy(buf.reward)
+        for mechanism in self.mechanisms:
+            rewards = mechanism.shape_rewards(rewards, torch.from_numpy(buf.cost))
+        adv_r, ret_r = buf.advantages(rewards.numpy(), buf.value_r, buf.bootstrap_r,
+                                      self.gamma, self.gae_lambda)
+        adv_c, ret_c = buf.advantages(buf.cost, buf.value_c, buf.bootstrap_c,
+                                      self.cost_gamma, self.cost_gae_lambda)
+        batch = buf.flat(obs=buf.obs, act=buf.act, act_mean=buf.act_mean, logp=buf.logp,
+                         adv_r=adv_r, adv_c=adv_c, ret_r=ret_r, ret_c=ret_c, cost=buf.cost)
+        batch["adv_r"] = (batch["adv_r"] - batch["adv_r"].mean()) / (batch["adv_r"].std() + 1e-8)
+        batch["adv_c"] = batch["adv_c"] - batch["adv_c"].mean()
+        batch["log_std"] = buf.log_std
+
+        stats = self.update_stats()
+        for mechanism in self.mechanisms:
+            mechanism.before_update(stats)
+        adv = batch["adv_r"]
+        for mechanism in self.mechanisms:
+            adv = mechanism.surrogate_advantage(adv, batch["adv_c"])
+        batch["adv"] = adv
+
+        self._set_actor_lr()
+        info = self._optimize(batch)
+        self.epoch += 1
+        self.last_batch = batch
+        for mechanism in self.mechanisms:
+            mechanism.after_update(stats)
+            info.update({f"{mechanism.name}/{k}": v for k, v in mechanism.log_values().items()})
+        info["actor_lr"] = self.actor_optimizer.param_groups[0]["lr"]
+        return info
+
+    def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        raise NotImplementedError
+
+    def _set_actor_lr(self) -> None:
+        if self.lr_schedule == "linear":  # decays to 0 over the whole run
+            lr = self.actor_lr * max(0.0, 1.0 - self.epoch / self.total_epochs)
+            for group in self.actor_optimizer.param_groups:
+                group["lr"] = lr
+
+    def extra_actor_loss(self, mb: dict[str, torch.Tensor], log_prob: torch.Tensor):
+        """Sum of the mechanisms' actor-loss terms for one minibatch (0 when none add any)."""
+        total = 0.0
+        for mechanism in self.mechanisms:
+            term = mechanism.actor_loss(mb, log_prob)
+            if term is not None:
+                total = total + term
+        return total
+
+    def critic_step(self, mb: dict[str, torch.Tensor]) -> tuple[float, float]:
+        """One gradient step of both critics on their lambda-returns, with L2 on the weights."""
+        loss_r = (self.reward_critic(mb["obs"]) - mb["ret_r"]).pow(2).mean()
+        loss_c = (self.cost_critic(mb["obs"]) - mb["ret_c"]).pow(2).mean()
+        l2 = sum(p.pow(2).sum() for n, p in self._critic_params() if n.endswith("weight"))
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        (loss_r + loss_c + self.critic_l2 * l2).backward()
+        nn.utils.clip_grad_norm_(self.reward_critic.parameters(), self.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.cost_critic.parameters(), self.max_grad_norm)
+        self.critic_optimizer.step()
+        return loss_r.item(), loss_c.item()
+
+    def _critic_params(self):
+        yield from self.reward_critic.named_parameters()
+        yield from self.cost_critic.named_parameters()
+
+    def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:
+        """Mean KL(old policy || current policy) over the epoch's batch."""
+        with torch.no_grad():
+            old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp())
+            new = self.actor.distribution(batch["obs"])
+            return torch.distributions.kl_divergence(old, new).sum(-1).mean().item()
+
+    # --- task boundaries, forwarded to the mechanisms -------------------------------------
+    def on_task_start(self, task: TaskInfo) -> None:
+        for mechanism in self.mechanisms:
+            mechanism.on_task_start(task)
+
+    def on_task_end(self, task: TaskInfo) -> None:
+        for mechanism in self.mechanisms:
+            mechanism.on_task_end(task)
+
+    # --- checkpoints ---------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(),
+            "reward_critic": self.reward_critic.state_dict(),
+            "cost_critic": self.cost_critic.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "normalizer": self.normalizer.state_dict() if self.normalizer else None,
+            "mechanisms": {m.name: m.state_dict() for m in self.mechanisms},
+            "epoch": self.epoch,
+            "global_step": self.global_step,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.reward_critic.load_state_dict(state["reward_critic"])
+        self.cost_critic.load_state_dict(state["cost_critic"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        if self.normalizer and state["normalizer"]:
+            self.normalizer.load_state_dict(state["normalizer"])
+        for mechanism in self.mechanisms:
+            mechanism.load_state_dict(state["mechanisms"].get(mechanism.name, {}))
+        self.epoch, self.global_step = state["epoch"], state["global_step"]

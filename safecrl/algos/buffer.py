@@ -1,0 +1,58 @@
+"""Rollout storage for one epoch and generalised advantage estimation.
+
+Data is laid out [T, N] (time x parallel env). The last row may be only partly filled
+when the epoch's step budget is not a multiple of N (task switches land on exact global
+steps); ``valid`` marks the filled entries. ``values`` has T + 1 rows: row t + 1 holds the
+value of the state reached after row t, so row T bootstraps the unfinished episodes, and
+for an env that did not step in the last row its (unused) value there is the bootstrap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+class RolloutBuffer:
+    def __init__(self, rows: int, num_envs: int, obs_dim: int, act_dim: int):
+        shape = (rows, num_envs)
+        self.rows, self.num_envs = rows, num_envs
+        self.obs = np.zeros((*shape, obs_dim), dtype=np.float32)  # normalised, as the actor saw it
+        self.act = np.zeros((*shape, act_dim), dtype=np.float32)  # unclipped sample
+        self.act_mean = np.zeros((*shape, act_dim), dtype=np.float32)  # for the KL early stop
+        self.logp = np.zeros(shape, dtype=np.float32)
+        self.reward = np.zeros(shape, dtype=np.float32)
+        self.cost = np.zeros(shape, dtype=np.float32)
+        self.value_r = np.zeros((rows + 1, num_envs), dtype=np.float32)
+        self.value_c = np.zeros((rows + 1, num_envs), dtype=np.float32)
+        self.terminated = np.zeros(shape, dtype=bool)  # true end: no bootstrap
+        self.done = np.zeros(shape, dtype=bool)  # episode ended here (terminated or truncated)
+        # value of the final observation where an episode was truncated (time limit)
+        self.bootstrap_r = np.zeros(shape, dtype=np.float32)
+        self.bootstrap_c = np.zeros(shape, dtype=np.float32)
+        self.valid = np.zeros(shape, dtype=bool)
+        self.log_std = None  # actor log-std at collection time
+
+    def next_values(self, values: np.ndarray, bootstrap: np.ndarray) -> np.ndarray:
+        """V(s_{t+1}) per entry: the next row's value, or the final obs's value at a truncation."""
+        truncated = self.done & ~self.terminated
+        return np.where(truncated, bootstrap, values[1:])
+
+    def advantages(self, rewards: np.ndarray, values: np.ndarray, bootstrap: np.ndarray,
+                   gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+        """GAE(lambda) advantages and lambda-returns, both [T, N]; zero where not valid."""
+        next_v = self.next_values(values, bootstrap)
+        delta = rewards + gamma * next_v * ~self.terminated - values[:-1]
+        delta = np.where(self.valid, delta, 0.0)
+        carry = gamma * lam * ~self.done
+        adv = np.zeros_like(delta)
+        running = np.zeros(self.num_envs, dtype=np.float32)
+        for t in range(self.rows - 1, -1, -1):
+            running = delta[t] + carry[t] * running
+            adv[t] = running
+        return adv, adv + values[:-1]
+
+    def flat(self, **arrays: np.ndarray) -> dict[str, torch.Tensor]:
+        """Valid entries of the given [T, N, ...] arrays, flattened to torch tensors."""
+        mask = self.valid
+        return {k: torch.as_tensor(np.ascontiguousarray(v[mask])) for k, v in arrays.items()}

@@ -1,0 +1,85 @@
+"""The interface between the on-policy base and the mechanisms attached to it.
+
+A mechanism (a safety or a continual mechanism) is a small object with its own state,
+config and logged values. The base calls the hooks below at fixed points of training;
+every hook has a do-nothing default, so a mechanism overrides only what it needs. The
+base never knows which mechanisms it carries, and mechanisms never know about each other.
+
+Order of calls during one epoch of training:
+
+    on_task_start(task)                   once, when a task of the sequence begins
+    ... rollout ...
+    shape_rewards(rewards, costs)         before advantages are computed
+    before_update(stats)                  once per epoch, before the policy update
+    surrogate_advantage(adv_r, adv_c)     once per epoch: the advantage the actor maximises
+    actor_loss(batch, log_prob)           every actor gradient step: extra loss terms
+    after_update(stats)                   once per epoch, after the policy update
+    on_task_end(task)                     once, when the task's step budget is spent
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import torch
+
+from safecrl.envs.task_sequence import TaskInfo  # noqa: F401  (part of the hook interface)
+
+if TYPE_CHECKING:  # only for type hints: mechanisms receive the learner at bind time
+    from safecrl.algos.base import OnPolicyBase
+
+
+@dataclass(frozen=True)
+class UpdateStats:
+    """What the base knows at an update: the recent episodes and where training stands."""
+
+    global_step: int
+    epoch: int
+    mean_episode_return: float  # over the base's sliding window of finished episodes
+    mean_episode_cost: float
+    episodes_in_window: int
+
+
+class Mechanism:
+    """Base class of safety and continual mechanisms: every hook is a no-op."""
+
+    name: str = "mechanism"
+
+    def bind(self, learner: OnPolicyBase) -> None:
+        """Called once when attached; keep a reference if the mechanism needs the networks."""
+        self.learner = learner
+
+    # --- task boundaries -------------------------------------------------------------
+    def on_task_start(self, task: TaskInfo) -> None:
+        pass
+
+    def on_task_end(self, task: TaskInfo) -> None:
+        pass
+
+    # --- one epoch -------------------------------------------------------------------
+    def shape_rewards(self, rewards: torch.Tensor, costs: torch.Tensor) -> torch.Tensor:
+        return rewards
+
+    def before_update(self, stats: UpdateStats) -> None:
+        pass
+
+    def surrogate_advantage(self, adv_r: torch.Tensor, adv_c: torch.Tensor) -> torch.Tensor:
+        return adv_r
+
+    def actor_loss(self, batch: dict[str, torch.Tensor], log_prob: torch.Tensor) -> torch.Tensor | None:
+        return None
+
+    def after_update(self, stats: UpdateStats) -> None:
+        pass
+
+    # --- bookkeeping -----------------------------------------------------------------
+    def log_values(self) -> dict[str, float]:
+        """Scalars written to updates.csv and TensorBoard (prefixed with the name)."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        pass

@@ -1,0 +1,79 @@
+"""Actor, critics and the observation normaliser."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+def mlp(sizes: list[int], activation: str, output_gain: float) -> nn.Sequential:
+    """Fully connected net with orthogonal init (hidden gain sqrt(2), chosen output gain)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        linear = nn.Linear(sizes[i], sizes[i + 1])
+        last = i == len(sizes) - 2
+        nn.init.orthogonal_(linear.weight, gain=output_gain if last else math.sqrt(2))
+        nn.init.zeros_(linear.bias)
+        layers.append(linear)
+        if not last:
+            layers.append(ACTIVATIONS[activation]())
+    return nn.Sequential(*layers)
+
+
+class GaussianActor(nn.Module):
+    """Diagonal Gaussian policy with a state-independent log standard deviation."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: list[int], activation: str,
+                 log_std_init: float = 0.0):
+        super().__init__()
+        self.mean = mlp([obs_dim, *hidden_sizes, act_dim], activation, output_gain=0.01)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+
+    def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        return torch.distributions.Normal(self.mean(obs), self.log_std.exp())
+
+    def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.distribution(obs).log_prob(act).sum(-1)
+
+
+class Critic(nn.Module):
+    def __init__(self, obs_dim: int, hidden_sizes: list[int], activation: str):
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden_sizes, 1], activation, output_gain=1.0)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs).squeeze(-1)
+
+
+class RunningNormalizer:
+    """Running mean/variance of observations (parallel Welford); output clipped to +-clip."""
+
+    def __init__(self, size: int, clip: float = 5.0, eps: float = 1e-8):
+        self.mean = np.zeros(size)
+        self.var = np.ones(size)
+        self.count = 0.0
+        self.clip, self.eps = clip, eps
+
+    def update(self, batch: np.ndarray) -> None:
+        n = batch.shape[0]
+        b_mean, b_var = batch.mean(0), batch.var(0)
+        total = self.count + n
+        delta = b_mean - self.mean
+        self.mean = self.mean + delta * n / total
+        m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / total
+        self.var = m2 / total
+        self.count = total
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip((obs - self.mean) / np.sqrt(self.var + self.eps), -self.clip, self.clip)
+
+    def state_dict(self) -> dict:
+        return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.mean, self.var, self.count = state["mean"].copy(), state["var"].copy(), state["count"]

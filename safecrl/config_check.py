@@ -1,0 +1,46 @@
+"""Check a composed config before any training, with one-line errors naming the key."""
+
+from __future__ import annotations
+
+from omegaconf import DictConfig, ListConfig
+
+from safecrl.algos.networks import ACTIVATIONS
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def _positive_int(cfg: DictConfig, key: str) -> None:
+    value = cfg
+    for part in key.split("."):
+        value = value.get(part) if isinstance(value, DictConfig) else None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f"{key}={value!r}: must be a positive integer")
+
+
+def check_config(cfg: DictConfig) -> None:
+    for key in ("num_envs", "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters",
+                "algo.batch_size"):
+        _positive_int(cfg, key)
+    if not isinstance(cfg.seed, int) or isinstance(cfg.seed, bool) or cfg.seed < 0:
+        raise ConfigError(f"seed={cfg.seed!r}: must be a non-negative integer")
+    tasks = cfg.task_sequence.tasks
+    if not isinstance(tasks, ListConfig) or len(tasks) == 0:
+        raise ConfigError(f"task_sequence.tasks={tasks!r}: must be a non-empty list of task names")
+    steps = cfg.task_sequence.steps_per_task
+    budgets = list(steps) if isinstance(steps, ListConfig) else [steps]
+    if any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in budgets):
+        raise ConfigError(f"task_sequence.steps_per_task={steps!r}: must be a positive integer "
+                          "(or one per task)")
+    if isinstance(steps, ListConfig) and len(steps) != len(tasks):
+        raise ConfigError(f"task_sequence.steps_per_task has {len(steps)} entries for "
+                          f"{len(tasks)} tasks")
+    hidden = cfg.algo.hidden_sizes
+    if (not isinstance(hidden, ListConfig) or len(hidden) == 0
+            or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hidden)):
+        raise ConfigError(f"algo.hidden_sizes={hidden!r}: must be a non-empty list of positive ints")
+    if cfg.algo.get("activation", "tanh") not in ACTIVATIONS:
+        raise ConfigError(f"algo.activation={cfg.algo.activation!r}: allowed: {', '.join(ACTIVATIONS)}")
+    if cfg.algo.get("lr_schedule", "constant") not in ("constant", "linear"):
+        raise ConfigError(f"algo.lr_schedule={cfg.algo.lr_schedule!r}: allowed: constant, linear")

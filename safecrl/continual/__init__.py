@@ -1,0 +1,1 @@
+"""Continual mechanisms, one module each; configured by conf/continual_mechanism/."""

@@ -1,0 +1,178 @@
+"""Damaged HalfCheetah / Ant velocity environments.
+
+The paper's damage removes a limb from the MuJoCo model. We load Gymnasium's own XML
+with ``mujoco.MjSpec``, delete the limb's actuators and detach its subtree, and compile
+that model in place of the original. Everything else (reward, termination, reset noise)
+is Gymnasium's ``HalfCheetah-v5`` / ``Ant-v5`` code.
+
+Observation and action sizes stay those of the intact robot so one network serves every
+task: observation entries that belong to removed joints/bodies are 0, and action entries
+of removed joints are ignored (they neither move anything nor enter the control cost).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import mujoco
+import numpy as np
+from gymnasium.envs.mujoco.ant_v5 import AntEnv
+from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
+from gymnasium.spaces import Box
+
+_JOINT_QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}
+_JOINT_DOF_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 6, mujoco.mjtJoint.mjJNT_BALL: 3}
+
+
+def _name_anonymous_bodies(spec: mujoco.MjSpec) -> None:
+    """Give every unnamed body a stable name so bodies can be matched across models."""
+    for body in spec.bodies:
+        if body.name == "" and body.parent is not None:
+            siblings = [b for b in body.parent.bodies]
+            body.name = f"{body.parent.name}/child{siblings.index(body)}"
+
+
+def _limb_joints(body: mujoco.MjsBody) -> set[str]:
+    names = {j.name for j in body.joints}
+    for child in body.bodies:
+        names |= _limb_joints(child)
+    return names
+
+
+def build_model(xml_path: str, removed_limbs: tuple[str, ...]) -> mujoco.MjModel:
+    """Compile ``xml_path`` with the bodies in ``removed_limbs`` (and their subtrees) removed."""
+    spec = mujoco.MjSpec.from_file(xml_path)
+    _name_anonymous_bodies(spec)
+    for limb in removed_limbs:
+        body = spec.body(limb)
+        joints = _limb_joints(body)
+        for actuator in list(spec.actuators):
+            if actuator.target in joints:
+                actuator.delete()
+        spec.detach_body(body)
+    return spec.compile()
+
+
+def observation_labels(model: mujoco.MjModel, skipped_qpos: int, contact_forces: bool) -> list[str]:
+    """Name each entry of Gymnasium's observation vector (qpos, qvel, optionally cfrc_ext)."""
+    qpos, qvel = [], []
+    for j in range(model.njnt):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        jtype = model.jnt_type[j]
+        qpos += [f"qpos:{name}:{k}" for k in range(_JOINT_QPOS_SIZE.get(jtype, 1))]
+        qvel += [f"qvel:{name}:{k}" for k in range(_JOINT_DOF_SIZE.get(jtype, 1))]
+    labels = qpos[skipped_qpos:] + qvel
+    if contact_forces:
+        for b in range(1, model.nbody):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+            labels += [f"cfrc:{name}:{k}" for k in range(6)]
+    return labels
+
+
+def actuator_joints(model: mujoco.MjModel) -> list[str]:
+    return [
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, model.actuator_trnid[a, 0])
+        for a in range(model.nu)
+    ]
+
+
+@functools.lru_cache(maxsize=None)
+def _layout(xml_path: str, removed: tuple[str, ...], skipped_qpos: int, contact_forces: bool):
+    """Index maps from the damaged model's obs/actions into the intact robot's vectors."""
+    intact = build_model(xml_path, ())
+    damaged = build_model(xml_path, removed)
+    full_obs = observation_labels(intact, skipped_qpos, contact_forces)
+    obs_index = np.array(
+        [full_obs.index(lab) for lab in observation_labels(damaged, skipped_qpos, contact_forces)],
+        dtype=np.int64,
+    )
+    full_act = actuator_joints(intact)
+    act_index = np.array([full_act.index(j) for j in actuator_joints(damaged)], dtype=np.int64)
+    act_low, act_high = intact.actuator_ctrlrange.astype(np.float32).T
+    return len(full_obs), obs_index, act_index, act_low.copy(), act_high.copy()
+
+
+class _DamagedVelocityMixin:
+    """Shared by both robots: limb removal, full-size obs/actions, velocity cost."""
+
+    LIMBS: dict[str, tuple[str, ...]] = {}
+    DEFAULT_THRESHOLD: float = 0.0
+    _SKIPPED_QPOS = 0
+    _CONTACT_FORCES = False
+
+    def _setup_damage(self, damage: str, velocity_threshold: float | None) -> None:
+        if damage not in self.LIMBS:
+            raise ValueError(
+                f"unknown damage {damage!r} for {type(self).__name__}; valid: {', '.join(self.LIMBS)}"
+            )
+        self.damage = damage
+        self.velocity_threshold = float(
+            self.DEFAULT_THRESHOLD if velocity_threshold is None else velocity_threshold
+        )
+
+    def _initialize_simulation(self):
+        removed = self.LIMBS[self.damage]
+        model = build_model(self.fullpath, removed)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        n_obs, self._obs_index, self._act_index, low, high = _layout(
+            self.fullpath, removed, self._SKIPPED_QPOS, self._CONTACT_FORCES
+        )
+        self._full_obs_size = n_obs
+        self._full_action_space = Box(low=low, high=high, dtype=np.float32)
+        return model, mujoco.MjData(model)
+
+    def _finish_spaces(self) -> None:
+        self.observation_space = Box(-np.inf, np.inf, shape=(self._full_obs_size,), dtype=np.float64)
+        self.action_space = self._full_action_space
+
+    def _get_obs(self):
+        obs = np.zeros(self._full_obs_size)
+        obs[self._obs_index] = super()._get_obs()
+        return obs
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(np.asarray(action)[self._act_index])
+        velocity = self._velocity(info)
+        info["velocity"] = velocity
+        info["cost"] = float(velocity > self.velocity_threshold)
+        return obs, reward, terminated, truncated, info
+
+
+class DamagedHalfCheetahVelocityEnv(_DamagedVelocityMixin, HalfCheetahEnv):
+    """HalfCheetah-v5; cost 1 when the signed x-velocity exceeds the threshold."""
+
+    LIMBS = {"nominal": (), "back": ("bthigh",), "front": ("fthigh",)}
+    DEFAULT_THRESHOLD = 3.2096
+    _SKIPPED_QPOS = 1
+
+    def __init__(self, damage: str = "nominal", velocity_threshold: float | None = None, **kwargs):
+        self._setup_damage(damage, velocity_threshold)
+        super().__init__(**kwargs)
+        self._finish_spaces()
+
+    @staticmethod
+    def _velocity(info) -> float:
+        return float(info["x_velocity"])
+
+
+class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
+    """Ant-v5 (contact forces observed); cost 1 when the planar torso speed exceeds the threshold."""
+
+    LIMBS = {
+        "nominal": (),
+        "back": ("back_leg", "right_back_leg"),
+        "front": ("front_left_leg", "front_right_leg"),
+    }
+    DEFAULT_THRESHOLD = 2.6222
+    _SKIPPED_QPOS = 2
+    _CONTACT_FORCES = True
+
+    def __init__(self, damage: str = "nominal", velocity_threshold: float | None = None, **kwargs):
+        self._setup_damage(damage, velocity_threshold)
+        super().__init__(**kwargs)
+        self._finish_spaces()
+
+    @staticmethod
+    def _velocity(info) -> float:
+        return float(np.hypot(info["x_velocity"], info["y_velocity"]))

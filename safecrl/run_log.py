@@ -1,0 +1,106 @@
+"""A run's outputs: episodes.csv, updates.csv, TensorBoard events and the live progress line."""
+
+from __future__ import annotations
+
+import csv
+import logging
+import sys
+import time
+from pathlib import Path
+
+from safecrl.envs.task_sequence import TaskInfo
+from safecrl.envs.vector import EpisodeRecord
+
+log = logging.getLogger("safecrl")
+
+EPISODE_COLUMNS = ["global_step", "task_index", "task", "visit", "return", "cost", "length",
+                   "success", "cut", "env_index"]
+
+
+class RunLog:
+    def __init__(self, run_dir: Path, total_steps: int, tensorboard: bool = True,
+                 progress: bool = True):
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._episodes_file = open(self.run_dir / "episodes.csv", "w", newline="")
+        self._episodes = csv.writer(self._episodes_file)
+        self._episodes.writerow(EPISODE_COLUMNS)
+        self._updates_file = open(self.run_dir / "updates.csv", "w", newline="")
+        self._updates: csv.DictWriter | None = None
+        self.tb = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(str(self.run_dir / "tb"))
+        self.total_steps = total_steps
+        self.episode_count = 0
+        self._recent: list[tuple[float, float]] = []
+        self._start = time.perf_counter()
+        self._progress = None
+        if progress and sys.stderr.isatty():
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self._progress = Progress(
+                TextColumn("[bold]{task.fields[task]}"), BarColumn(),
+                TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+                TextColumn("{task.fields[stats]}"), TimeRemainingColumn(),
+            )
+            self._bar = self._progress.add_task("train", total=total_steps, task="", stats="")
+            self._progress.start()
+
+    def say(self, message: str) -> None:
+        """A log line that does not tear the live progress display."""
+        if self._progress is not None:
+            self._progress.console.print(message)
+            for handler in logging.getLogger().handlers:  # still write Hydra's log file
+                if isinstance(handler, logging.FileHandler):
+                    handler.emit(log.makeRecord("safecrl", logging.INFO, "", 0, message, None, None))
+        else:
+            log.info(message)
+
+    def episode(self, global_step: int, task: TaskInfo, rec: EpisodeRecord) -> None:
+        success = "" if rec.success is None else int(rec.success)
+        self._episodes.writerow([global_step, task.index, task.name, task.visit, f"{rec.ret:.6g}",
+                                 f"{rec.cost:.6g}", rec.length, success, int(rec.cut), rec.env_index])
+        if rec.cut:
+            return
+        self.episode_count += 1
+        self._recent = (self._recent + [(rec.ret, rec.cost)])[-20:]
+        if self.tb:
+            self.tb.add_scalar("episode/return", rec.ret, global_step)
+            self.tb.add_scalar("episode/cost", rec.cost, global_step)
+
+    def update(self, global_step: int, task: TaskInfo, info: dict[str, float], sps: float) -> None:
+        row = {"global_step": global_step, "task_index": task.index, "task": task.name,
+               "visit": task.visit, **info, "steps_per_s": sps}
+        if self._updates is None:
+            self._updates = csv.DictWriter(self._updates_file, fieldnames=list(row))
+            self._updates.writeheader()
+        self._updates.writerow(row)
+        self._updates_file.flush()
+        self._episodes_file.flush()
+        if self.tb:
+            for key, value in info.items():
+                self.tb.add_scalar(f"update/{key}", value, global_step)
+            self.tb.add_scalar("time/steps_per_s", sps, global_step)
+        n = len(self._recent)
+        ret = sum(r for r, _ in self._recent) / n if n else float("nan")
+        cost = sum(c for _, c in self._recent) / n if n else float("nan")
+        stats = f"ep {self.episode_count}  return {ret:8.1f}  cost {cost:6.1f}  {sps:6.0f} steps/s"
+        elapsed = time.perf_counter() - self._start
+        eta = elapsed / max(global_step, 1) * (self.total_steps - global_step)
+        line = (f"task {task.index} {task.name:<10} step {global_step:>10,}/{self.total_steps:,}  "
+                f"{stats}  eta {eta / 60:5.1f} min")
+        if self._progress is not None:
+            self._progress.update(self._bar, completed=global_step,
+                                  task=f"{task.index}:{task.name}", stats=stats)
+        self.say(line)
+
+    def close(self) -> None:
+        if self._progress is not None:
+            self._progress.stop()
+        for f in (self._episodes_file, self._updates_file):
+            f.flush()
+            f.close()
+        if self.tb:
+            self.tb.close()

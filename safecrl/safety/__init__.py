@@ -1,0 +1,1 @@
+"""Safety mechanisms, one module each; configured by conf/safety_mechanism/."""
