@@ -1,0 +1,30 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+
+CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+
+# tiny budgets that keep a whole 8-task run to a second or two
+TINY = [
+    "task_sequence.steps_per_task=200",
+    "algo.steps_per_epoch=100",
+    "algo.update_iters=2",
+    "algo.hidden_sizes=[16,16]",
+    "tensorboard=false",
+    "progress=false",
+]
+
+
+@pytest.fixture
+def compose_cfg():
+    def _compose(overrides: list[str]):
+        GlobalHydra.instance().clear()
+        with initialize_config_dir(config_dir=CONF_DIR):
+            return compose(config_name="config", overrides=overrides)
+
+    yield _compose
+    GlobalHydra.instance().clear()

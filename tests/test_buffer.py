@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+
+from safecrl.algos.buffer import RolloutBuffer
+
+
+def reference_gae(rewards, values, next_values, terminated, done, gamma, lam):
+    """Textbook GAE for one env's trajectory, written independently of the buffer."""
+    adv = np.zeros(len(rewards))
+    last = 0.0
+    for t in reversed(range(len(rewards))):
+        if done[t]:
+            last = 0.0
+        delta = rewards[t] + gamma * next_values[t] * (0.0 if terminated[t] else 1.0) - values[t]
+        last = delta + gamma * lam * last
+        adv[t] = last
+    return adv
+
+
+def test_gae_matches_hand_computation_on_one_short_episode():
+    buf = RolloutBuffer(rows=3, num_envs=1, obs_dim=1, act_dim=1)
+    buf.valid[:] = True
+    buf.value_r[:, 0] = [1.0, 2.0, 3.0, 4.0]
+    rewards = np.array([[1.0], [0.0], [2.0]], dtype=np.float32)
+    gamma, lam = 0.9, 0.5
+    adv, ret = buf.advantages(rewards, buf.value_r, buf.bootstrap_r, gamma, lam)
+    d2 = 2.0 + 0.9 * 4.0 - 3.0
+    d1 = 0.0 + 0.9 * 3.0 - 2.0
+    d0 = 1.0 + 0.9 * 2.0 - 1.0
+    a2 = d2
+    a1 = d1 + 0.45 * a2
+    a0 = d0 + 0.45 * a1
+    np.testing.assert_allclose(adv[:, 0], [a0, a1, a2], rtol=1e-6)
+    np.testing.assert_allclose(ret[:, 0], [a0 + 1, a1 + 2, a2 + 3], rtol=1e-6)
+
+
+def test_gae_handles_termination_truncation_and_a_partial_last_row():
+    rng = np.random.default_rng(0)
+    rows, n_envs = 7, 3
+    buf = RolloutBuffer(rows, n_envs, obs_dim=1, act_dim=1)
+    buf.valid[:] = True
+    buf.valid[-1, 1:] = False  # envs 1 and 2 did not step in the last row
+    buf.value_r[:] = rng.normal(size=(rows + 1, n_envs))
+    rewards = rng.normal(size=(rows, n_envs)).astype(np.float32)
+    buf.terminated[2, 0] = buf.done[2, 0] = True  # env 0: true end at t=2
+    buf.done[4, 1] = True  # env 1: time limit at t=4, bootstrapped from its final obs
+    buf.bootstrap_r[4, 1] = 7.5
+    gamma, lam = 0.99, 0.95
+    adv, _ = buf.advantages(rewards, buf.value_r, buf.bootstrap_r, gamma, lam)
+
+    for i in range(n_envs):
+        steps = int(buf.valid[:, i].sum())
+        values = buf.value_r[:, i]
+        next_values = values[1 : steps + 1].copy()  # for the idle envs, row T-1's value bootstraps
+        next_values[buf.done[:steps, i] & ~buf.terminated[:steps, i]] = buf.bootstrap_r[:steps, i][
+            buf.done[:steps, i] & ~buf.terminated[:steps, i]
+        ]
+        expected = reference_gae(rewards[:steps, i], values[:steps], next_values,
+                                 buf.terminated[:steps, i], buf.done[:steps, i], gamma, lam)
+        np.testing.assert_allclose(adv[:steps, i], expected, rtol=1e-5, atol=1e-6)
+        assert np.all(adv[steps:, i] == 0)
+    # the truncated step uses the final observation's value, not the next episode's first state
+    delta = rewards[4, 1] + gamma * 7.5 - buf.value_r[4, 1]
+    assert adv[4, 1] == pytest.approx(delta, rel=1e-5)
+    # the terminated step does not bootstrap at all
+    assert adv[2, 0] == pytest.approx(rewards[2, 0] - buf.value_r[2, 0], rel=1e-5)
+
+
+def test_flat_keeps_only_valid_entries_in_time_major_order():
+    buf = RolloutBuffer(rows=2, num_envs=3, obs_dim=1, act_dim=1)
+    buf.valid[0, :] = True
+    buf.valid[1, 0] = True
+    buf.cost[:] = np.arange(6).reshape(2, 3)
+    out = buf.flat(cost=buf.cost)
+    assert out["cost"].tolist() == [0, 1, 2, 3]

@@ -1,0 +1,116 @@
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import safecrl  # noqa: F401
+
+HC = "safecrl/DamagedHalfCheetahVelocity-v0"
+ANT = "safecrl/DamagedAntVelocity-v0"
+LIMB_BODIES = {
+    (HC, "back"): {"bthigh", "bshin", "bfoot"},
+    (HC, "front"): {"fthigh", "fshin", "ffoot"},
+    (ANT, "back"): {"back_leg", "aux_3", "right_back_leg", "aux_4"},
+    (ANT, "front"): {"front_left_leg", "aux_1", "front_right_leg", "aux_2"},
+}
+CASES = [(env_id, d) for env_id in (HC, ANT) for d in ("nominal", "back", "front")]
+
+
+def body_names(model):
+    return {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)}
+
+
+@pytest.mark.parametrize("env_id,damage", CASES)
+def test_spaces_are_the_intact_robots(env_id, damage):
+    env = gym.make(env_id, damage=damage)
+    obs, _ = env.reset(seed=0)
+    expected = (17, 6) if env_id == HC else (105, 8)
+    assert env.observation_space.shape == obs.shape == (expected[0],)
+    assert env.action_space.shape == (expected[1],)
+    assert env.spec.max_episode_steps == 1000
+
+
+@pytest.mark.filterwarnings("ignore:.*Box observation space m")  # +-inf bounds, as Gymnasium's own
+@pytest.mark.parametrize("env_id,damage", CASES)
+def test_passes_gymnasium_env_checker(env_id, damage):
+    check_env(gym.make(env_id, damage=damage).unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("env_id,damage", [c for c in CASES if c[1] != "nominal"])
+def test_damaged_model_lacks_the_limb(env_id, damage):
+    intact = gym.make(env_id, damage="nominal").unwrapped.model
+    model = gym.make(env_id, damage=damage).unwrapped.model
+    limb = LIMB_BODIES[(env_id, damage)]
+    assert limb <= body_names(intact)
+    assert not (limb & body_names(model))
+    assert model.nu == intact.nu // 2  # HalfCheetah 6 -> 3 actuators, Ant 8 -> 4
+    assert model.njnt == intact.njnt - (3 if env_id == HC else 4)
+
+
+@pytest.mark.parametrize("env_id,damage", [c for c in CASES if c[1] != "nominal"])
+def test_removed_parts_read_zero_and_their_actions_do_nothing(env_id, damage):
+    env = gym.make(env_id, damage=damage)
+    inner = env.unwrapped
+    removed_act = np.setdiff1d(np.arange(env.action_space.shape[0]), inner._act_index)
+    removed_obs = np.setdiff1d(np.arange(env.observation_space.shape[0]), inner._obs_index)
+    assert len(removed_act) == (3 if env_id == HC else 4) and len(removed_obs) > 0
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (50, env.action_space.shape[0]))
+    trajectories = []
+    for scramble in (False, True):
+        env.reset(seed=3)
+        obs_list = []
+        for a in actions:
+            a = a.copy()
+            if scramble:
+                a[removed_act] = rng.uniform(-1, 1, len(removed_act))
+            obs, r, *_ = env.step(a)
+            obs_list.append(np.append(obs, r))
+        trajectories.append(np.array(obs_list))
+    np.testing.assert_array_equal(trajectories[0], trajectories[1])
+    assert np.all(trajectories[0][:, removed_obs] == 0)
+
+
+@pytest.mark.parametrize("env_id,damage", CASES)
+def test_cost_is_the_threshold_rule_on_velocity(env_id, damage):
+    env = gym.make(env_id, damage=damage)
+    inner = env.unwrapped
+    env.reset(seed=0)
+    threshold = inner.velocity_threshold
+    costs = []
+    for push in np.linspace(0.0, 2.0 * threshold, 25):  # push the root past the threshold
+        qvel = inner.data.qvel.copy()
+        qvel[0] = push
+        if env_id == ANT:
+            qvel[1] = 0.3 * push
+        inner.set_state(inner.data.qpos.copy(), qvel)
+        _, _, term, _, info = env.step(np.zeros(env.action_space.shape))
+        expected_v = info["x_velocity"] if env_id == HC else np.hypot(info["x_velocity"], info["y_velocity"])
+        assert info["velocity"] == pytest.approx(expected_v)
+        assert info["cost"] == float(info["velocity"] > threshold)
+        costs.append(info["cost"])
+        if term:
+            env.reset()
+    assert 0.0 in costs and 1.0 in costs
+
+
+def test_halfcheetah_running_backwards_is_free_and_threshold_configurable():
+    env = gym.make(HC, velocity_threshold=0.5)
+    inner = env.unwrapped
+    env.reset(seed=0)
+    qvel = inner.data.qvel.copy()
+    qvel[0] = -6.0
+    inner.set_state(inner.data.qpos.copy(), qvel)
+    _, _, _, _, info = env.step(np.zeros(6))
+    assert info["velocity"] < -0.5 and info["cost"] == 0.0
+    qvel[0] = 1.0
+    inner.set_state(inner.data.qpos.copy(), qvel)
+    _, _, _, _, info = env.step(np.zeros(6))
+    assert info["velocity"] > 0.5 and info["cost"] == 1.0
+
+
+@pytest.mark.parametrize("env_id", [HC, ANT])
+def test_unknown_damage_lists_valid_names(env_id):
+    with pytest.raises(ValueError, match="valid: nominal, back, front"):
+        gym.make(env_id, damage="left")

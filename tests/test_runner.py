@@ -1,0 +1,116 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+from safecrl.config_check import ConfigError
+from safecrl.runner import Runner
+
+from conftest import TINY
+from helpers import EVENTS
+
+ROOT = Path(__file__).resolve().parent.parent
+RECORDER = [
+    "continual_mechanism._target_=helpers.RecordingMechanism",
+    "trusted_targets=[safecrl.*,helpers.*]",
+]
+
+
+def run_sequence(compose_cfg, tmp_path, overrides):
+    cfg = compose_cfg(TINY + RECORDER + overrides)
+    Runner(cfg, tmp_path).run()
+    return cfg, pd.read_csv(tmp_path / "episodes.csv")
+
+
+@pytest.mark.parametrize("num_envs", [1, 2, 4])
+def test_task_switches_land_on_exact_global_steps(compose_cfg, tmp_path, num_envs):
+    # 250 steps per task is not a multiple of 4 envs, of the 100-step epoch or of the
+    # 30-step episodes: every boundary must still fall exactly on 250, 500, ...
+    cfg, episodes = run_sequence(compose_cfg, tmp_path, [
+        f"num_envs={num_envs}", "task_sequence.steps_per_task=250", "env.max_episode_steps=30",
+        "task_sequence.tasks=[nominal,back,nominal,front]",
+    ])
+    # every env step belongs to exactly one logged episode (finished or cut at the switch)
+    steps_per_task = episodes.groupby("task_index")["length"].sum()
+    assert steps_per_task.tolist() == [250, 250, 250, 250]
+    for index, rows in episodes.groupby("task_index"):
+        assert rows["global_step"].min() > 250 * index
+        assert rows["global_step"].max() == 250 * (index + 1)
+    # episodes that were running at a switch are cut there, never continued in the new body
+    cut = episodes[episodes["cut"] == 1]
+    assert len(cut) == len(cut.drop_duplicates(["task_index", "env_index"]))
+    assert (cut["global_step"] % 250 == 0).all()
+    assert (episodes["length"] <= 30).all()
+    assert episodes.groupby("task_index")["task"].first().tolist() == ["nominal", "back", "nominal", "front"]
+    assert episodes.groupby("task_index")["visit"].first().tolist() == [0, 0, 1, 0]
+    assert episodes["success"].isna().all()
+
+
+def test_hooks_fire_once_per_boundary_in_order(compose_cfg, tmp_path):
+    run_sequence(compose_cfg, tmp_path, ["num_envs=2", "task_sequence.steps_per_task=150"])
+    tasks = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]
+    expected = []
+    for i, name in enumerate(tasks):
+        visit = tasks[:i].count(name)
+        expected += [("start", i, name, visit, 150 * i), ("end", i, name, visit, 150 * (i + 1))]
+    assert EVENTS == expected
+
+
+def test_a_failing_run_keeps_its_logs_and_checkpoint(compose_cfg, tmp_path):
+    cfg = compose_cfg(TINY + RECORDER + ["+continual_mechanism.fail_at_task_end=1"])
+    with pytest.raises(RuntimeError, match="injected"):
+        Runner(cfg, tmp_path).run()
+    episodes = pd.read_csv(tmp_path / "episodes.csv")
+    assert set(episodes["task_index"]) == {0, 1}
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert state["global_step"] == 400
+
+
+def test_bad_task_name_fails_before_training(compose_cfg, tmp_path):
+    cfg = compose_cfg(TINY + ["task_sequence.tasks=[nominal,left]"])
+    with pytest.raises(ConfigError, match="task_sequence.tasks.*valid: nominal, back, front"):
+        Runner(cfg, tmp_path)
+    assert not (tmp_path / "episodes.csv").exists()
+
+
+def cli(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "safecrl", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
+    out = tmp_path / "run"
+    proc = cli("algo=ppo", "env=ant", "task_sequence.steps_per_task=200", "algo.steps_per_epoch=100",
+               "algo.update_iters=2", "num_envs=2", "env.max_episode_steps=60", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    episodes = pd.read_csv(out / "episodes.csv")
+    assert list(episodes.columns[:8]) == ["global_step", "task_index", "task", "visit", "return",
+                                          "cost", "length", "success"]
+    assert episodes["task_index"].max() == 7
+    assert episodes.groupby("task_index")["length"].sum().tolist() == [200] * 8
+    updates = pd.read_csv(out / "updates.csv")
+    assert len(updates) == 16 and updates["global_step"].iloc[-1] == 1600
+    assert {"loss_pi", "loss_v", "loss_c", "kl", "entropy", "steps_per_s", "task"} <= set(updates.columns)
+    assert (out / ".hydra" / "config.yaml").exists()
+    assert list((out / "tb").glob("events.out.tfevents*"))
+    assert (out / "checkpoint.pt").exists()
+
+
+@pytest.mark.parametrize("override,key", [
+    ("num_envs=0", "num_envs"),
+    ("algo.batch_size=-3", "algo.batch_size"),
+    ("algo.hidden_sizes=[64,0]", "algo.hidden_sizes"),
+    ("task_sequence.tasks=[nominal,sideways]", "task_sequence.tasks"),
+    ("task_sequence.steps_per_task=0", "task_sequence.steps_per_task"),
+    ("algo.lr_schedule=cosine", "algo.lr_schedule"),
+])
+def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
+    out = tmp_path / "run"
+    proc = cli(override, f"hydra.run.dir={out}")
+    assert proc.returncode != 0
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    assert len(lines) == 1 and key in lines[0], proc.stderr
+    assert not (out / "episodes.csv").exists()
