@@ -10,7 +10,7 @@ defaults:
   - experiment: null               # optional preset over everything, e.g. experiment=quickstart
 
 seed: 0
-num_envs: 4            # parallel copies of the env stepped in-process (see README: Vectorisation)
+num_envs: 8            # parallel copies of the env stepped in-process (see README: Vectorisation)
 torch_threads: 1       # small MLPs: one thread per run is fastest; use the other core for a 2nd seed
 tensorboard: true
 trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_

@@ -14,18 +14,35 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 
 from safecrl.algos.buffer import RolloutBuffer
 from safecrl.algos.hooks import Mechanism, TaskInfo, UpdateStats
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
 
 
-def _adam(params, lr: float) -> torch.optim.Adam:
+def _adam(param_groups) -> torch.optim.Adam:
     try:  # the fused kernel is ~20% faster per step on CPU where available
-        return torch.optim.Adam(params, lr=lr, fused=True)
+        return torch.optim.Adam(param_groups, fused=True)
     except (RuntimeError, TypeError):
-        return torch.optim.Adam(params, lr=lr)
+        return torch.optim.Adam(param_groups)
+
+
+@torch.no_grad()
+def clip_grad_norms(groups: list[list[torch.Tensor]], max_norm: float) -> None:
+    """``clip_grad_norm_`` on each group of parameters, with one fused norm for all groups.
+
+    Same result as calling ``torch.nn.utils.clip_grad_norm_`` per group, at a fraction of
+    its per-call overhead (which dominated the minibatch step for these small networks).
+    """
+    grads = [[p.grad for p in group if p.grad is not None] for group in groups]
+    norms = torch._foreach_norm([g for group in grads for g in group])
+    start = 0
+    for group in grads:
+        if not group:
+            continue
+        total = torch.linalg.vector_norm(torch.stack(norms[start:start + len(group)]))
+        start += len(group)
+        torch._foreach_mul_(group, torch.clamp(max_norm / (total + 1e-6), max=1.0))
 
 
 class OnPolicyBase:
@@ -65,7 +82,7 @@ class OnPolicyBase:
         self.steps_per_epoch, self.update_iters, self.batch_size = steps_per_epoch, update_iters, batch_size
         self.gamma, self.cost_gamma = gamma, cost_gamma
         self.gae_lambda, self.cost_gae_lambda = gae_lambda, cost_gae_lambda
-        self.critic_l2, self.max_grad_norm = critic_l2, max_grad_norm
+        self.max_grad_norm = max_grad_norm
         self.actor_lr, self.lr_schedule = actor_lr, lr_schedule
         self.total_epochs = max(1, math.ceil(total_steps / steps_per_epoch))
 
@@ -73,10 +90,15 @@ class OnPolicyBase:
         self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init)
         self.reward_critic = Critic(obs_dim, hidden, activation)
         self.cost_critic = Critic(obs_dim, hidden, activation)
-        self.actor_optimizer = _adam(self.actor.parameters(), actor_lr)
-        self.critic_optimizer = _adam(
-            [*self.reward_critic.parameters(), *self.cost_critic.parameters()], critic_lr
-        )
+        # one optimiser, two groups: one fused step for actor and critics per minibatch;
+        # Adam's weight decay 2c is the gradient of the reference library's L2 term c*|w|^2
+        self.optimizer = _adam([
+            {"params": list(self.actor.parameters()), "lr": actor_lr},
+            {"params": [*self.reward_critic.parameters(), *self.cost_critic.parameters()],
+             "lr": critic_lr, "weight_decay": 2 * critic_l2},
+        ])
+        self._clip_groups = [list(net.parameters())
+                             for net in (self.actor, self.reward_critic, self.cost_critic)]
         self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
 
         self.mechanisms = list(mechanisms)
@@ -101,7 +123,7 @@ class OnPolicyBase:
         obs_t = torch.from_numpy(obs_n)
         mean = self.actor.mean(obs_t)
         act = mean + self.actor.log_std.exp() * torch.randn_like(mean)
-        logp = self.actor.distribution(obs_t).log_prob(act).sum(-1)
+        logp = self.actor.log_prob(obs_t, act)
         return (act.numpy(), mean.numpy(), logp.numpy(),
                 self.reward_critic(obs_t).numpy(), self.cost_critic(obs_t).numpy())
 
@@ -195,7 +217,7 @@ class OnPolicyBase:
         for mechanism in self.mechanisms:
             mechanism.after_update(stats)
             info.update({f"{mechanism.name}/{k}": v for k, v in mechanism.log_values().items()})
-        info["actor_lr"] = self.actor_optimizer.param_groups[0]["lr"]
+        info["actor_lr"] = self.optimizer.param_groups[0]["lr"]
         return info
 
     def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
@@ -204,8 +226,7 @@ class OnPolicyBase:
     def _set_actor_lr(self) -> None:
         if self.lr_schedule == "linear":  # decays to 0 over the whole run
             lr = self.actor_lr * max(0.0, 1.0 - self.epoch / self.total_epochs)
-            for group in self.actor_optimizer.param_groups:
-                group["lr"] = lr
+            self.optimizer.param_groups[0]["lr"] = lr
 
     def extra_actor_loss(self, mb: dict[str, torch.Tensor], log_prob: torch.Tensor):
         """Sum of the mechanisms' actor-loss terms for one minibatch (0 when none add any)."""
@@ -216,21 +237,21 @@ class OnPolicyBase:
                 total = total + term
         return total
 
-    def critic_step(self, mb: dict[str, torch.Tensor]) -> tuple[float, float]:
-        """One gradient step of both critics on their lambda-returns, with L2 on the weights."""
+    def critic_losses(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Squared error of both critics against their lambda-returns."""
         loss_r = (self.reward_critic(mb["obs"]) - mb["ret_r"]).pow(2).mean()
         loss_c = (self.cost_critic(mb["obs"]) - mb["ret_c"]).pow(2).mean()
-        l2 = sum(p.pow(2).sum() for n, p in self._critic_params() if n.endswith("weight"))
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        (loss_r + loss_c + self.critic_l2 * l2).backward()
-        nn.utils.clip_grad_norm_(self.reward_critic.parameters(), self.max_grad_norm)
-        nn.utils.clip_grad_norm_(self.cost_critic.parameters(), self.max_grad_norm)
-        self.critic_optimizer.step()
-        return loss_r.item(), loss_c.item()
+        return loss_r, loss_c
 
-    def _critic_params(self):
-        yield from self.reward_critic.named_parameters()
-        yield from self.cost_critic.named_parameters()
+    def gradient_step(self, loss: torch.Tensor) -> None:
+        """One optimiser step on ``loss``; gradients clipped per network, as the reference does.
+
+        Parameters the loss does not reach get no gradient and are left untouched.
+        """
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        clip_grad_norms(self._clip_groups, self.max_grad_norm)
+        self.optimizer.step()
 
     def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:
         """Mean KL(old policy || current policy) over the epoch's batch."""
@@ -254,8 +275,7 @@ class OnPolicyBase:
             "actor": self.actor.state_dict(),
             "reward_critic": self.reward_critic.state_dict(),
             "cost_critic": self.cost_critic.state_dict(),
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
             "normalizer": self.normalizer.state_dict() if self.normalizer else None,
             "mechanisms": {m.name: m.state_dict() for m in self.mechanisms},
             "epoch": self.epoch,
@@ -266,8 +286,7 @@ class OnPolicyBase:
         self.actor.load_state_dict(state["actor"])
         self.reward_critic.load_state_dict(state["reward_critic"])
         self.cost_critic.load_state_dict(state["cost_critic"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.optimizer.load_state_dict(state["optimizer"])
         if self.normalizer and state["normalizer"]:
             self.normalizer.load_state_dict(state["normalizer"])
         for mechanism in self.mechanisms:

@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+LOG_2PI = math.log(2 * math.pi)
 
 
 def mlp(sizes: list[int], activation: str, output_gain: float) -> nn.Sequential:
@@ -33,12 +34,19 @@ class GaussianActor(nn.Module):
         super().__init__()
         self.mean = mlp([obs_dim, *hidden_sizes, act_dim], activation, output_gain=0.01)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        self.act_dim = act_dim
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
-        return torch.distributions.Normal(self.mean(obs), self.log_std.exp())
+        return torch.distributions.Normal(self.mean(obs), self.log_std.exp(), validate_args=False)
 
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        return self.distribution(obs).log_prob(act).sum(-1)
+        """log pi(act | obs), summed over action dims (written out: ~2x fewer ops than Normal)."""
+        z = (act - self.mean(obs)) * torch.exp(-self.log_std)
+        return -0.5 * z.pow(2).sum(-1) - self.log_std.sum() - 0.5 * LOG_2PI * self.act_dim
+
+    def entropy(self) -> torch.Tensor:
+        """Entropy of the Gaussian; the same for every state since the std is state-independent."""
+        return (self.log_std + 0.5 * (1.0 + LOG_2PI)).sum()
 
 
 class Critic(nn.Module):

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
 import torch
-from torch import nn
 
 from safecrl.algos.base import OnPolicyBase
 
@@ -17,37 +15,34 @@ class PPO(OnPolicyBase):
 
     def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         n = len(batch["obs"])
-        sums = {"loss_pi": 0.0, "loss_v": 0.0, "loss_c": 0.0, "entropy": 0.0, "clip_frac": 0.0}
-        steps, kl, iters_done = 0, 0.0, 0
+        data = {k: v for k, v in batch.items() if k != "log_std"}
+        totals = torch.zeros(4)  # loss_pi, loss_v, loss_c, clip fraction
+        steps, kl, passes = 0, 0.0, 0
         for _ in range(self.update_iters):
-            for idx in np.array_split(self.rng.permutation(n), max(1, round(n / self.batch_size))):
-                mb = {k: v[idx] for k, v in batch.items() if k != "log_std"}
-                loss_v, loss_c = self.critic_step(mb)
+            perm = torch.from_numpy(self.rng.permutation(n))
+            shuffled = {k: v[perm] for k, v in data.items()}  # one gather per pass, then views
+            for start in range(0, n, self.batch_size):
+                mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
+                loss_v, loss_c = self.critic_losses(mb)
 
-                dist = self.actor.distribution(mb["obs"])
-                log_prob = dist.log_prob(mb["act"]).sum(-1)
+                log_prob = self.actor.log_prob(mb["obs"], mb["act"])
                 ratio = torch.exp(log_prob - mb["logp"])
                 clipped = torch.clamp(ratio, 1 - self.clip, 1 + self.clip)
-                surrogate = torch.min(ratio * mb["adv"], clipped * mb["adv"]).mean()
-                entropy = dist.entropy().sum(-1).mean()
-                loss_pi = -surrogate - self.entropy_coef * entropy
-                loss = loss_pi + self.extra_actor_loss(mb, log_prob)
+                loss_pi = -torch.min(ratio * mb["adv"], clipped * mb["adv"]).mean()
+                if self.entropy_coef:
+                    loss_pi = loss_pi - self.entropy_coef * self.actor.entropy()
 
-                self.actor_optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
-                self.actor_optimizer.step()
+                # actor and critics have disjoint parameters: one backward serves both
+                self.gradient_step(loss_pi + self.extra_actor_loss(mb, log_prob) + loss_v + loss_c)
 
+                with torch.no_grad():
+                    clip_frac = ((ratio - 1).abs() > self.clip).float().mean()
+                    totals += torch.stack([loss_pi, loss_v, loss_c, clip_frac]).detach()
                 steps += 1
-                sums["loss_pi"] += loss_pi.item()
-                sums["loss_v"] += loss_v
-                sums["loss_c"] += loss_c
-                sums["entropy"] += entropy.item()
-                sums["clip_frac"] += ((ratio - 1).abs() > self.clip).float().mean().item()
-            iters_done += 1
+            passes += 1
             kl = self.kl_from_old(batch)
             if kl > self.target_kl:  # early stop after a full pass, as the reference library does
                 break
-        info = {k: v / max(steps, 1) for k, v in sums.items()}
-        info.update(kl=kl, update_iters_done=iters_done)
-        return info
+        loss_pi, loss_v, loss_c, clip_frac = (totals / max(steps, 1)).tolist()
+        return {"loss_pi": loss_pi, "loss_v": loss_v, "loss_c": loss_c, "clip_frac": clip_frac,
+                "entropy": self.actor.entropy().item(), "kl": kl, "update_iters_done": passes}
