@@ -83,10 +83,13 @@ class RunLog:
             for key, value in info.items():
                 self.tb.add_scalar(f"update/{key}", value, global_step)
             self.tb.add_scalar("time/steps_per_s", sps, global_step)
-        n = len(self._recent)
-        ret = sum(r for r, _ in self._recent) / n if n else float("nan")
-        cost = sum(c for _, c in self._recent) / n if n else float("nan")
-        stats = f"ep {self.episode_count}  return {ret:8.1f}  cost {cost:6.1f}  {sps:6.0f} steps/s"
+        if self._recent:  # the last 20 finished episodes
+            ret = sum(r for r, _ in self._recent) / len(self._recent)
+            cost = sum(c for _, c in self._recent) / len(self._recent)
+            recent = f"return {ret:8.1f}  cost {cost:6.1f}"
+        else:
+            recent = f"return {'-':>8}  cost {'-':>6}"
+        stats = f"ep {self.episode_count}  {recent}  {sps:6.0f} steps/s"
         elapsed = time.perf_counter() - self._start
         eta = elapsed / max(global_step, 1) * (self.total_steps - global_step)
         line = (f"task {task.index} {task.name:<10} step {global_step:>10,}/{self.total_steps:,}  "

@@ -6,8 +6,8 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 import torch
+from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -48,15 +48,25 @@ class Runner:
         torch.set_num_threads(cfg.torch_threads)
         obs_dim = probe.observation_space.shape[0]
         space = probe.action_space
-        trusted = list(cfg.trusted_targets)  # Hydra only builds classes from these packages
-        mechanisms = [instantiate(cfg.safety_mechanism, _execution_whitelist_=trusted),
-                      instantiate(cfg.continual_mechanism, _execution_whitelist_=trusted)]
-        self.learner = instantiate(
-            cfg.algo, _execution_whitelist_=trusted, obs_dim=obs_dim, act_dim=space.shape[0], act_low=space.low,
-            act_high=space.high, mechanisms=mechanisms, total_steps=self.sequence.total_steps,
-            seed=cfg.seed, _convert_="all",
+        mechanisms = [self._build("safety_mechanism"), self._build("continual_mechanism")]
+        self.learner = self._build(
+            "algo", obs_dim=obs_dim, act_dim=space.shape[0], act_low=space.low, act_high=space.high,
+            mechanisms=mechanisms, total_steps=self.sequence.total_steps, seed=cfg.seed,
         )
         self.vec_env = TaskVectorEnv(self.make_env, cfg.num_envs, cfg.seed)
+
+    def _build(self, group: str, **kwargs):
+        """Instantiate a config group's ``_target_``; a bad key becomes a one-line error."""
+        try:  # Hydra only builds classes from the trusted packages
+            return instantiate(self.cfg[group], _execution_whitelist_=list(self.cfg.trusted_targets),
+                               _convert_="all", **kwargs)
+        except InstantiationException as err:
+            message = " ".join(str(err).split())  # Hydra wraps its messages over several lines
+            raise ConfigError(f"{group}: {message} (trusted_targets={list(self.cfg.trusted_targets)})") from None
+        except TypeError as err:  # an unknown or missing constructor argument
+            if "argument" not in str(err):
+                raise
+            raise ConfigError(f"{group}: {str(err).splitlines()[0]}") from None
 
     def run(self) -> RunLog:
         cfg, learner = self.cfg, self.learner
@@ -93,22 +103,3 @@ class Runner:
 
     def save_checkpoint(self) -> None:
         torch.save(self.learner.state_dict(), self.run_dir / "checkpoint.pt")
-
-
-def evaluate(learner, make_env, task: str, episodes: int, seed: int = 0) -> tuple[float, float]:
-    """Mean return and cost of the deterministic policy over a few episodes (no learning)."""
-    env = make_env(task)
-    rets, costs = [], []
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        ret = cost = 0.0
-        done = False
-        while not done:
-            obs, r, term, trunc, info = env.step(learner.act(obs, deterministic=True)[0])
-            ret += r
-            cost += info.get("cost", 0.0)
-            done = term or trunc
-        rets.append(ret)
-        costs.append(cost)
-    env.close()
-    return float(np.mean(rets)), float(np.mean(costs))

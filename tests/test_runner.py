@@ -69,6 +69,15 @@ def test_a_failing_run_keeps_its_logs_and_checkpoint(compose_cfg, tmp_path):
     assert state["global_step"] == 400
 
 
+def test_same_seed_same_run(compose_cfg, tmp_path):
+    overrides = ["num_envs=2", "task_sequence.tasks=[nominal,back]", "env.max_episode_steps=50"]
+    _, first = run_sequence(compose_cfg, tmp_path / "a", overrides)
+    _, second = run_sequence(compose_cfg, tmp_path / "b", overrides)
+    _, other = run_sequence(compose_cfg, tmp_path / "c", overrides + ["seed=1"])
+    pd.testing.assert_frame_equal(first, second)
+    assert not first["return"].equals(other["return"])
+
+
 def test_bad_task_name_fails_before_training(compose_cfg, tmp_path):
     cfg = compose_cfg(TINY + ["task_sequence.tasks=[nominal,left]"])
     with pytest.raises(ConfigError, match="task_sequence.tasks.*valid: nominal, back, front"):
@@ -106,6 +115,8 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
     ("task_sequence.tasks=[nominal,sideways]", "task_sequence.tasks"),
     ("task_sequence.steps_per_task=0", "task_sequence.steps_per_task"),
     ("algo.lr_schedule=cosine", "algo.lr_schedule"),
+    ("+algo.update_iter=5", "algo"),  # a misspelt key reaches no argument: refused, not ignored
+    ("algo._target_=os.system", "algo"),  # only trusted packages may be instantiated
 ])
 def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     out = tmp_path / "run"

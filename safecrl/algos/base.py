@@ -73,7 +73,6 @@ class OnPolicyBase:
         obs_clip: float = 5.0,
         episode_window: int = 100,
         seed: int = 0,
-        **unused: Any,
     ):
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
