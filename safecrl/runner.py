@@ -46,6 +46,9 @@ class Runner:
                 raise ConfigError(f"task_sequence.tasks: {err}") from None
             probe.close()
         torch.set_num_threads(cfg.torch_threads)
+        # Adam's second moments for rarely-driven weights decay into subnormal floats, which
+        # made some updates 2x slower on CPU (measured); flushing them to 0 is harmless here
+        torch.set_flush_denormal(True)
         obs_dim = probe.observation_space.shape[0]
         space = probe.action_space
         mechanisms = [self._build("safety_mechanism"), self._build("continual_mechanism")]
