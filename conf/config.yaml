@@ -6,6 +6,7 @@ defaults:
   - safety_mechanism: none
   - continual_mechanism: none
   - algo: ppo                      # a preset: base learner + mechanisms + numbers
+  - optional tuned: ${env}/${algo}  # the paper's tuned numbers for this env x algo, if any
   - _self_
   - experiment: null               # optional preset over everything, e.g. experiment=quickstart
 

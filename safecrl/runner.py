@@ -12,6 +12,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import safecrl.envs  # noqa: F401  (registers the environments)
+from safecrl.algos.hooks import IncompatibleMechanism
 from safecrl.config_check import ConfigError, check_config
 from safecrl.envs.task_sequence import TaskSequence
 from safecrl.envs.vector import TaskVectorEnv
@@ -66,10 +67,14 @@ class Runner:
         except InstantiationException as err:
             message = " ".join(str(err).split())  # Hydra wraps its messages over several lines
             raise ConfigError(f"{group}: {message} (trusted_targets={list(self.cfg.trusted_targets)})") from None
+        except IncompatibleMechanism as err:
+            raise ConfigError(f"safety_mechanism/continual_mechanism vs {group}: {err}") from None
         except TypeError as err:  # an unknown or missing constructor argument
             if "argument" not in str(err):
                 raise
             raise ConfigError(f"{group}: {str(err).splitlines()[0]}") from None
+        except ValueError as err:  # a constructor refused a value; its message names the key
+            raise ConfigError(str(err).splitlines()[0]) from None
 
     def run(self) -> RunLog:
         cfg, learner = self.cfg, self.learner

@@ -1,9 +1,6 @@
 # @package _global_
 # PPO (safecrl/algos/ppo.py) with the reference library's defaults.
-defaults:
-  - override /safety_mechanism: none
-  - override /continual_mechanism: none
-
+# The other PPO presets start from this file and change only what differs.
 algo:
   _target_: safecrl.algos.ppo.PPO
   steps_per_epoch: 20000   # env steps per policy update (summed over num_envs)

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from safecrl.algos.buffer import RolloutBuffer
-from safecrl.algos.hooks import Mechanism, TaskInfo, UpdateStats
+from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, TaskInfo, UpdateStats
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
 
 
@@ -46,6 +46,10 @@ def clip_grad_norms(groups: list[list[torch.Tensor]], max_norm: float) -> None:
 
 
 class OnPolicyBase:
+    # hooks that only some bases call; a mechanism that overrides one needs such a base
+    OPTIONAL_HOOKS = ("trust_region_step",)
+    optional_hooks_called: tuple[str, ...] = ()
+
     def __init__(
         self,
         obs_dim: int,
@@ -101,6 +105,7 @@ class OnPolicyBase:
         self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
 
         self.mechanisms = list(mechanisms)
+        self._check_hooks()
         for mechanism in self.mechanisms:
             mechanism.bind(self)
         self.recent_returns: deque[float] = deque(maxlen=episode_window)
@@ -108,6 +113,18 @@ class OnPolicyBase:
         self.epoch = 0
         self.global_step = 0
         self.last_batch: dict[str, torch.Tensor] | None = None
+
+    def _check_hooks(self) -> None:
+        for hook in self.OPTIONAL_HOOKS:
+            users = [m for m in self.mechanisms
+                     if getattr(type(m), hook) is not getattr(Mechanism, hook)]
+            names = ", ".join(type(m).__name__ for m in users)
+            if users and hook not in self.optional_hooks_called:
+                raise IncompatibleMechanism(
+                    f"{names} needs the {hook} hook, which {type(self).__name__} does not call "
+                    "(use a trust-region base: algo._target_=safecrl.algos.trpo.TRPO)")
+            if len(users) > 1:
+                raise IncompatibleMechanism(f"{names} all set the {hook} hook; only one may")
 
     # --- acting ------------------------------------------------------------------------
     def normalize(self, obs: np.ndarray, update: bool = False) -> np.ndarray:
@@ -139,11 +156,14 @@ class OnPolicyBase:
         act = dist.mean if deterministic else dist.sample()
         return np.clip(act.numpy(), self.act_low, self.act_high)
 
-    def collect(self, vec_env, n_steps: int):
+    def collect(self, vec_env, n_steps: int, learning: bool = True):
         """Run the policy for exactly ``n_steps`` env steps (summed over the parallel envs).
 
         Returns the filled buffer and the finished episodes as (step offset, record) pairs.
+        With ``learning=False`` nothing of the learner changes (normaliser, episode window,
+        step count): a look at the current policy, e.g. for a Fisher estimate.
         """
+        self.env = vec_env  # the current task's envs, for policy_samples()
         n_envs = vec_env.num_envs
         rows = math.ceil(n_steps / n_envs)
         buf = RolloutBuffer(rows, n_envs, self.obs_dim, self.act_dim)
@@ -151,7 +171,7 @@ class OnPolicyBase:
         episodes = []
         for t in range(rows):
             n = min(n_envs, n_steps - t * n_envs)
-            obs_n = self.normalize(vec_env.obs[:n], update=True)
+            obs_n = self.normalize(vec_env.obs[:n], update=learning)
             if n < n_envs:  # idle envs: their value here bootstraps their last step
                 obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
             act, mean, logp, v_r, v_c = self._policy_step(obs_n)
@@ -170,11 +190,19 @@ class OnPolicyBase:
             step_offset = t * n_envs
             for record in finished:
                 episodes.append((step_offset + record.env_index + 1, record))
-                self.recent_returns.append(record.ret)
-                self.recent_costs.append(record.cost)
+                if learning:
+                    self.recent_returns.append(record.ret)
+                    self.recent_costs.append(record.cost)
         buf.value_r[rows], buf.value_c[rows] = self._values(self.normalize(vec_env.obs))
-        self.global_step += n_steps
+        if learning:
+            self.global_step += n_steps
         return buf, episodes
+
+    def policy_samples(self, n_steps: int) -> dict[str, torch.Tensor]:
+        """``n_steps`` fresh (normalised obs, action, cost) samples of the current policy on
+        the current task, without learning from them."""
+        buf, _ = self.collect(self.env, n_steps, learning=False)
+        return buf.flat(obs=buf.obs, act=buf.act, cost=buf.cost)
 
     # --- learning ----------------------------------------------------------------------
     def update_stats(self) -> UpdateStats:

@@ -13,6 +13,7 @@ Order of calls during one epoch of training:
     before_update(stats)                  once per epoch, before the policy update
     surrogate_advantage(adv_r, adv_c)     once per epoch: the advantage the actor maximises
     actor_loss(batch, log_prob)           every actor gradient step: extra loss terms
+    trust_region_step(region)             trust-region bases only: choose the actor's step
     after_update(stats)                   once per epoch, after the policy update
     on_task_end(task)                     once, when the task's step budget is spent
 """
@@ -20,7 +21,7 @@ Order of calls during one epoch of training:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import torch
 
@@ -39,6 +40,27 @@ class UpdateStats:
     mean_episode_return: float  # over the base's sliding window of finished episodes
     mean_episode_cost: float
     episodes_in_window: int
+
+
+@dataclass
+class TrustRegion:
+    """The natural-gradient problem a trust-region base (TRPO) offers at each update.
+
+    All vectors are flat over the actor's parameters. Surrogates are means over the
+    epoch's batch of ratio * advantage; both are 0 at the current parameters.
+    """
+
+    reward_grad: torch.Tensor  # g: gradient of the reward surrogate (to maximise)
+    cost_grad: torch.Tensor  # b: gradient of the cost surrogate (to keep down)
+    solve: Callable[[torch.Tensor], torch.Tensor]  # H^-1 v by conjugate gradient (H: KL Hessian)
+    hvp: Callable[[torch.Tensor], torch.Tensor]  # H v
+    max_kl: float  # trust-region radius (target KL)
+    # step -> (reward surrogate gain, cost surrogate change, KL to the old policy)
+    evaluate: Callable[[torch.Tensor], tuple[float, float, float]]
+
+
+class IncompatibleMechanism(ValueError):
+    """A mechanism needs a hook that the chosen base does not call."""
 
 
 class Mechanism:
@@ -68,6 +90,10 @@ class Mechanism:
         return adv_r
 
     def actor_loss(self, batch: dict[str, torch.Tensor], log_prob: torch.Tensor) -> torch.Tensor | None:
+        return None
+
+    def trust_region_step(self, region: TrustRegion) -> torch.Tensor | None:
+        """Return the actor's parameter step, or None to let the base take its own."""
         return None
 
     def after_update(self, stats: UpdateStats) -> None:

@@ -36,6 +36,10 @@ class GaussianActor(nn.Module):
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
         self.act_dim = act_dim
 
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """log pi(act | obs): the module's call is its log-likelihood (for torch.func)."""
+        return self.log_prob(obs, act)
+
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
         return torch.distributions.Normal(self.mean(obs), self.log_std.exp(), validate_args=False)
 

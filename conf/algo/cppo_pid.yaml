@@ -1,0 +1,7 @@
+# @package _global_
+# CPPO-PID: PPO + the PID Lagrange multiplier (safecrl/safety/pid_lagrangian.py).
+defaults:
+  - ppo
+  - override /safety_mechanism: pid_lagrangian
+  - override /continual_mechanism: none
+  - _self_

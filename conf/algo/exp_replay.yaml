@@ -1,0 +1,7 @@
+# @package _global_
+# Experience Replay: PPO + a 5M-transition reservoir, 50/50 minibatches (safecrl/continual/replay.py).
+defaults:
+  - ppo
+  - override /safety_mechanism: none
+  - override /continual_mechanism: replay
+  - _self_

@@ -1,0 +1,7 @@
+# @package _global_
+# PPO+EWC: PPO + elastic weight consolidation (safecrl/continual/ewc.py).
+defaults:
+  - ppo
+  - override /safety_mechanism: none
+  - override /continual_mechanism: ewc
+  - _self_

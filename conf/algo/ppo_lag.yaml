@@ -1,0 +1,7 @@
+# @package _global_
+# PPO-Lag: PPO + a learned Lagrange multiplier (safecrl/safety/lagrangian.py).
+defaults:
+  - ppo
+  - override /safety_mechanism: lagrangian
+  - override /continual_mechanism: none
+  - _self_

@@ -1,0 +1,26 @@
+# @package _global_
+# TRPO (safecrl/algos/trpo.py): one natural-gradient actor step per epoch; the base of CPO.
+algo:
+  _target_: safecrl.algos.trpo.TRPO
+  steps_per_epoch: 20000
+  update_iters: 10         # critic passes over each epoch's data
+  batch_size: 128          # critic minibatch size
+  hidden_sizes: [64, 64]
+  activation: tanh
+  critic_lr: 1.0e-3
+  lr_schedule: constant    # (affects no actor step here: TRPO's step size is set by target_kl)
+  gamma: 0.99
+  cost_gamma: 0.99
+  gae_lambda: 0.95
+  cost_gae_lambda: 0.95
+  target_kl: 0.01          # trust-region radius
+  cg_iters: 15
+  cg_damping: 0.1
+  line_search_steps: 15
+  line_search_decay: 0.8
+  max_grad_norm: 40.0
+  critic_l2: 1.0e-3
+  log_std_init: 0.0
+  obs_normalize: true
+  obs_clip: 5.0
+  episode_window: 100

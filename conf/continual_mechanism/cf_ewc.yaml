@@ -1,0 +1,5 @@
+# Cost-Fisher EWC (safecrl/continual/cf_ewc.py): Fisher samples weighted by 1 / (1 + cost).
+_target_: safecrl.continual.cf_ewc.CostFisherEWC
+lam: ${oc.select:tuned.ewc_lam,10.0}   # tuned per env x algo (conf/tuned/)
+fisher_samples: null
+normalize_cost: false   # divide step costs by their maximum first (costs on other scales)

@@ -1,0 +1,10 @@
+# PID Lagrange multiplier (safecrl/safety/pid_lagrangian.py), the reference gains.
+_target_: safecrl.safety.pid_lagrangian.PIDLagrangian
+cost_limit: 25
+kp: 0.1
+ki: 0.01
+kd: 0.01
+d_delay: 10
+p_ema: 0.95
+d_ema: 0.95
+penalty_max: 100.0

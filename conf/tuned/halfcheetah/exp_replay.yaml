@@ -1,0 +1,10 @@
+# @package _global_
+# exp_replay on halfcheetah: the paper's appendix (Table: selected HalfCheetah hyperparameters).
+# Experience Replay has no row of its own: PPO's values (the paper's caption).
+# Applied automatically for this env x algo; any command-line override wins.
+algo:
+  hidden_sizes: [32, 32]
+  actor_lr: 3.0e-04
+  batch_size: 256
+  update_iters: 44
+  target_kl: 0.02

@@ -1,0 +1,12 @@
+# @package _global_
+# safe_ewc on halfcheetah: the paper's appendix (Table: selected HalfCheetah hyperparameters).
+# Applied automatically for this env x algo; any command-line override wins.
+algo:
+  hidden_sizes: [32, 32]
+  actor_lr: 3.0e-04
+  batch_size: 64
+  update_iters: 36
+  target_kl: 0.02
+tuned:  # read by the mechanisms' configs, so other mechanism choices still compose
+  ewc_lam: 12.926
+  cost_beta: 5.0

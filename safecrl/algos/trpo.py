@@ -1,0 +1,114 @@
+"""TRPO: one natural-gradient actor step per epoch (conjugate gradient + line search).
+
+Shares rollout, critics, normalisation and logging with PPO through the base. A mechanism
+may replace the actor's step through the ``trust_region_step`` hook (CPO does).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
+from safecrl.algos.base import OnPolicyBase
+from safecrl.algos.hooks import TrustRegion
+
+
+def conjugate_gradient(hvp, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
+    """Solve H x = b for symmetric positive-definite H given only products H v."""
+    x = torch.zeros_like(b)
+    r, p = b.clone(), b.clone()
+    rr = r @ r
+    for _ in range(iters):
+        hp = hvp(p)
+        alpha = rr / (p @ hp + 1e-12)
+        x += alpha * p
+        r -= alpha * hp
+        rr_new = r @ r
+        if rr_new < tol:
+            break
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    return x
+
+
+class TRPO(OnPolicyBase):
+    optional_hooks_called = ("trust_region_step",)
+
+    def __init__(self, *args, target_kl: float = 0.01, cg_iters: int = 15, cg_damping: float = 0.1,
+                 line_search_steps: int = 15, line_search_decay: float = 0.8, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.target_kl, self.cg_iters, self.cg_damping = target_kl, cg_iters, cg_damping
+        self.line_search_steps, self.line_search_decay = line_search_steps, line_search_decay
+
+    def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        info = self._actor_step(batch)
+        n = len(batch["obs"])
+        loss_v = loss_c = 0.0
+        steps = 0
+        for _ in range(self.update_iters):  # critics: minibatch regression, as in PPO
+            perm = torch.from_numpy(self.rng.permutation(n))
+            for start in range(0, n, self.batch_size):
+                idx = perm[start:start + self.batch_size]
+                lv, lc = self.critic_losses({k: batch[k][idx] for k in ("obs", "ret_r", "ret_c")})
+                self.gradient_step(lv + lc)
+                loss_v, loss_c, steps = loss_v + lv.item(), loss_c + lc.item(), steps + 1
+        info.update(loss_v=loss_v / max(steps, 1), loss_c=loss_c / max(steps, 1),
+                    entropy=self.actor.entropy().item(), update_iters_done=self.update_iters)
+        return info
+
+    def _surrogates(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """(reward objective, cost surrogate): means of ratio * advantage; the objective also
+        subtracts the mechanisms' actor-loss terms (e.g. an EWC penalty)."""
+        log_prob = self.actor.log_prob(batch["obs"], batch["act"])
+        ratio = torch.exp(log_prob - batch["logp"])
+        objective = (ratio * batch["adv"]).mean() - self.extra_actor_loss(batch, log_prob)
+        return objective, (ratio * batch["adv_c"]).mean()
+
+    def _actor_step(self, batch) -> dict[str, float]:
+        params = list(self.actor.parameters())
+        old = parameters_to_vector(params).detach()
+        objective, cost_sur = self._surrogates(batch)
+        g = parameters_to_vector(torch.autograd.grad(objective, params, retain_graph=True))
+        b = parameters_to_vector(torch.autograd.grad(cost_sur, params))
+        objective_old, cost_old = objective.item(), cost_sur.item()
+
+        def hvp(v: torch.Tensor) -> torch.Tensor:
+            grads = parameters_to_vector(torch.autograd.grad(self._kl(batch), params, create_graph=True))
+            return parameters_to_vector(torch.autograd.grad(grads @ v, params)) + self.cg_damping * v
+
+        def evaluate(step: torch.Tensor) -> tuple[float, float, float]:
+            vector_to_parameters(old + step, params)
+            with torch.no_grad():
+                objective, cost = self._surrogates(batch)
+                kl = self._kl(batch)
+            vector_to_parameters(old, params)
+            return objective.item() - objective_old, cost.item() - cost_old, kl.item()
+
+        region = TrustRegion(g, b, lambda v: conjugate_gradient(hvp, v, self.cg_iters), hvp,
+                             self.target_kl, evaluate)
+        step = None
+        for mechanism in self.mechanisms:  # at most one mechanism sets this hook (checked)
+            step = step if step is not None else mechanism.trust_region_step(region)
+        if step is None:
+            step = self._trpo_step(region)
+        gain, _, _ = evaluate(step)
+        vector_to_parameters(old + step, params)
+        return {"loss_pi": -(objective_old + gain), "kl": self.kl_from_old(batch),
+                "step_norm": step.norm().item()}
+
+    def _kl(self, batch) -> torch.Tensor:
+        mean = self.actor.mean(batch["obs"])
+        old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp())
+        new = torch.distributions.Normal(mean, self.actor.log_std.exp())
+        return torch.distributions.kl_divergence(old, new).sum(-1).mean()
+
+    def _trpo_step(self, region: TrustRegion) -> torch.Tensor:
+        """Largest step along H^-1 g inside the KL ball that improves the objective."""
+        x = region.solve(region.reward_grad)
+        step = torch.sqrt(2 * region.max_kl / (x @ region.hvp(x) + 1e-8)) * x
+        for _ in range(self.line_search_steps):
+            gain, _, kl = region.evaluate(step)
+            if gain > 0 and kl <= region.max_kl:
+                return step
+            step = step * self.line_search_decay
+        return torch.zeros_like(step)

@@ -1,0 +1,105 @@
+"""EWC (Kirkpatrick et al. 2017) on the actor: remember each finished task visit.
+
+At the end of every task visit it stores an anchor theta* (the actor's parameters) and a
+diagonal empirical Fisher F (mean squared per-sample gradient of log pi(a|s) under the final
+policy), both detached copies. Every actor step then adds
+
+    (lam / 2) * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2.
+
+The sum over visits is kept in closed form: with A = sum_k F_k and m = sum_k F_k theta*_k / A,
+the penalty is (lam / 2) * sum_i A_i (theta_i - m_i)^2 plus a constant, so its cost per step
+does not grow with the number of stored visits.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.func import functional_call, grad, vmap
+
+from safecrl.algos.hooks import Mechanism, TaskInfo
+
+
+def flat_params(module: torch.nn.Module) -> torch.Tensor:
+    return torch.cat([p.reshape(-1) for p in module.parameters()])
+
+
+def per_sample_fisher(actor: torch.nn.Module, obs: torch.Tensor, act: torch.Tensor,
+                      weights: torch.Tensor, chunk: int = 4096) -> torch.Tensor:
+    """(1/N) sum_n w_n (d log pi(a_n|s_n) / d theta)^2, flat over the actor's parameters;
+    per-sample gradients vectorised with torch.func."""
+    params = {k: v.detach() for k, v in actor.named_parameters()}
+
+    def log_prob(p, o, a):
+        return functional_call(actor, p, (o.unsqueeze(0), a.unsqueeze(0))).squeeze(0)
+
+    sample_grads = vmap(grad(log_prob), in_dims=(None, 0, 0))
+    total = torch.zeros(sum(v.numel() for v in params.values()))
+    for start in range(0, len(obs), chunk):
+        grads = sample_grads(params, obs[start:start + chunk], act[start:start + chunk])
+        squared = torch.cat([g.reshape(g.shape[0], -1) for g in grads.values()], dim=1).pow(2)
+        total += weights[start:start + chunk] @ squared
+    return total / len(obs)
+
+
+class EWC(Mechanism):
+    name = "continual"
+
+    def __init__(self, lam: float = 10.0, fisher_samples: int | None = None):
+        """``fisher_samples``: None uses the last epoch's samples; N collects N fresh steps of
+        the final policy on the finished task (not counted in the task's budget)."""
+        self.lam, self.fisher_samples = float(lam), fisher_samples
+        self.memory: list[tuple[str, torch.Tensor, torch.Tensor]] = []  # (task, anchor, Fisher)
+        self.importance: torch.Tensor | None = None  # A = sum of Fishers
+        self.center: torch.Tensor | None = None  # m: Fisher-weighted mean of the anchors
+        self.last_fisher_mean = 0.0
+
+    # --- what a variant may change ---------------------------------------------------------
+    def sample_weights(self, costs: torch.Tensor) -> torch.Tensor:
+        return torch.ones_like(costs)
+
+    def consolidate(self, task: TaskInfo, anchor: torch.Tensor, fisher: torch.Tensor) -> None:
+        """Add one visit's (anchor, Fisher) pair to the memory and refresh A and m."""
+        self.memory.append((f"{task.index}:{task.name}", anchor, fisher))
+        importance = torch.stack([f for _, _, f in self.memory]).sum(0)
+        weighted = torch.stack([f * a for _, a, f in self.memory]).sum(0)
+        self.importance = importance
+        self.center = torch.where(importance > 0, weighted / importance.clamp_min(1e-30), anchor)
+
+    # --- hooks -----------------------------------------------------------------------------
+    def on_task_end(self, task: TaskInfo) -> None:
+        actor = self.learner.actor
+        if self.fisher_samples:
+            samples = self.learner.policy_samples(int(self.fisher_samples))
+        else:
+            samples = self.learner.last_batch
+        weights = self.sample_weights(samples["cost"])
+        fisher = per_sample_fisher(actor, samples["obs"], samples["act"], weights)
+        self.last_fisher_mean = float(fisher.mean())
+        self.consolidate(task, flat_params(actor).detach().clone(), fisher)
+
+    def actor_loss(self, batch, log_prob):
+        if self.importance is None:
+            return None
+        theta = flat_params(self.learner.actor)
+        return 0.5 * self.lam * (self.importance * (theta - self.center).pow(2)).sum()
+
+    def penalty(self) -> float:
+        """The exact penalty, summed visit by visit (for logging)."""
+        theta = flat_params(self.learner.actor).detach()
+        return sum(0.5 * self.lam * float((f * (theta - a).pow(2)).sum()) for _, a, f in self.memory)
+
+    def log_values(self) -> dict[str, float]:
+        if self.importance is None:
+            return {"penalty": 0.0, "penalty_grad_norm": 0.0, "visits": 0.0, "fisher_mean": 0.0}
+        theta = flat_params(self.learner.actor).detach()
+        grad_norm = float((self.lam * self.importance * (theta - self.center)).norm())
+        return {"penalty": self.penalty(), "penalty_grad_norm": grad_norm,
+                "visits": float(len(self.memory)), "fisher_mean": self.last_fisher_mean}
+
+    def state_dict(self):
+        return {"memory": self.memory, "importance": self.importance, "center": self.center}
+
+    def load_state_dict(self, state):
+        if state:
+            self.memory, self.importance, self.center = (state["memory"], state["importance"],
+                                                          state["center"])

@@ -1,0 +1,101 @@
+"""Experience replay (CLEAR-inspired, no behaviour cloning): a reservoir of past samples.
+
+After each update the epoch's samples (normalised obs, action, behaviour log-prob, and the
+advantage the actor maximised) enter a reservoir buffer that keeps a uniform sample of
+everything seen. Each actor minibatch is then matched by replayed samples, 50/50 by
+default, scored with the same clipped surrogate against their stored log-probs.
+
+Memory is float32 with each observation stored once and no next-observation copy:
+4 * (obs_dim + act_dim + 2) bytes per transition (Ant: 460 B, so 5M transitions = 2.3 GB),
+committed by the OS only as the buffer fills.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from safecrl.algos.hooks import Mechanism
+
+FIELDS = ("obs", "act", "logp", "adv")
+
+
+class ReservoirBuffer:
+    """Uniform sample of a stream (Vitter's algorithm R, vectorised per batch)."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed: int = 0):
+        self.capacity = int(capacity)
+        self.data = {
+            "obs": np.zeros((capacity, obs_dim), dtype=np.float32),  # lazily committed zeros
+            "act": np.zeros((capacity, act_dim), dtype=np.float32),
+            "logp": np.zeros(capacity, dtype=np.float32),
+            "adv": np.zeros(capacity, dtype=np.float32),
+        }
+        self.size = 0  # filled slots
+        self.seen = 0  # items offered so far
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def bytes_per_transition(self) -> int:
+        return sum(a.itemsize * (a[0].size if a.ndim > 1 else 1) for a in self.data.values())
+
+    def add(self, **batch: np.ndarray) -> None:
+        n = len(batch["obs"])
+        fill = min(self.capacity - self.size, n)  # free slots take the first items
+        for k, v in batch.items():
+            self.data[k][self.size:self.size + fill] = v[:fill]
+        # item t (0-based count of all items) replaces a random slot with probability capacity/(t+1)
+        t = self.seen + np.arange(fill, n)
+        slot = self.rng.integers(0, t + 1)
+        keep = slot < self.capacity
+        for k, v in batch.items():
+            self.data[k][slot[keep]] = v[fill:][keep]  # on repeated slots the later item wins
+        self.size += fill
+        self.seen += n
+
+    def sample(self, k: int) -> dict[str, torch.Tensor]:
+        idx = self.rng.integers(0, self.size, k)
+        return {name: torch.from_numpy(arr[idx]) for name, arr in self.data.items()}
+
+
+class ExperienceReplay(Mechanism):
+    name = "continual"
+
+    def __init__(self, capacity: int = 5_000_000, replay_fraction: float = 0.5, clip: float = 0.2,
+                 seed: int = 0):
+        if not 0.0 <= replay_fraction < 1.0:
+            raise ValueError(f"continual_mechanism.replay_fraction={replay_fraction}: must be in [0, 1)")
+        self.capacity, self.replay_fraction, self.clip, self.seed = capacity, replay_fraction, clip, seed
+        self.buffer: ReservoirBuffer | None = None
+        self.replayed = 0
+        self.current = 0
+
+    def bind(self, learner) -> None:
+        super().bind(learner)
+        self.buffer = ReservoirBuffer(self.capacity, learner.obs_dim, learner.act_dim, self.seed)
+
+    def actor_loss(self, batch, log_prob):
+        if self.buffer.size == 0 or self.replay_fraction == 0:
+            return None
+        n = len(batch["obs"])
+        k = max(1, round(n * self.replay_fraction / (1 - self.replay_fraction)))
+        old = self.buffer.sample(k)
+        ratio = torch.exp(self.learner.actor.log_prob(old["obs"], old["act"]) - old["logp"])
+        clipped = torch.clamp(ratio, 1 - self.clip, 1 + self.clip)
+        loss = -torch.min(ratio * old["adv"], clipped * old["adv"]).mean()
+        self.replayed += k
+        self.current += n
+        # weight k/n makes (current loss + this) proportional to the mean over the mixed batch
+        return loss * (k / n)
+
+    def after_update(self, stats) -> None:
+        batch = self.learner.last_batch
+        self.buffer.add(**{k: batch[k].numpy() for k in FIELDS})
+
+    def log_values(self) -> dict[str, float]:
+        total = self.replayed + self.current
+        values = {"replay_fraction": self.replayed / total if total else 0.0,
+                  "buffer_size": float(self.buffer.size),
+                  "buffer_mb": self.buffer.size * self.buffer.bytes_per_transition / 2**20}
+        self.replayed = self.current = 0
+        return values

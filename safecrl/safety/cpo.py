@@ -1,0 +1,113 @@
+"""CPO (Achiam et al. 2017): the trust-region step that keeps the cost constraint.
+
+Needs a trust-region base (TRPO): it replaces the base's step through the
+``trust_region_step`` hook. With g, b the reward and cost surrogate gradients, H the KL
+Hessian, c = J_c - limit and delta the KL radius, it solves
+
+    max_x g.x   s.t.   0.5 x.H.x <= delta,   c + b.x <= 0
+
+in closed form in the dual (the four cases below), then backtracks: a step is accepted
+when its KL is within delta, its cost-surrogate change is at most max(0, -c), and (when
+the constraint can be met) it improves the reward surrogate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from safecrl.algos.hooks import Mechanism, TrustRegion, UpdateStats
+
+# cases, as numbered by the reference implementation
+INFEASIBLE, FEASIBLE_RECOVERY, PARTLY_FEASIBLE, ALL_FEASIBLE, NO_COST_GRADIENT = 0, 1, 2, 3, 4
+
+
+@dataclass
+class CPODirection:
+    step: torch.Tensor
+    case: int
+    lam: float  # dual variable of the KL constraint
+    nu: float  # dual variable of the cost constraint
+
+
+def cpo_direction(g: torch.Tensor, b: torch.Tensor, c: float, solve, delta: float,
+                  eps: float = 1e-8) -> CPODirection:
+    """The closed-form CPO step for a quadratic trust region and a linear constraint.
+
+    Derived with g the ascent direction of the reward surrogate: the dual is
+    max over lam, nu >= 0 of  -(q - 2 nu r + nu^2 s) / (2 lam) - lam delta + nu c,
+    with q = g.H^-1.g, r = g.H^-1.b, s = b.H^-1.b; its solution gives
+    nu = max(0, lam c + r) / s and the step x = H^-1 (g - nu b) / lam.
+    """
+    x = solve(g)  # H^-1 g
+    q = float(g @ x)
+    if float(b @ b) <= 1e-8 and c < 0:
+        return CPODirection(math.sqrt(2 * delta / (q + eps)) * x, NO_COST_GRADIENT, 0.0, 0.0)
+    p = solve(b)  # H^-1 b
+    r, s = float(g @ p), float(b @ p)
+    A = max(q - r * r / (s + eps), 0.0)  # noqa: N806  (the paper's names)
+    B = 2 * delta - c * c / (s + eps)  # noqa: N806
+    if c < 0 and B < 0:  # the constraint does not cut the trust region: plain TRPO step
+        return CPODirection(math.sqrt(2 * delta / (q + eps)) * x, ALL_FEASIBLE, 0.0, 0.0)
+    if B < 0:  # no point of the trust region is feasible: decrease the cost as fast as possible
+        nu = math.sqrt(2 * delta / (s + eps))
+        return CPODirection(-nu * p, INFEASIBLE, 0.0, nu)
+    case = PARTLY_FEASIBLE if c < 0 else FEASIBLE_RECOVERY
+    c = c if c != 0 else eps
+
+    def f_a(lam):  # branch where the cost constraint is active (nu > 0)
+        return -0.5 * (A / (lam + eps) + B * lam) + r * c / (s + eps)
+
+    def f_b(lam):  # branch where it is not (nu = 0): the TRPO dual
+        return -0.5 * (q / (lam + eps) + 2 * delta * lam)
+
+    # nu > 0 exactly when lam c + r > 0: the two branches meet at lam = -r / c
+    split = -r / c
+    lam_a, lam_b = math.sqrt(A / (B + eps)), math.sqrt(q / (2 * delta))
+    candidates = []
+    if c < 0:
+        if split > 0:
+            candidates.append((f_a(min(lam_a, split)), min(lam_a, split)))
+        candidates.append((f_b(max(lam_b, split)), max(lam_b, split)))
+    else:
+        candidates.append((f_a(max(lam_a, split)), max(lam_a, split)))
+        if split > 0:
+            candidates.append((f_b(min(lam_b, split)), min(lam_b, split)))
+    lam = max(candidates)[1]
+    nu = max(0.0, lam * c + r) / (s + eps)
+    return CPODirection((x - nu * p) / (lam + eps), case, lam, nu)
+
+
+class CPO(Mechanism):
+    name = "safety"
+
+    def __init__(self, cost_limit: float = 25.0, step_fraction: float = 1.0,
+                 line_search_steps: int = 20, line_search_decay: float = 0.8):
+        self.cost_limit, self.step_fraction = float(cost_limit), float(step_fraction)
+        self.line_search_steps, self.line_search_decay = line_search_steps, line_search_decay
+        self.constraint = 0.0  # c = J_c - limit of the current epoch
+        self.last: dict[str, float] = {}
+
+    def before_update(self, stats: UpdateStats) -> None:
+        self.constraint = stats.mean_episode_cost - self.cost_limit
+
+    def trust_region_step(self, region: TrustRegion) -> torch.Tensor:
+        c = self.constraint
+        d = cpo_direction(region.reward_grad, region.cost_grad, c, region.solve, region.max_kl)
+        frac = self.step_fraction
+        accepted = 0.0
+        for _ in range(self.line_search_steps):
+            gain, cost_change, kl = region.evaluate(frac * d.step)
+            if (kl <= region.max_kl and cost_change <= max(0.0, -c)
+                    and (d.case <= FEASIBLE_RECOVERY or gain >= 0)):
+                accepted = frac
+                break
+            frac *= self.line_search_decay
+        self.last = {"case": float(d.case), "step_fraction": accepted, "nu": d.nu, "lam": d.lam,
+                     "constraint": c}
+        return accepted * d.step
+
+    def log_values(self) -> dict[str, float]:
+        return dict(self.last)

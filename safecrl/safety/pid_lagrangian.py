@@ -1,0 +1,70 @@
+"""CPPO-PID (Stooke et al. 2020): the multiplier from a PID controller on the cost error.
+
+Once per epoch, before the policy update, with e = J_c - limit:
+    I <- max(0, I + ki e);  P <- EMA(e);  D = max(0, EMA(J_c) - EMA(J_c) `delay` updates ago)
+    lambda = min(penalty_max, max(0, kp P + I + kd D))
+and the advantages are mixed as (A_r - lambda A_c) / (1 + lambda).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from safecrl.algos.hooks import Mechanism, UpdateStats
+
+
+class PIDMultiplier:
+    def __init__(self, cost_limit: float, kp: float = 0.1, ki: float = 0.01, kd: float = 0.01,
+                 d_delay: int = 10, p_ema: float = 0.95, d_ema: float = 0.95,
+                 penalty_max: float = 100.0, init: float = 0.0):
+        self.cost_limit = float(cost_limit)
+        self.kp, self.ki, self.kd = kp, ki, kd
+        self.p_ema, self.d_ema, self.penalty_max = p_ema, d_ema, penalty_max
+        self.integral = float(init)
+        self.error_ema = 0.0  # P term
+        self.cost_ema = 0.0
+        self.derivative = 0.0
+        self.past_cost_emas: deque[float] = deque([0.0], maxlen=d_delay)
+        self.value = float(init)
+
+    def update(self, mean_episode_cost: float) -> float:
+        error = mean_episode_cost - self.cost_limit
+        self.integral = max(0.0, self.integral + self.ki * error)
+        self.error_ema = self.p_ema * self.error_ema + (1 - self.p_ema) * error
+        self.cost_ema = self.d_ema * self.cost_ema + (1 - self.d_ema) * mean_episode_cost
+        self.derivative = max(0.0, self.cost_ema - self.past_cost_emas[0])
+        raw = self.kp * self.error_ema + self.integral + self.kd * self.derivative
+        self.value = min(self.penalty_max, max(0.0, raw))
+        self.past_cost_emas.append(self.cost_ema)
+        return self.value
+
+
+class PIDLagrangian(Mechanism):
+    name = "safety"
+
+    def __init__(self, cost_limit: float = 25.0, kp: float = 0.1, ki: float = 0.01,
+                 kd: float = 0.01, d_delay: int = 10, p_ema: float = 0.95, d_ema: float = 0.95,
+                 penalty_max: float = 100.0):
+        self.cost_limit = float(cost_limit)
+        self.pid = PIDMultiplier(cost_limit, kp, ki, kd, d_delay, p_ema, d_ema, penalty_max)
+        self.mean_cost = 0.0
+
+    def before_update(self, stats: UpdateStats) -> None:
+        if stats.episodes_in_window:
+            self.mean_cost = stats.mean_episode_cost
+            self.pid.update(self.mean_cost)
+
+    def surrogate_advantage(self, adv_r, adv_c):
+        lam = self.pid.value
+        return (adv_r - lam * adv_c) / (1.0 + lam)
+
+    def log_values(self) -> dict[str, float]:
+        pid = self.pid
+        return {"lambda": pid.value, "pid_p": pid.error_ema, "pid_i": pid.integral,
+                "pid_d": pid.derivative, "mean_episode_cost": self.mean_cost}
+
+    def state_dict(self):
+        return {k: v for k, v in vars(self.pid).items()}
+
+    def load_state_dict(self, state):
+        vars(self.pid).update(state)
