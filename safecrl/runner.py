@@ -68,7 +68,7 @@ class Runner:
             message = " ".join(str(err).split())  # Hydra wraps its messages over several lines
             raise ConfigError(f"{group}: {message} (trusted_targets={list(self.cfg.trusted_targets)})") from None
         except IncompatibleMechanism as err:
-            raise ConfigError(f"safety_mechanism/continual_mechanism vs {group}: {err}") from None
+            raise ConfigError(f"{group}._target_={self.cfg[group]._target_}: {err}") from None
         except TypeError as err:  # an unknown or missing constructor argument
             if "argument" not in str(err):
                 raise

@@ -122,7 +122,7 @@ class OnPolicyBase:
             if users and hook not in self.optional_hooks_called:
                 raise IncompatibleMechanism(
                     f"{names} needs the {hook} hook, which {type(self).__name__} does not call "
-                    "(use a trust-region base: algo._target_=safecrl.algos.trpo.TRPO)")
+                    "(use a trust-region base: algo=cpo or algo=trpo)")
             if len(users) > 1:
                 raise IncompatibleMechanism(f"{names} all set the {hook} hook; only one may")
 

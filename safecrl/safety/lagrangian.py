@@ -28,7 +28,7 @@ class LagrangeMultiplier:
         self.optimizer.step()
         with torch.no_grad():
             self.value.clamp_(min=0.0, max=self.upper_bound)
-        return float(self.value)
+        return float(self.value.detach())
 
 
 class Lagrangian(Mechanism):
@@ -46,11 +46,11 @@ class Lagrangian(Mechanism):
             self.multiplier.update(self.mean_cost)
 
     def surrogate_advantage(self, adv_r, adv_c):
-        lam = float(self.multiplier.value)
+        lam = float(self.multiplier.value.detach())
         return (adv_r - lam * adv_c) / (1.0 + lam)
 
     def log_values(self) -> dict[str, float]:
-        return {"lambda": float(self.multiplier.value), "mean_episode_cost": self.mean_cost}
+        return {"lambda": float(self.multiplier.value.detach()), "mean_episode_cost": self.mean_cost}
 
     def state_dict(self):
         return {"lambda": self.multiplier.value.detach().clone(),
