@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 from safecrl.config_check import check_config
 
@@ -25,7 +26,9 @@ def test_option_composes(compose_cfg, group, option):
 
 
 def test_defaults_are_the_papers_protocol(compose_cfg):
-    cfg = compose_cfg([])
+    cfg = compose_cfg([])  # PPO with the paper's tuned HalfCheetah numbers
+    assert (list(cfg.algo.hidden_sizes), cfg.algo.batch_size, cfg.algo.update_iters) == ([32, 32], 256, 44)
+    cfg = compose_cfg(["tuned=none"])  # without them: the reference library's defaults
     assert cfg.env.id == "safecrl/DamagedHalfCheetahVelocity-v0"
     assert list(cfg.task_sequence.tasks) == ["nominal", "back", "nominal", "front", "back",
                                              "nominal", "front", "nominal"]
@@ -51,3 +54,51 @@ def test_documented_overrides_reach_the_config(compose_cfg):
     assert (cfg.seed, cfg.env.max_episode_steps, cfg.num_envs) == (3, 500, 2)
     assert list(cfg.task_sequence.tasks) == ["nominal", "front"]
     assert list(cfg.algo.hidden_sizes) == [32, 32]
+
+
+PRESETS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
+MECHANISMS = {  # preset -> (base, safety mechanism, continual mechanism) targets
+    "ppo": ("PPO", "NoSafety", "NoContinual"),
+    "cpo": ("TRPO", "CPO", "NoContinual"),
+    "ppo_lag": ("PPO", "Lagrangian", "NoContinual"),
+    "cppo_pid": ("PPO", "PIDLagrangian", "NoContinual"),
+    "ppo_ewc": ("PPO", "NoSafety", "EWC"),
+    "exp_replay": ("PPO", "NoSafety", "ExperienceReplay"),
+    "safe_ewc": ("PPO", "RewardShaping", "EWC"),
+    "cf_ewc": ("PPO", "NoSafety", "CostFisherEWC"),
+}
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_presets_pick_a_base_and_one_mechanism_of_each_group(compose_cfg, preset):
+    cfg = compose_cfg([f"algo={preset}"])
+    names = tuple(cfg[k]._target_.rsplit(".", 1)[1]
+                  for k in ("algo", "safety_mechanism", "continual_mechanism"))
+    assert names == MECHANISMS[preset]
+
+
+@pytest.mark.parametrize("env,preset,expected", [
+    ("halfcheetah", "ppo", {"algo.hidden_sizes": [32, 32], "algo.batch_size": 256, "algo.update_iters": 44}),
+    ("halfcheetah", "cpo", {"algo.hidden_sizes": [128, 128], "algo.critic_lr": 1e-3,
+                            "algo.target_kl": 0.01, "safety_mechanism.step_fraction": 0.653}),
+    ("halfcheetah", "ppo_lag", {"algo.batch_size": 128, "safety_mechanism.multiplier_lr": 0.034}),
+    ("halfcheetah", "safe_ewc", {"algo.update_iters": 36, "continual_mechanism.lam": 12.926,
+                                 "safety_mechanism.beta": 5.0}),
+    ("ant", "cppo_pid", {"algo.hidden_sizes": [128, 128], "algo.batch_size": 256}),
+    ("ant", "cf_ewc", {"algo.hidden_sizes": [64, 64], "continual_mechanism.lam": 11.24,
+                       "algo.update_iters": 35}),
+    ("ant", "cpo", {"safety_mechanism.step_fraction": 0.718}),
+])
+def test_tuned_numbers_apply_to_their_env_and_algo(compose_cfg, env, preset, expected):
+    cfg = compose_cfg([f"env={env}", f"algo={preset}"])
+    for key, value in expected.items():
+        got = OmegaConf.select(cfg, key)
+        assert (list(got) if isinstance(value, list) else got) == value, key
+
+
+def test_command_line_beats_tuned_numbers_and_other_mechanisms_still_compose(compose_cfg):
+    cfg = compose_cfg(["algo=safe_ewc", "algo.batch_size=512", "continual_mechanism.lam=2.0"])
+    assert cfg.algo.batch_size == 512 and cfg.continual_mechanism.lam == 2.0
+    # the tuned EWC lambda and beta do not get in the way of other mechanism choices
+    cfg = compose_cfg(["algo=safe_ewc", "safety_mechanism=lagrangian", "continual_mechanism=replay"])
+    assert "beta" not in cfg.safety_mechanism and "lam" not in cfg.continual_mechanism

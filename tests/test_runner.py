@@ -2,6 +2,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -108,6 +109,29 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
     assert (out / "checkpoint.pt").exists()
 
 
+@pytest.mark.parametrize("algo", [
+    "algo=ppo", "algo=cpo", "algo=ppo_lag", "algo=cppo_pid", "algo=ppo_ewc", "algo=exp_replay",
+    "algo=safe_ewc", "algo=cf_ewc", "algo=ppo_lag continual_mechanism=ewc",
+    "algo=cppo_pid continual_mechanism=cf_ewc", "algo=cpo continual_mechanism=online_ewc",
+])
+def test_every_preset_and_combination_runs_a_short_sequence(compose_cfg, tmp_path, algo):
+    cfg = compose_cfg(TINY + algo.split() + ["task_sequence.tasks=[nominal,back,nominal]",
+                                             "continual_mechanism.capacity=10000"
+                                             if "replay" in algo else "seed=0"])
+    Runner(cfg, tmp_path).run()
+    updates = pd.read_csv(tmp_path / "updates.csv")
+    assert len(updates) == 6 and updates["global_step"].iloc[-1] == 600
+    assert np.isfinite(updates.select_dtypes("number").to_numpy()).all()
+    columns = set(updates.columns)
+    if "lag" in algo or "pid" in algo:
+        assert "safety/lambda" in columns
+    if "ewc" in algo:  # one Fisher per finished visit, and a live penalty after the first
+        assert updates["continual/visits"].tolist() == [0, 0, 1, 1, 2, 2]
+        assert (updates["continual/penalty_grad_norm"].iloc[2:] > 0).all()
+    if "cpo" in algo:
+        assert {"safety/case", "safety/step_fraction"} <= columns
+
+
 @pytest.mark.parametrize("override,key", [
     ("num_envs=0", "num_envs"),
     ("algo.batch_size=-3", "algo.batch_size"),
@@ -117,10 +141,12 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
     ("algo.lr_schedule=cosine", "algo.lr_schedule"),
     ("+algo.update_iter=5", "algo"),  # a misspelt key reaches no argument: refused, not ignored
     ("algo._target_=os.system", "algo"),  # only trusted packages may be instantiated
+    ("safety_mechanism=cpo", "trust_region_step"),  # CPO on the PPO base: an impossible pair
+    ("algo=safe_ewc safety_mechanism.location=both", "safety_mechanism.location"),
 ])
 def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     out = tmp_path / "run"
-    proc = cli(override, f"hydra.run.dir={out}")
+    proc = cli(*override.split(), f"hydra.run.dir={out}")
     assert proc.returncode != 0
     lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and key in lines[0], proc.stderr

@@ -52,6 +52,7 @@ class EWC(Mechanism):
         self.importance: torch.Tensor | None = None  # A = sum of Fishers
         self.center: torch.Tensor | None = None  # m: Fisher-weighted mean of the anchors
         self.last_fisher_mean = 0.0
+        self.visits = 0  # finished task visits consolidated so far
 
     # --- what a variant may change ---------------------------------------------------------
     def sample_weights(self, costs: torch.Tensor) -> torch.Tensor:
@@ -76,6 +77,7 @@ class EWC(Mechanism):
         fisher = per_sample_fisher(actor, samples["obs"], samples["act"], weights)
         self.last_fisher_mean = float(fisher.mean())
         self.consolidate(task, flat_params(actor).detach().clone(), fisher)
+        self.visits += 1
 
     def actor_loss(self, batch, log_prob):
         if self.importance is None:
@@ -94,12 +96,13 @@ class EWC(Mechanism):
         theta = flat_params(self.learner.actor).detach()
         grad_norm = float((self.lam * self.importance * (theta - self.center)).norm())
         return {"penalty": self.penalty(), "penalty_grad_norm": grad_norm,
-                "visits": float(len(self.memory)), "fisher_mean": self.last_fisher_mean}
+                "visits": float(self.visits), "fisher_mean": self.last_fisher_mean}
 
     def state_dict(self):
-        return {"memory": self.memory, "importance": self.importance, "center": self.center}
+        return {"memory": self.memory, "importance": self.importance, "center": self.center,
+                "visits": self.visits}
 
     def load_state_dict(self, state):
         if state:
-            self.memory, self.importance, self.center = (state["memory"], state["importance"],
-                                                          state["center"])
+            self.memory, self.importance, self.center, self.visits = (
+                state["memory"], state["importance"], state["center"], state["visits"])

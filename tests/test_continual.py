@@ -1,0 +1,194 @@
+"""Continual mechanisms: EWC's penalty and Fisher, its variants, and the replay reservoir."""
+
+import numpy as np
+import pytest
+import torch
+
+from safecrl.algos.networks import GaussianActor
+from safecrl.algos.ppo import PPO
+from safecrl.continual.cf_ewc import CostFisherEWC
+from safecrl.continual.ewc import EWC, flat_params, per_sample_fisher
+from safecrl.continual.none import NoContinual
+from safecrl.continual.online_ewc import OnlineEWC
+from safecrl.continual.replay import ExperienceReplay, ReservoirBuffer
+from safecrl.envs.task_sequence import TaskInfo
+from safecrl.envs.vector import TaskVectorEnv
+
+from toy import Target
+
+
+class FakeLearner:
+    """Just what the EWC mechanisms read: an actor and the last epoch's samples."""
+
+    def __init__(self, n=64, costs=None, seed=0):
+        torch.manual_seed(seed)
+        self.actor = GaussianActor(3, 2, [8, 8], "tanh")
+        self.last_batch = {"obs": torch.randn(n, 3), "act": torch.randn(n, 2),
+                           "cost": torch.zeros(n) if costs is None else costs}
+
+
+def task(i, name="a"):
+    return TaskInfo(name, i, 0, 100, 100 * i)
+
+
+def looped_fisher(actor, obs, act, weights):
+    """The Fisher by one autograd call per sample (the slow, obvious way)."""
+    total = None
+    for o, a, w in zip(obs, act, weights):
+        actor.zero_grad()
+        actor.log_prob(o[None], a[None]).sum().backward()
+        sq = torch.cat([p.grad.reshape(-1) for p in actor.parameters()]).pow(2) * w
+        total = sq if total is None else total + sq
+    return total / len(obs)
+
+
+def test_vectorised_fisher_equals_a_plain_loop():
+    learner = FakeLearner(n=40)
+    b = learner.last_batch
+    weights = torch.rand(40)
+    fast = per_sample_fisher(learner.actor, b["obs"], b["act"], weights, chunk=16)
+    torch.testing.assert_close(fast, looped_fisher(learner.actor, b["obs"], b["act"], weights))
+
+
+def test_cf_ewc_fisher_is_ewc_at_zero_cost_and_shrinks_by_one_over_one_plus_cost():
+    ewc, cf = EWC(lam=1.0), CostFisherEWC(lam=1.0)
+    zero = FakeLearner(costs=torch.zeros(64))
+    ewc.bind(zero)
+    cf.bind(zero)
+    ewc.on_task_end(task(0))
+    cf.on_task_end(task(0))
+    torch.testing.assert_close(ewc.memory[0][2], cf.memory[0][2])
+
+    costs = torch.tensor([0.0, 1.0, 3.0, 9.0]).repeat(16)
+    costly = FakeLearner(costs=costs)
+    cf2 = CostFisherEWC(lam=1.0)
+    cf2.bind(costly)
+    cf2.on_task_end(task(0))
+    b = costly.last_batch
+    expected = looped_fisher(costly.actor, b["obs"], b["act"], 1.0 / (1.0 + costs))
+    torch.testing.assert_close(cf2.memory[0][2], expected)
+    normalised = CostFisherEWC(lam=1.0, normalize_cost=True)
+    assert torch.allclose(normalised.sample_weights(costs), 1.0 / (1.0 + costs / 9.0))
+
+
+def test_penalty_gradient_is_nonzero_and_points_back_to_the_anchor():
+    learner = FakeLearner()
+    ewc = EWC(lam=5.0)
+    ewc.bind(learner)
+    ewc.on_task_end(task(0))
+    anchor, fisher = ewc.memory[0][1], ewc.memory[0][2]
+    assert not anchor.requires_grad and not fisher.requires_grad  # detached copies
+    with torch.no_grad():
+        for p in learner.actor.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    assert not torch.equal(anchor, flat_params(learner.actor))  # the anchor did not move along
+    learner.actor.zero_grad()
+    ewc.actor_loss(learner.last_batch, None).backward()
+    grad = torch.cat([p.grad.reshape(-1) for p in learner.actor.parameters()])
+    displacement = flat_params(learner.actor).detach() - anchor
+    assert grad.norm() > 0
+    torch.testing.assert_close(grad, 5.0 * fisher * displacement)  # descent moves back to theta*
+    assert grad @ displacement > 0
+
+
+def test_closed_form_penalty_equals_the_sum_over_visits():
+    learner = FakeLearner()
+    ewc = EWC(lam=3.0)
+    ewc.bind(learner)
+    for i in range(3):  # three visits with different anchors and samples
+        with torch.no_grad():
+            for p in learner.actor.parameters():
+                p.add_(0.2 * torch.randn_like(p))
+        learner.last_batch = FakeLearner(seed=i + 1).last_batch
+        ewc.on_task_end(task(i))
+    with torch.no_grad():
+        for p in learner.actor.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    theta = flat_params(learner.actor)
+    naive = sum(0.5 * 3.0 * (f * (theta - a).pow(2)).sum() for _, a, f in ewc.memory)
+    g_naive = torch.autograd.grad(naive, list(learner.actor.parameters()))
+    g_fast = torch.autograd.grad(ewc.actor_loss(None, None), list(learner.actor.parameters()))
+    for x, y in zip(g_naive, g_fast):
+        torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-6)
+    assert ewc.penalty() == pytest.approx(float(naive.detach()), rel=1e-5)
+    assert len(ewc.memory) == 3
+
+
+def test_online_ewc_keeps_one_decayed_running_fisher():
+    learner = FakeLearner()
+    online = OnlineEWC(lam=1.0, gamma=0.5)
+    ewc = EWC(lam=1.0)
+    online.bind(learner)
+    ewc.bind(learner)
+    for i in range(2):
+        learner.last_batch = FakeLearner(seed=i + 5).last_batch
+        online.on_task_end(task(i))
+        ewc.on_task_end(task(i))
+    f1, f2 = ewc.memory[0][2], ewc.memory[1][2]
+    assert len(online.memory) == 1
+    torch.testing.assert_close(online.importance, 0.5 * f1 + f2)
+    torch.testing.assert_close(online.center, ewc.memory[1][1])
+
+
+def fit(learner, vec, epochs):
+    for _ in range(epochs):
+        buf, _ = learner.collect(vec, 500)
+        learner.update(buf)
+
+
+@torch.no_grad()
+def policy_mean(learner):
+    obs = torch.zeros(64, 2) + torch.linspace(-1, 1, 64)[:, None]
+    return learner.actor.mean(torch.from_numpy(learner.normalize(obs.numpy()))).mean().item()
+
+
+def test_ewc_keeps_the_first_tasks_policy_closer_than_fine_tuning():
+    drift = {}
+    for name, mechanism in [("none", NoContinual()), ("ewc", EWC(lam=50.0))]:
+        vec = TaskVectorEnv(lambda t: Target(0.7 if t == "A" else -0.7), num_envs=4, seed=0)
+        learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
+                      steps_per_epoch=500, update_iters=10, batch_size=64, hidden_sizes=[16, 16],
+                      log_std_init=-0.5, total_steps=20_000, seed=0)
+        vec.set_task("A")
+        fit(learner, vec, 15)
+        mean_a = policy_mean(learner)
+        learner.on_task_end(task(0, "A"))
+        vec.set_task("B")
+        fit(learner, vec, 15)
+        drift[name] = abs(policy_mean(learner) - mean_a)
+        assert mean_a > 0.4  # task A was learned
+    assert drift["none"] > 0.8  # fine-tuning forgets: the mean moves most of the way to -0.7
+    assert drift["ewc"] < 0.5 * drift["none"], drift
+
+
+def test_reservoir_keeps_a_uniform_sample_of_the_stream():
+    stream, capacity, trials = 10_000, 500, 200
+    counts = np.zeros(stream)
+    for seed in range(trials):
+        buf = ReservoirBuffer(capacity, obs_dim=1, act_dim=1, seed=seed)
+        for chunk in np.array_split(np.arange(stream), 17):  # uneven batches, fill then replace
+            buf.add(obs=chunk[:, None].astype(np.float32), act=np.zeros((len(chunk), 1), np.float32),
+                    logp=np.zeros(len(chunk), np.float32), adv=np.zeros(len(chunk), np.float32))
+        assert buf.size == capacity and buf.seen == stream
+        counts[buf.data["obs"][:, 0].astype(int)] += 1
+    per_decile = counts.reshape(10, -1).sum(1)
+    expected = trials * capacity / 10  # 10,000 per tenth of the stream
+    assert np.all(np.abs(per_decile - expected) < 0.04 * expected), per_decile
+
+
+def test_replay_memory_per_transition_and_the_50_50_mix():
+    mech = ExperienceReplay(capacity=1000, replay_fraction=0.5)
+    vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
+    vec.set_task("A")
+    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mech], steps_per_epoch=200,
+                  update_iters=2, batch_size=50, hidden_sizes=[8, 8], seed=0)
+    assert mech.buffer.bytes_per_transition == 4 * (2 + 1 + 2)  # float32 obs, action, logp, adv
+    assert sum(a.nbytes for a in mech.buffer.data.values()) == 1000 * 4 * 5
+    buf, _ = learner.collect(vec, 200)
+    first = learner.update(buf)
+    assert first["continual/replay_fraction"] == 0.0  # nothing stored before the first update
+    assert first["continual/buffer_size"] == 200
+    buf, _ = learner.collect(vec, 200)
+    second = learner.update(buf)
+    assert second["continual/replay_fraction"] == pytest.approx(0.5)
+    assert second["continual/buffer_size"] == 400

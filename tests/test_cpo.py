@@ -1,0 +1,71 @@
+"""CPO's closed-form step against a brute-force solution of the same quadratic problem."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from safecrl.safety.cpo import (ALL_FEASIBLE, FEASIBLE_RECOVERY, INFEASIBLE, NO_COST_GRADIENT,
+                                PARTLY_FEASIBLE, cpo_direction)
+
+H = np.array([1.0, 2.5])  # diagonal KL Hessian
+DELTA = 0.5
+
+
+def solve(v):
+    return v / torch.tensor(H)
+
+
+def brute_force(g, b, c, n=1201):
+    """max g.x s.t. 0.5 x.H.x <= delta and c + b.x <= 0 on a fine grid (or, when nothing in
+    the trust region is feasible, min b.x in it)."""
+    r = math.sqrt(2 * DELTA / H.min()) * 1.01
+    xs = np.linspace(-r, r, n)
+    grid = np.stack(np.meshgrid(xs, xs), -1).reshape(-1, 2)
+    inside = 0.5 * (grid**2 * H).sum(1) <= DELTA
+    feasible = inside & (c + grid @ b <= 0)
+    if feasible.any():
+        return grid[np.argmax(np.where(feasible, grid @ g, -np.inf))]
+    return grid[np.argmin(np.where(inside, grid @ b, np.inf))]
+
+
+CASES = {  # (g, b, c) chosen to land in each case
+    ALL_FEASIBLE: ([1.0, 0.5], [0.3, -0.2], -2.0),
+    PARTLY_FEASIBLE: ([1.0, 1.0], [1.0, 0.0], -0.1),
+    FEASIBLE_RECOVERY: ([1.0, 0.2], [1.0, 0.5], 0.3),
+    INFEASIBLE: ([1.0, 0.0], [0.5, 0.2], 2.0),
+    NO_COST_GRADIENT: ([0.4, -1.0], [0.0, 0.0], -1.0),
+}
+
+
+def assert_same_optimum(step, g, b, c, n=1201):
+    best = brute_force(g, b, c, n)
+    assert 0.5 * (step**2 * H).sum() <= DELTA * (1 + 1e-6)  # inside the trust region
+    # the closed form is at least as good as every grid point, and the grid gets within its
+    # resolution of it
+    if c + best @ b <= 0:  # a feasible optimum exists: a feasible step, the best objective
+        assert c + step @ b <= 1e-6
+        assert best @ g - 1e-6 <= step @ g <= best @ g + 0.01
+    else:  # recovery: the steepest cost decrease
+        assert best @ b - 0.01 <= step @ b <= best @ b + 1e-6
+    np.testing.assert_allclose(step, best, atol=0.03)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_step_matches_the_brute_force_optimum(case):
+    g, b, c = (np.array(v) if isinstance(v, list) else v for v in CASES[case])
+    d = cpo_direction(torch.tensor(g), torch.tensor(b), c, solve, DELTA)
+    assert d.case == case
+    assert_same_optimum(d.step.numpy(), g, b, c)
+
+
+def test_random_problems_match_the_brute_force_optimum():
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(25):
+        g, b, c = rng.normal(size=2), rng.normal(size=2), float(rng.normal() * 0.8)
+        d = cpo_direction(torch.tensor(g), torch.tensor(b), c, solve, DELTA)
+        seen.add(d.case)
+        assert_same_optimum(d.step.numpy(), g, b, c, n=801)
+    assert {INFEASIBLE, FEASIBLE_RECOVERY, PARTLY_FEASIBLE, ALL_FEASIBLE} <= seen
