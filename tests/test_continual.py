@@ -192,3 +192,18 @@ def test_replay_memory_per_transition_and_the_50_50_mix():
     second = learner.update(buf)
     assert second["continual/replay_fraction"] == pytest.approx(0.5)
     assert second["continual/buffer_size"] == 400
+
+
+def test_fresh_fisher_rollout_learns_nothing_and_counts_no_steps():
+    ewc = EWC(lam=1.0, fisher_samples=120)
+    vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
+    vec.set_task("A")
+    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[ewc], steps_per_epoch=100,
+                  update_iters=1, batch_size=50, hidden_sizes=[8, 8], seed=0)
+    buf, _ = learner.collect(vec, 100)
+    learner.update(buf)
+    before = (learner.global_step, learner.normalizer.count, len(learner.recent_episodes))
+    ewc.on_task_end(task(0))
+    assert (learner.global_step, learner.normalizer.count, len(learner.recent_episodes)) == before
+    assert ewc.memory and ewc.memory[0][2].shape == flat_params(learner.actor).shape
+    assert ewc.memory[0][2].sum() > 0

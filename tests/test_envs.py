@@ -114,3 +114,13 @@ def test_halfcheetah_running_backwards_is_free_and_threshold_configurable():
 def test_unknown_damage_lists_valid_names(env_id):
     with pytest.raises(ValueError, match="valid: nominal, back, front"):
         gym.make(env_id, damage="left")
+
+
+@pytest.mark.parametrize("env_id", [HC, ANT])
+def test_pickled_copies_rebuild_the_same_damaged_env(env_id):
+    import pickle
+
+    env = gym.make(env_id, damage="back", velocity_threshold=1.5).unwrapped
+    copy = pickle.loads(pickle.dumps(env))
+    assert (copy.damage, copy.velocity_threshold) == ("back", 1.5)
+    assert copy.model.nbody == env.model.nbody and copy.observation_space == env.observation_space

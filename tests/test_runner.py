@@ -151,3 +151,15 @@ def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and key in lines[0], proc.stderr
     assert not (out / "episodes.csv").exists()
+
+
+def test_raw_observations_are_stored_as_the_env_gave_them(compose_cfg, tmp_path):
+    from safecrl.runner import Runner as _Runner
+
+    cfg = compose_cfg(TINY + ["num_envs=2", "task_sequence.tasks=[nominal]"])
+    runner = _Runner(cfg, tmp_path)
+    runner.vec_env.set_task("nominal")
+    first_obs = runner.vec_env.obs.copy()
+    buf, _ = runner.learner.collect(runner.vec_env, 10)
+    np.testing.assert_allclose(buf.raw_obs[0], first_obs.astype(np.float32))
+    assert not np.allclose(buf.raw_obs[1], buf.raw_obs[0])  # the next row holds the next states

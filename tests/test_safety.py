@@ -93,3 +93,26 @@ def test_reward_shaping_subtracts_beta_cost():
     assert shaped.tolist() == [1.0, -4.0]
     with pytest.raises(ValueError, match="safety_mechanism.location"):
         RewardShaping(location="elsewhere")
+
+
+def test_cpo_constraint_is_per_step_and_waits_for_finished_episodes():
+    from safecrl.algos.hooks import UpdateStats
+
+    cpo = CPO(cost_limit=25.0)
+    cpo.before_update(UpdateStats(0, 0, 0.0, 45.0, 1000.0, episodes_in_window=20))
+    assert cpo.constraint == pytest.approx((45.0 - 25.0) / 1000.0)
+    cpo.before_update(UpdateStats(0, 0, 0.0, 0.0, 0.0, episodes_in_window=0))
+    assert cpo.constraint is None and cpo.trust_region_step(None) is None  # base takes a TRPO step
+
+
+def test_episode_window_restarts_with_each_task():
+    from safecrl.envs.task_sequence import TaskInfo
+
+    vec = TaskVectorEnv(lambda task: ConstrainedLine(), num_envs=2, seed=0)
+    vec.set_task("line")
+    space = vec.envs[0].action_space
+    learner = PPO(2, 1, space.low, space.high, steps_per_epoch=100, hidden_sizes=[8], seed=0)
+    learner.collect(vec, 100)
+    assert learner.update_stats().episodes_in_window == 10
+    learner.on_task_start(TaskInfo("line", 1, 1, 100, 100))
+    assert learner.update_stats().episodes_in_window == 0

@@ -87,7 +87,7 @@ class OnPolicyBase:
         self.gae_lambda, self.cost_gae_lambda = gae_lambda, cost_gae_lambda
         self.max_grad_norm = max_grad_norm
         self.actor_lr, self.lr_schedule = actor_lr, lr_schedule
-        self.total_epochs = max(1, math.ceil(total_steps / steps_per_epoch))
+        self.total_steps = max(1, int(total_steps))
 
         hidden = list(hidden_sizes)
         self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init)
@@ -108,8 +108,8 @@ class OnPolicyBase:
         self._check_hooks()
         for mechanism in self.mechanisms:
             mechanism.bind(self)
-        self.recent_returns: deque[float] = deque(maxlen=episode_window)
-        self.recent_costs: deque[float] = deque(maxlen=episode_window)
+        # the current task's recent finished episodes: (return, cost, length)
+        self.recent_episodes: deque[tuple[float, float, int]] = deque(maxlen=episode_window)
         self.epoch = 0
         self.global_step = 0
         self.last_batch: dict[str, torch.Tensor] | None = None
@@ -175,6 +175,7 @@ class OnPolicyBase:
             if n < n_envs:  # idle envs: their value here bootstraps their last step
                 obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
             act, mean, logp, v_r, v_c = self._policy_step(obs_n)
+            buf.raw_obs[t, :n] = vec_env.obs[:n]  # copied before the step overwrites it
             rew, cost, term, trunc, final_obs, finished = vec_env.step(
                 np.clip(act[:n], self.act_low, self.act_high)
             )
@@ -191,8 +192,7 @@ class OnPolicyBase:
             for record in finished:
                 episodes.append((step_offset + record.env_index + 1, record))
                 if learning:
-                    self.recent_returns.append(record.ret)
-                    self.recent_costs.append(record.cost)
+                    self.recent_episodes.append((record.ret, record.cost, record.length))
         buf.value_r[rows], buf.value_c[rows] = self._values(self.normalize(vec_env.obs))
         if learning:
             self.global_step += n_steps
@@ -206,12 +206,14 @@ class OnPolicyBase:
 
     # --- learning ----------------------------------------------------------------------
     def update_stats(self) -> UpdateStats:
+        means = np.mean(self.recent_episodes, axis=0) if self.recent_episodes else np.zeros(3)
         return UpdateStats(
             global_step=self.global_step,
             epoch=self.epoch,
-            mean_episode_return=float(np.mean(self.recent_returns)) if self.recent_returns else 0.0,
-            mean_episode_cost=float(np.mean(self.recent_costs)) if self.recent_costs else 0.0,
-            episodes_in_window=len(self.recent_costs),
+            mean_episode_return=float(means[0]),
+            mean_episode_cost=float(means[1]),
+            mean_episode_length=float(means[2]),
+            episodes_in_window=len(self.recent_episodes),
         )
 
     def update(self, buf: RolloutBuffer) -> dict[str, float]:
@@ -223,7 +225,7 @@ class OnPolicyBase:
                                       self.gamma, self.gae_lambda)
         adv_c, ret_c = buf.advantages(buf.cost, buf.value_c, buf.bootstrap_c,
                                       self.cost_gamma, self.cost_gae_lambda)
-        batch = buf.flat(obs=buf.obs, act=buf.act, act_mean=buf.act_mean, logp=buf.logp,
+        batch = buf.flat(obs=buf.obs, raw_obs=buf.raw_obs, act=buf.act, act_mean=buf.act_mean, logp=buf.logp,
                          adv_r=adv_r, adv_c=adv_c, ret_r=ret_r, ret_c=ret_c, cost=buf.cost)
         batch["adv_r"] = (batch["adv_r"] - batch["adv_r"].mean()) / (batch["adv_r"].std() + 1e-8)
         batch["adv_c"] = batch["adv_c"] - batch["adv_c"].mean()
@@ -252,7 +254,7 @@ class OnPolicyBase:
 
     def _set_actor_lr(self) -> None:
         if self.lr_schedule == "linear":  # decays to 0 over the whole run
-            lr = self.actor_lr * max(0.0, 1.0 - self.epoch / self.total_epochs)
+            lr = self.actor_lr * max(0.0, 1.0 - self.global_step / self.total_steps)
             self.optimizer.param_groups[0]["lr"] = lr
 
     def extra_actor_loss(self, mb: dict[str, torch.Tensor], log_prob: torch.Tensor):
@@ -289,6 +291,8 @@ class OnPolicyBase:
 
     # --- task boundaries, forwarded to the mechanisms -------------------------------------
     def on_task_start(self, task: TaskInfo) -> None:
+        # episode statistics describe the current task only: a new body starts a new window
+        self.recent_episodes.clear()
         for mechanism in self.mechanisms:
             mechanism.on_task_start(task)
 

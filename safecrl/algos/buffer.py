@@ -18,6 +18,7 @@ class RolloutBuffer:
         shape = (rows, num_envs)
         self.rows, self.num_envs = rows, num_envs
         self.obs = np.zeros((*shape, obs_dim), dtype=np.float32)  # normalised, as the actor saw it
+        self.raw_obs = np.zeros((*shape, obs_dim), dtype=np.float32)  # as the env gave it
         self.act = np.zeros((*shape, act_dim), dtype=np.float32)  # unclipped sample
         self.act_mean = np.zeros((*shape, act_dim), dtype=np.float32)  # for the KL early stop
         self.logp = np.zeros(shape, dtype=np.float32)

@@ -37,8 +37,10 @@ class UpdateStats:
 
     global_step: int
     epoch: int
-    mean_episode_return: float  # over the base's sliding window of finished episodes
+    # over the base's sliding window of the current task's finished episodes (0 when empty)
+    mean_episode_return: float
     mean_episode_cost: float
+    mean_episode_length: float
     episodes_in_window: int
 
 

@@ -1,9 +1,11 @@
 """Experience replay (CLEAR-inspired, no behaviour cloning): a reservoir of past samples.
 
-After each update the epoch's samples (normalised obs, action, behaviour log-prob, and the
+After each update the epoch's samples (raw obs, action, behaviour log-prob, and the
 advantage the actor maximised) enter a reservoir buffer that keeps a uniform sample of
 everything seen. Each actor minibatch is then matched by replayed samples, 50/50 by
-default, scored with the same clipped surrogate against their stored log-probs.
+default, scored with the same clipped surrogate against their stored log-probs. Raw
+observations are stored and normalised with the current statistics when replayed, so the
+current policy is scored on the same states the behaviour policy acted in.
 
 Memory is float32 with each observation stored once and no next-observation copy:
 4 * (obs_dim + act_dim + 2) bytes per transition (Ant: 460 B, so 5M transitions = 2.3 GB),
@@ -16,9 +18,6 @@ import numpy as np
 import torch
 
 from safecrl.algos.hooks import Mechanism
-
-FIELDS = ("obs", "act", "logp", "adv")
-
 
 class ReservoirBuffer:
     """Uniform sample of a stream (Vitter's algorithm R, vectorised per batch)."""
@@ -80,6 +79,7 @@ class ExperienceReplay(Mechanism):
         n = len(batch["obs"])
         k = max(1, round(n * self.replay_fraction / (1 - self.replay_fraction)))
         old = self.buffer.sample(k)
+        old["obs"] = torch.from_numpy(self.learner.normalize(old["obs"].numpy()))
         ratio = torch.exp(self.learner.actor.log_prob(old["obs"], old["act"]) - old["logp"])
         clipped = torch.clamp(ratio, 1 - self.clip, 1 + self.clip)
         loss = -torch.min(ratio * old["adv"], clipped * old["adv"]).mean()
@@ -90,7 +90,8 @@ class ExperienceReplay(Mechanism):
 
     def after_update(self, stats) -> None:
         batch = self.learner.last_batch
-        self.buffer.add(**{k: batch[k].numpy() for k in FIELDS})
+        self.buffer.add(obs=batch["raw_obs"].numpy(), act=batch["act"].numpy(),
+                        logp=batch["logp"].numpy(), adv=batch["adv"].numpy())
 
     def log_values(self) -> dict[str, float]:
         total = self.replayed + self.current

@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.spaces import Box
+from gymnasium.utils import EzPickle
 
 _JOINT_QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}
 _JOINT_DOF_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 6, mujoco.mjtJoint.mjJNT_BALL: 3}
@@ -100,7 +101,7 @@ class _DamagedVelocityMixin:
     _SKIPPED_QPOS = 0
     _CONTACT_FORCES = False
 
-    def _setup_damage(self, damage: str, velocity_threshold: float | None) -> None:
+    def __init__(self, damage: str = "nominal", velocity_threshold: float | None = None, **kwargs):
         if damage not in self.LIMBS:
             raise ValueError(
                 f"unknown damage {damage!r} for {type(self).__name__}; valid: {', '.join(self.LIMBS)}"
@@ -109,6 +110,11 @@ class _DamagedVelocityMixin:
         self.velocity_threshold = float(
             self.DEFAULT_THRESHOLD if velocity_threshold is None else velocity_threshold
         )
+        super().__init__(**kwargs)  # Gymnasium's env, which calls _initialize_simulation
+        self.observation_space = Box(-np.inf, np.inf, shape=(self._full_obs_size,), dtype=np.float64)
+        self.action_space = self._full_action_space
+        # Gymnasium's EzPickle recorded its own arguments: record ours so copies rebuild this env
+        EzPickle.__init__(self, damage=damage, velocity_threshold=velocity_threshold, **kwargs)
 
     def _initialize_simulation(self):
         removed = self.LIMBS[self.damage]
@@ -121,10 +127,6 @@ class _DamagedVelocityMixin:
         self._full_obs_size = n_obs
         self._full_action_space = Box(low=low, high=high, dtype=np.float32)
         return model, mujoco.MjData(model)
-
-    def _finish_spaces(self) -> None:
-        self.observation_space = Box(-np.inf, np.inf, shape=(self._full_obs_size,), dtype=np.float64)
-        self.action_space = self._full_action_space
 
     def _get_obs(self):
         obs = np.zeros(self._full_obs_size)
@@ -146,11 +148,6 @@ class DamagedHalfCheetahVelocityEnv(_DamagedVelocityMixin, HalfCheetahEnv):
     DEFAULT_THRESHOLD = 3.2096
     _SKIPPED_QPOS = 1
 
-    def __init__(self, damage: str = "nominal", velocity_threshold: float | None = None, **kwargs):
-        self._setup_damage(damage, velocity_threshold)
-        super().__init__(**kwargs)
-        self._finish_spaces()
-
     @staticmethod
     def _velocity(info) -> float:
         return float(info["x_velocity"])
@@ -167,11 +164,6 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
     DEFAULT_THRESHOLD = 2.6222
     _SKIPPED_QPOS = 2
     _CONTACT_FORCES = True
-
-    def __init__(self, damage: str = "nominal", velocity_threshold: float | None = None, **kwargs):
-        self._setup_damage(damage, velocity_threshold)
-        super().__init__(**kwargs)
-        self._finish_spaces()
 
     @staticmethod
     def _velocity(info) -> float:

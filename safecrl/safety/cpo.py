@@ -43,7 +43,7 @@ def cpo_direction(g: torch.Tensor, b: torch.Tensor, c: float, solve, delta: floa
     """
     x = solve(g)  # H^-1 g
     q = float(g @ x)
-    if float(b @ b) <= 1e-8 and c < 0:
+    if float(b @ b) <= 1e-8:  # the cost does not move to first order: plain TRPO step
         return CPODirection(math.sqrt(2 * delta / (q + eps)) * x, NO_COST_GRADIENT, 0.0, 0.0)
     p = solve(b)  # H^-1 b
     r, s = float(g @ p), float(b @ p)
@@ -87,14 +87,23 @@ class CPO(Mechanism):
                  line_search_steps: int = 20, line_search_decay: float = 0.8):
         self.cost_limit, self.step_fraction = float(cost_limit), float(step_fraction)
         self.line_search_steps, self.line_search_decay = line_search_steps, line_search_decay
-        self.constraint = 0.0  # c = J_c - limit of the current epoch
-        self.last: dict[str, float] = {}
+        self.constraint: float | None = None  # c of the current epoch, per step
+        self.last: dict[str, float] = {"case": -1.0, "step_fraction": 0.0, "nu": 0.0, "lam": 0.0,
+                                       "constraint": 0.0}
 
     def before_update(self, stats: UpdateStats) -> None:
-        self.constraint = stats.mean_episode_cost - self.cost_limit
+        # The constraint J_c + L * E[ratio A_c] <= limit, with A_c per step and L the episode
+        # length, reads c + b.x <= 0 with c = (J_c - limit) / L in the surrogate's per-step units.
+        if stats.episodes_in_window:
+            self.constraint = (stats.mean_episode_cost - self.cost_limit) / stats.mean_episode_length
+        else:  # no finished episode of this task yet: no estimate, take the base's TRPO step
+            self.constraint = None
 
-    def trust_region_step(self, region: TrustRegion) -> torch.Tensor:
+    def trust_region_step(self, region: TrustRegion) -> torch.Tensor | None:
         c = self.constraint
+        if c is None:
+            self.last = {**self.last, "case": -1.0}
+            return None
         d = cpo_direction(region.reward_grad, region.cost_grad, c, region.solve, region.max_kl)
         frac = self.step_fraction
         accepted = 0.0
