@@ -14,6 +14,10 @@ seed: 0
 num_envs: 8            # parallel copies of the env stepped in-process (see README: Vectorisation)
 torch_threads: 1       # small MLPs: one thread per run is fastest; use the other core for a 2nd seed
 tensorboard: true
+metrics:               # metrics.json at the end of a run (safecrl/metrics.py)
+  window: 20           # episodes averaged at the start/end of a visit
+  boundary_episodes: 10  # K: episodes before/after a task switch for the boundary cost spike
+  nominal_task: nominal  # switches into this task count as repairs
 trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_
 progress: true         # live progress display when attached to a terminal
 

@@ -16,6 +16,7 @@ from safecrl.algos.hooks import IncompatibleMechanism
 from safecrl.config_check import ConfigError, check_config
 from safecrl.envs.task_sequence import TaskSequence
 from safecrl.envs.vector import TaskVectorEnv
+from safecrl.metrics import write_metrics
 from safecrl.run_log import RunLog
 
 # env config keys the runner consumes itself; every other key is passed to gymnasium.make
@@ -107,6 +108,7 @@ class Runner:
         finally:
             log.close()
             self.vec_env.close()
+            write_metrics(self.run_dir, **OmegaConf.to_container(cfg.metrics))  # also after a failure
         return log
 
     def save_checkpoint(self) -> None:

@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -107,6 +108,11 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
     assert (out / ".hydra" / "config.yaml").exists()
     assert list((out / "tb").glob("events.out.tfevents*"))
     assert (out / "checkpoint.pt").exists()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["per_task"]) == {"nominal", "back", "front"}
+    assert metrics["per_task"]["nominal"]["visits"] == 4
+    assert metrics["overall"]["total_cost"] == pytest.approx(
+        episodes.groupby("task")["cost"].sum().div(pd.Series({"nominal": 4, "back": 2, "front": 2})).mean())
 
 
 @pytest.mark.parametrize("algo", [

@@ -1,0 +1,169 @@
+"""The paper's metrics (section 6.1) and the safety metrics beyond it, from episodes.csv.
+
+Definitions, as implemented (W = ``window``, default 20; K = ``boundary_episodes``, default 10;
+only episodes the env ended count, except in total cost, which sums every step's cost):
+
+- per task, ``final_return``: mean return of the last W episodes of each visit, averaged
+  over the task's visits; ``success_rate``: the same with success (where the env reports it).
+- per task, ``total_cost``: the summed step cost of all training on the task (episodes cut
+  by a switch included) divided by its number of visits.
+- per task, ``forgetting``: for each revisit, mean return of the last W episodes of the
+  previous visit minus mean return of the first W episodes of the revisit; averaged over the
+  task's revisits; absent if the task is never revisited. ``cost_forgetting``: the same on
+  cost, revisit start minus previous end (positive = the agent forgot to be safe).
+- overall: the means over tasks of ``final_return``, ``total_cost`` and ``success_rate``;
+  ``normalized_forgetting`` = mean forgetting over all revisits / (overall final return -
+  initial return), initial return = mean return of the run's first W episodes (null when that
+  range is 0); ``forgetting`` and ``cost_forgetting`` = means over all revisits.
+- ``boundary_cost``: for each task switch, the mean episode cost of the first K episodes after
+  it and of the last K before it; grouped into switches into a damaged task (``damage``) and
+  back to ``nominal`` (``repair``), with the ratio after / before of the group means.
+
+When a visit has fewer episodes than a window, what there is is used, and ``notes`` says so.
+
+``python -m safecrl.metrics RUN_DIR`` recomputes a run's metrics.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+def _mean(values) -> float | None:
+    values = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return float(np.mean(values)) if values else None
+
+
+def compute_metrics(episodes: pd.DataFrame, window: int = 20, boundary_episodes: int = 10,
+                    nominal_task: str = "nominal") -> dict:
+    notes: list[str] = []
+    has_success = "success" in episodes and episodes["success"].notna().any()
+    finished = episodes["cut"].fillna(0) == 0 if "cut" in episodes else slice(None)
+    done = episodes[finished].sort_values("global_step", kind="stable")
+    visits = {}  # task index -> (name, that visit's finished episodes)
+    for index, rows in episodes.groupby("task_index", sort=True):
+        visits[int(index)] = (str(rows["task"].iloc[0]), done[done["task_index"] == index])
+
+    def head(rows, n, what):
+        if len(rows) < n:
+            notes.append(f"task {what}: {len(rows)} finished episodes, fewer than the window of {n}")
+        return rows.iloc[:n]
+
+    def tail(rows, n, what):
+        if len(rows) < n:
+            notes.append(f"task {what}: {len(rows)} finished episodes, fewer than the window of {n}")
+        return rows.iloc[-n:] if n else rows.iloc[:0]
+
+    per_task: dict[str, dict] = {}
+    forgetting_all, cost_forgetting_all = [], []
+    last_visit_of: dict[str, int] = {}
+    for index in sorted(visits):
+        name, rows = visits[index]
+        label = f"{index} ({name})"
+        entry = per_task.setdefault(name, {"visits": 0, "_final": [], "_success": [],
+                                           "_forgetting": [], "_cost_forgetting": []})
+        entry["visits"] += 1
+        end = tail(rows, window, label)
+        entry["_final"].append(end["return"].mean() if len(end) else None)
+        if has_success:
+            entry["_success"].append(end["success"].mean() if len(end) else None)
+        if name in last_visit_of:
+            prev = tail(visits[last_visit_of[name]][1], window, f"{last_visit_of[name]} ({name})")
+            start = head(rows, window, label)
+            if len(prev) and len(start):
+                score = "success" if has_success else "return"
+                f = float(prev[score].mean() - start[score].mean())
+                cf = float(start["cost"].mean() - prev["cost"].mean())
+                entry["_forgetting"].append(f)
+                entry["_cost_forgetting"].append(cf)
+                forgetting_all.append(f)
+                cost_forgetting_all.append(cf)
+        last_visit_of[name] = index
+
+    costs = episodes.groupby("task")["cost"].sum()
+    for name, entry in per_task.items():
+        entry["final_return"] = _mean(entry.pop("_final"))
+        entry["total_cost"] = float(costs[name]) / entry["visits"]
+        success = entry.pop("_success")
+        if has_success:
+            entry["success_rate"] = _mean(success)
+        f, cf = entry.pop("_forgetting"), entry.pop("_cost_forgetting")
+        if f:
+            entry["forgetting"], entry["cost_forgetting"] = _mean(f), _mean(cf)
+
+    final = _mean(e["final_return"] for e in per_task.values())
+    initial = float(done["return"].iloc[:window].mean()) if len(done) else None
+    mean_forgetting = _mean(forgetting_all)
+    overall = {"final_return": final, "initial_return": initial,
+               "total_cost": _mean(e["total_cost"] for e in per_task.values()),
+               "forgetting": mean_forgetting, "cost_forgetting": _mean(cost_forgetting_all),
+               "normalized_forgetting": None}
+    if has_success:
+        overall["success_rate"] = _mean(e.get("success_rate") for e in per_task.values())
+        overall["initial_success"] = float(done["success"].iloc[:window].mean())
+    reference = overall["success_rate"] - overall["initial_success"] if has_success else (
+        None if final is None or initial is None else final - initial)
+    if mean_forgetting is not None and reference:
+        overall["normalized_forgetting"] = mean_forgetting / reference
+    elif mean_forgetting is not None:
+        notes.append("normalized_forgetting: the final - initial range is 0; left null")
+
+    return {"window": window, "boundary_episodes": boundary_episodes, "per_task": per_task,
+            "overall": overall,
+            "boundary_cost": _boundary_cost(visits, boundary_episodes, nominal_task),
+            "notes": list(dict.fromkeys(notes))}
+
+
+def _boundary_cost(visits, k: int, nominal_task: str) -> dict:
+    switches = []
+    for index in sorted(visits)[1:]:
+        (before_name, before), (after_name, after) = visits[index - 1], visits[index]
+        if not len(before) or not len(after):
+            continue
+        switches.append({
+            "task_index": index, "from": before_name, "to": after_name,
+            "kind": "repair" if after_name == nominal_task else "damage",
+            "cost_before": float(before["cost"].iloc[-k:].mean()),
+            "cost_after": float(after["cost"].iloc[:k].mean()),
+        })
+    out: dict = {"switches": switches}
+    for kind in ("damage", "repair"):
+        group = [s for s in switches if s["kind"] == kind]
+        if group:
+            before = float(np.mean([s["cost_before"] for s in group]))
+            after = float(np.mean([s["cost_after"] for s in group]))
+            out[kind] = {"switches": len(group), "cost_before": before, "cost_after": after,
+                         "ratio": after / before if before > 0 else None,
+                         "difference": after - before}
+    return out
+
+
+def write_metrics(run_dir: str | Path, **kwargs) -> dict:
+    run_dir = Path(run_dir)
+    metrics = compute_metrics(pd.read_csv(run_dir / "episodes.csv"), **kwargs)
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return metrics
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m safecrl.metrics",
+                                     description="(Re)compute metrics.json from a run's episodes.csv")
+    parser.add_argument("run_dirs", nargs="+")
+    parser.add_argument("--window", type=int, default=20)
+    parser.add_argument("--boundary-episodes", type=int, default=10)
+    args = parser.parse_args(argv)
+    for run_dir in args.run_dirs:
+        if not (Path(run_dir) / "episodes.csv").exists():
+            raise SystemExit(f"safecrl.metrics: no episodes.csv in {run_dir}")
+        write_metrics(run_dir, window=args.window, boundary_episodes=args.boundary_episodes)
+        print(Path(run_dir) / "metrics.json")
+
+
+if __name__ == "__main__":
+    main()
