@@ -14,10 +14,15 @@ seed: 0
 num_envs: 8            # parallel copies of the env stepped in-process (see README: Vectorisation)
 torch_threads: 1       # small MLPs: one thread per run is fastest; use the other core for a 2nd seed
 tensorboard: true
+eval:                  # every task of the sequence, periodically, without learning -> eval.csv
+  enabled: true
+  every_steps: 100000  # one evaluation: 0.9 s HalfCheetah, 3-5 s Ant: ~2% and ~7% of training
+  episodes: 5          # per task, run in parallel env copies, deterministic actions
 metrics:               # metrics.json at the end of a run (safecrl/metrics.py)
   window: 20           # episodes averaged at the start/end of a visit
   boundary_episodes: 10  # K: episodes before/after a task switch for the boundary cost spike
   nominal_task: nominal  # switches into this task count as repairs
+  reference_runs: []   # single-task runs (with eval.csv) for forward transfer
 trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_
 progress: true         # live progress display when attached to a terminal
 

@@ -19,6 +19,16 @@ only episodes the env ended count, except in total cost, which sums every step's
   it and of the last K before it; grouped into switches into a damaged task (``damage``) and
   back to ``nominal`` (``repair``), with the ratio after / before of the group means.
 
+From eval.csv (periodic evaluation on every task, also at every task end), with p_i(t) the
+mean success (or, where the env reports none, return) on task i at eval step t:
+
+- ``eval.final.<task>``: p_i at the last evaluation; ``eval.average_performance``: their mean.
+- ``eval.forgetting.<task>``: p_i at the end of the task's last visit minus p_i at the end of
+  training (Continual World's F_i).
+- ``eval.forward_transfer.<task>`` (with reference runs that trained the task alone):
+  (AUC_i - AUC_ref_i) / (1 - AUC_ref_i) for success, / |AUC_ref_i| for returns, AUC being the
+  mean of p_i over the evaluations while training on the task's first visit.
+
 When a visit has fewer episodes than a window, what there is is used, and ``notes`` says so.
 
 ``python -m safecrl.metrics RUN_DIR`` recomputes a run's metrics.json.
@@ -144,9 +154,59 @@ def _boundary_cost(visits, k: int, nominal_task: str) -> dict:
     return out
 
 
-def write_metrics(run_dir: str | Path, **kwargs) -> dict:
+def _performance(evals: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """Mean score per (eval step, current task, eval task); success where reported."""
+    score = "success" if evals["success"].notna().any() else "return"
+    table = evals.groupby(["global_step", "current_task", "eval_task"], sort=True)[score].mean()
+    return table.reset_index(), score
+
+
+def _first_visit_auc(perf: pd.DataFrame, score: str, task: str, episodes: pd.DataFrame | None):
+    rows = perf[(perf["eval_task"] == task) & (perf["current_task"] == task)]
+    if episodes is not None:  # only evaluations during the task's first visit
+        first = episodes[(episodes["task"] == task) & (episodes["visit"] == 0)]["global_step"]
+        if len(first):
+            rows = rows[rows["global_step"] <= first.max()]
+    return float(rows[score].mean()) if len(rows) else None
+
+
+def compute_eval_metrics(evals: pd.DataFrame, episodes: pd.DataFrame | None = None,
+                         references: list[pd.DataFrame] = ()) -> dict:
+    perf, score = _performance(evals)
+    last = perf[perf["global_step"] == perf["global_step"].max()].set_index("eval_task")[score]
+    out = {"score": score, "final": {t: float(v) for t, v in last.items()},
+           "average_performance": float(last.mean()), "forgetting": {}}
+    if episodes is not None:
+        for task in last.index:
+            visit_ends = episodes[episodes["task"] == task]["global_step"]
+            if len(visit_ends):
+                end = visit_ends.max()  # the end of the task's last visit
+                at_end = perf[(perf["eval_task"] == task) & (perf["global_step"] >= end)]
+                if len(at_end):
+                    out["forgetting"][task] = float(at_end[score].iloc[0] - last[task])
+    if references:
+        out["forward_transfer"] = {}
+        for task in last.index:
+            auc = _first_visit_auc(perf, score, task, episodes)
+            for ref in references:
+                ref_perf, _ = _performance(ref)
+                ref_auc = _first_visit_auc(ref_perf, score, task, None)
+                if ref_auc is not None and auc is not None:
+                    scale = (1.0 - ref_auc) if score == "success" else abs(ref_auc)
+                    out["forward_transfer"][task] = (auc - ref_auc) / scale if scale else None
+                    break
+    return out
+
+
+def write_metrics(run_dir: str | Path, reference_runs=(), **kwargs) -> dict:
     run_dir = Path(run_dir)
-    metrics = compute_metrics(pd.read_csv(run_dir / "episodes.csv"), **kwargs)
+    episodes = pd.read_csv(run_dir / "episodes.csv")
+    metrics = compute_metrics(episodes, **kwargs)
+    if (run_dir / "eval.csv").exists():
+        evals = pd.read_csv(run_dir / "eval.csv")
+        if len(evals):
+            refs = [pd.read_csv(Path(r) / "eval.csv") for r in reference_runs]
+            metrics["eval"] = compute_eval_metrics(evals, episodes, refs)
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     return metrics
 
@@ -157,11 +217,14 @@ def main(argv=None) -> None:
     parser.add_argument("run_dirs", nargs="+")
     parser.add_argument("--window", type=int, default=20)
     parser.add_argument("--boundary-episodes", type=int, default=10)
+    parser.add_argument("--reference", action="append", default=[],
+                        help="a single-task reference run (for forward transfer); repeatable")
     args = parser.parse_args(argv)
     for run_dir in args.run_dirs:
         if not (Path(run_dir) / "episodes.csv").exists():
             raise SystemExit(f"safecrl.metrics: no episodes.csv in {run_dir}")
-        write_metrics(run_dir, window=args.window, boundary_episodes=args.boundary_episodes)
+        write_metrics(run_dir, reference_runs=args.reference, window=args.window,
+                      boundary_episodes=args.boundary_episodes)
         print(Path(run_dir) / "metrics.json")
 
 

@@ -99,6 +99,11 @@ class RunLog:
                                   task=f"{task.index}:{task.name}", stats=stats)
         self.say(line)
 
+    def scalars(self, prefix: str, values: dict[str, float], global_step: int) -> None:
+        if self.tb:
+            for key, value in values.items():
+                self.tb.add_scalar(f"{prefix}/{key}", value, global_step)
+
     def close(self) -> None:
         if self._progress is not None:
             self._progress.stop()

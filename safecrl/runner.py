@@ -16,6 +16,7 @@ from safecrl.algos.hooks import IncompatibleMechanism
 from safecrl.config_check import ConfigError, check_config
 from safecrl.envs.task_sequence import TaskSequence
 from safecrl.envs.vector import TaskVectorEnv
+from safecrl.evaluation import Evaluator
 from safecrl.metrics import write_metrics
 from safecrl.run_log import RunLog
 
@@ -81,6 +82,10 @@ class Runner:
         cfg, learner = self.cfg, self.learner
         log = RunLog(self.run_dir, self.sequence.total_steps, tensorboard=cfg.tensorboard,
                      progress=cfg.progress)
+        evaluator = None
+        if cfg.eval.enabled:
+            evaluator = Evaluator(self.make_env, self.sequence.distinct_tasks, cfg.eval.episodes,
+                                  cfg.eval.every_steps, cfg.seed, self.run_dir / "eval.csv")
         try:
             for task in self.sequence:
                 self.vec_env.set_task(task.name)
@@ -97,7 +102,11 @@ class Runner:
                         log.episode(epoch_start + offset, task, record)
                     info = learner.update(buf)
                     done += n
-                    log.update(task.start_step + done, task, info, n / (time.perf_counter() - t0))
+                    step = task.start_step + done
+                    log.update(step, task, info, n / (time.perf_counter() - t0))
+                    if evaluator and (evaluator.due(step) or done == task.steps):  # and at task ends
+                        means = evaluator.evaluate(learner, step, task.name)
+                        log.scalars("eval/return", means, step)
                 for record in self.vec_env.cut_episodes():
                     log.episode(task.start_step + task.steps, task, record)
                 learner.on_task_end(task)
@@ -108,6 +117,8 @@ class Runner:
         finally:
             log.close()
             self.vec_env.close()
+            if evaluator:
+                evaluator.close()
             write_metrics(self.run_dir, **OmegaConf.to_container(cfg.metrics))  # also after a failure
         return log
 

@@ -16,6 +16,7 @@ TINY = [
     "algo.hidden_sizes=[16,16]",
     "tensorboard=false",
     "progress=false",
+    "eval.enabled=false",
 ]
 
 

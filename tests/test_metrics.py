@@ -5,7 +5,7 @@ import json
 import pandas as pd
 import pytest
 
-from safecrl.metrics import compute_metrics, main
+from safecrl.metrics import compute_eval_metrics, compute_metrics, main
 
 
 def episodes(spec):
@@ -86,3 +86,27 @@ def test_recomputes_metrics_json_from_a_run_directory(tmp_path):
     assert written["per_task"]["nominal"]["final_return"] == 3.0
     with pytest.raises(SystemExit, match="no episodes.csv"):
         main([str(tmp_path / "missing")])
+
+
+def evals(rows):
+    return pd.DataFrame(rows, columns=["global_step", "current_task", "eval_task", "return",
+                                       "cost", "success"])
+
+
+def test_eval_metrics_by_hand():
+    ep = episodes([(0, "A", 0, [(0.0, 0.0)] * 2), (1, "B", 0, [(0.0, 0.0)] * 2)])
+    # A's visit ends at step 20, B's at 40 (two finished episodes, 10 steps apart, per visit)
+    ev = evals([
+        (10, "A", "A", 1.0, 0, None), (10, "A", "B", 0.0, 0, None),
+        (20, "A", "A", 3.0, 0, None), (20, "A", "A", 5.0, 0, None), (20, "A", "B", 1.0, 0, None),
+        (40, "B", "A", 2.0, 0, None), (40, "B", "B", 6.0, 0, None),
+    ])
+    m = compute_eval_metrics(ev, ep)
+    assert m["score"] == "return"
+    assert m["final"] == {"A": 2.0, "B": 6.0} and m["average_performance"] == 4.0
+    assert m["forgetting"]["A"] == pytest.approx(4.0 - 2.0)  # end of A's training: mean(3, 5)
+    assert m["forgetting"]["B"] == pytest.approx(0.0)
+    ref = evals([(10, "A", "A", 2.0, 0, None), (20, "A", "A", 2.0, 0, None)])
+    m = compute_eval_metrics(ev, ep, [ref])
+    # AUC of A while training on A: mean(1, 4) = 2.5 against the reference's 2.0
+    assert m["forward_transfer"]["A"] == pytest.approx((2.5 - 2.0) / 2.0)

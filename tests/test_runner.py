@@ -159,6 +159,24 @@ def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     assert not (out / "episodes.csv").exists()
 
 
+def test_periodic_evaluation_covers_every_task_at_intervals_and_task_ends(compose_cfg, tmp_path):
+    cfg = compose_cfg(TINY + ["eval.enabled=true", "eval.every_steps=250", "eval.episodes=3",
+                              "env.max_episode_steps=20", "task_sequence.tasks=[nominal,back,nominal]"])
+    Runner(cfg, tmp_path).run()
+    evals = pd.read_csv(tmp_path / "eval.csv")
+    assert list(evals.columns) == ["global_step", "current_task", "eval_task", "return", "cost",
+                                   "success"]
+    # due at 300 (first epoch end past 250) and 500, plus every task end: 200, 400, 600
+    assert sorted(evals["global_step"].unique()) == [200, 300, 400, 500, 600]
+    per_point = evals.groupby("global_step")["eval_task"].value_counts()
+    assert (per_point == 3).all() and set(evals["eval_task"]) == {"nominal", "back"}
+    assert evals.set_index("global_step").loc[400, "current_task"].eq("back").all()
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics["eval"]["final"]) == {"nominal", "back"}
+    episodes = pd.read_csv(tmp_path / "episodes.csv")
+    assert episodes["global_step"].max() == 600  # evaluation steps are not training steps
+
+
 def test_raw_observations_are_stored_as_the_env_gave_them(compose_cfg, tmp_path):
     from safecrl.runner import Runner as _Runner
 

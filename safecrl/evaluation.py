@@ -1,0 +1,53 @@
+"""Periodic evaluation of the current policy on every task of the sequence (Continual
+World's protocol): a few episodes per task, deterministic actions, no learning."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from safecrl.envs.vector import TaskVectorEnv
+
+EVAL_COLUMNS = ["global_step", "current_task", "eval_task", "return", "cost", "success"]
+
+
+class Evaluator:
+    def __init__(self, make_env, tasks: list[str], episodes: int, every_steps: int, seed: int,
+                 path: Path, deterministic: bool = True):
+        self.tasks, self.every_steps, self.deterministic = tasks, every_steps, deterministic
+        # own env copies, one per episode, seeded apart from training's
+        self.envs = TaskVectorEnv(make_env, episodes, seed + 10_000)
+        self._file = open(path, "w", newline="")
+        self._csv = csv.writer(self._file)
+        self._csv.writerow(EVAL_COLUMNS)
+        self.next_step = every_steps
+
+    def due(self, global_step: int) -> bool:
+        return global_step >= self.next_step
+
+    def evaluate(self, learner, global_step: int, current_task: str) -> dict[str, float]:
+        """One episode per env copy on every task; returns mean return per task."""
+        while self.next_step <= global_step:
+            self.next_step += self.every_steps
+        means = {}
+        for task in self.tasks:
+            self.envs.set_task(task)
+            results: dict[int, tuple] = {}
+            while len(results) < self.envs.num_envs:  # run until every copy ended one episode
+                actions = learner.act(self.envs.obs, deterministic=self.deterministic)
+                *_, finished = self.envs.step(actions)
+                for rec in finished:
+                    results.setdefault(rec.env_index, rec)
+            for rec in results.values():
+                success = "" if rec.success is None else int(rec.success)
+                self._csv.writerow([global_step, current_task, task, f"{rec.ret:.6g}",
+                                    f"{rec.cost:.6g}", success])
+            means[task] = float(np.mean([r.ret for r in results.values()]))
+        self._file.flush()
+        return means
+
+    def close(self) -> None:
+        self._file.close()
+        self.envs.close()
