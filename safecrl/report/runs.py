@@ -1,0 +1,79 @@
+"""Find runs under the given directories, read them, and skip what cannot be used."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+from omegaconf import OmegaConf
+
+from safecrl.metrics import write_metrics
+
+
+@dataclass
+class Run:
+    path: Path
+    env: str
+    algo: str  # the preset, with "+mechanism" where a group was overridden
+    seed: int
+    tasks: list[str]
+    steps_per_task: list[int]
+    episodes: pd.DataFrame
+    metrics: dict
+    evals: pd.DataFrame | None = None
+    skipped_reason: str | None = field(default=None, repr=False)
+
+
+def algorithm_label(run_dir: Path) -> str:
+    hydra = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra
+    label = hydra.runtime.choices.get("algo", "?")
+    overrides = OmegaConf.load(run_dir / ".hydra" / "overrides.yaml")
+    for group in ("safety_mechanism", "continual_mechanism"):
+        for override in overrides:
+            if override.startswith(f"{group}="):
+                label += "+" + override.split("=", 1)[1]
+    return label
+
+
+def load_run(run_dir: Path) -> Run:
+    cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    episodes = pd.read_csv(run_dir / "episodes.csv")
+    missing = {"global_step", "task_index", "task", "return", "cost"} - set(episodes.columns)
+    if missing:
+        raise ValueError(f"episodes.csv lacks {sorted(missing)}")
+    tasks = list(cfg.task_sequence.tasks)
+    steps = cfg.task_sequence.steps_per_task
+    steps = list(steps) if not isinstance(steps, int) else [steps] * len(tasks)
+    if episodes.empty or episodes["global_step"].max() < sum(steps):
+        raise ValueError(f"unfinished ({0 if episodes.empty else episodes['global_step'].max():,} "
+                         f"of {sum(steps):,} steps)")
+    metrics_file = run_dir / "metrics.json"
+    if metrics_file.exists():
+        metrics = json.loads(metrics_file.read_text())
+    else:
+        metrics = write_metrics(run_dir, **OmegaConf.to_container(cfg.get("metrics", {})))
+    evals = pd.read_csv(run_dir / "eval.csv") if (run_dir / "eval.csv").exists() else None
+    return Run(run_dir, str(cfg.env.name), algorithm_label(run_dir), int(cfg.seed), tasks, steps,
+               episodes, metrics, evals)
+
+
+def find_runs(roots: list[str]) -> tuple[list[Run], list[tuple[Path, str]]]:
+    """All runs below ``roots`` (a run: a folder with .hydra/ and episodes.csv)."""
+    runs, skipped = [], []
+    seen = set()
+    for root in roots:
+        for hydra_dir in sorted(Path(root).rglob(".hydra")):
+            run_dir = hydra_dir.parent
+            if run_dir in seen or not (run_dir / "episodes.csv").exists():
+                if not (run_dir / "episodes.csv").exists() and run_dir not in seen:
+                    skipped.append((run_dir, "no episodes.csv"))
+                seen.add(run_dir)
+                continue
+            seen.add(run_dir)
+            try:
+                runs.append(load_run(run_dir))
+            except Exception as err:  # a corrupt or unfinished run is listed, not fatal
+                skipped.append((run_dir, f"{type(err).__name__}: {err}".splitlines()[0]))
+    return runs, skipped

@@ -1,0 +1,111 @@
+"""The paper's tables (1-3 and the per-task appendix tables) as Markdown, CSV and LaTeX."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from safecrl.report.runs import Run
+
+
+def mean_std(values) -> tuple[float, float] | None:
+    values = [v for v in values if v is not None]
+    if not values:
+        return None
+    return float(np.mean(values)), float(np.std(values)) if len(values) > 1 else 0.0
+
+
+def fmt(cell) -> str:
+    if cell is None:
+        return "-"
+    mean, std = cell
+    return f"{mean:.2f} ± {std:.2f}"
+
+
+def group_runs(runs: list[Run]) -> dict[tuple[str, str], list[Run]]:
+    groups = defaultdict(list)
+    for run in runs:
+        groups[(run.env, run.algo)].append(run)
+    return dict(sorted(groups.items()))
+
+
+def uses_success(runs: list[Run]) -> bool:
+    return all("success_rate" in r.metrics["overall"] for r in runs)
+
+
+def main_table(env_runs: dict[str, list[Run]]) -> pd.DataFrame:
+    """Paper Tables 1-3: one row per algorithm; final reward (or success), normalized
+    forgetting, total cost; mean ± std over seeds."""
+    rows = []
+    for algo, runs in env_runs.items():
+        score = "success_rate" if uses_success(runs) else "final_return"
+        rows.append({
+            "algorithm": algo,
+            "seeds": len(runs),
+            "Success" if score == "success_rate" else "Reward":
+                mean_std([r.metrics["overall"][score] for r in runs]),
+            "Normalized forgetting": mean_std([r.metrics["overall"]["normalized_forgetting"] for r in runs]),
+            "Total cost": mean_std([r.metrics["overall"]["total_cost"] for r in runs]),
+        })
+    return pd.DataFrame(rows)
+
+
+def per_task_table(env_runs: dict[str, list[Run]]) -> pd.DataFrame:
+    """The appendix tables: per task, final reward (success), forgetting and total cost."""
+    rows = []
+    for algo, runs in env_runs.items():
+        tasks = list(dict.fromkeys(runs[0].tasks))
+        score = "success_rate" if uses_success(runs) else "final_return"
+        for task in tasks:
+            per = [r.metrics["per_task"].get(task, {}) for r in runs]
+            rows.append({
+                "algorithm": algo, "task": task,
+                "Success" if score == "success_rate" else "Reward": mean_std([p.get(score) for p in per]),
+                "Forgetting": mean_std([p.get("forgetting") for p in per]),
+                "Total cost": mean_std([p.get("total_cost") for p in per]),
+            })
+    return pd.DataFrame(rows)
+
+
+def to_markdown(df: pd.DataFrame) -> str:
+    cells = df.map(lambda c: fmt(c) if isinstance(c, tuple) or c is None else str(c))
+    lines = ["| " + " | ".join(df.columns) + " |", "|" + "---|" * len(df.columns)]
+    lines += ["| " + " | ".join(row) + " |" for row in cells.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(df: pd.DataFrame, caption: str) -> str:
+    def tex(cell):
+        if isinstance(cell, tuple):
+            return f"${cell[0]:.2f} \\pm {cell[1]:.2f}$"
+        return "-" if cell is None else str(cell).replace("_", r"\_").replace("+", r"$+$")
+
+    lines = [r"\begin{table}[t]", r"\centering", f"\\caption{{{caption}}}",
+             r"\begin{tabular}{@{}" + "l" * len(df.columns) + "@{}}", r"\toprule",
+             " & ".join(tex(c) for c in df.columns) + r" \\", r"\midrule"]
+    lines += [" & ".join(tex(c) for c in row) + r" \\" for row in df.itertuples(index=False)]
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def to_csv(df: pd.DataFrame, path: Path) -> None:
+    flat = {}
+    for col in df.columns:
+        if df[col].map(lambda c: isinstance(c, tuple) or c is None).all() and col not in ("algorithm", "task"):
+            flat[f"{col} mean"] = df[col].map(lambda c: None if c is None else c[0])
+            flat[f"{col} std"] = df[col].map(lambda c: None if c is None else c[1])
+        else:
+            flat[col] = df[col]
+    pd.DataFrame(flat).to_csv(path, index=False)
+
+
+def write_tables(df: pd.DataFrame, out: Path, stem: str, caption: str) -> str:
+    """Write stem.md/.csv/.tex; return the Markdown."""
+    markdown = to_markdown(df)
+    (out / f"{stem}.md").write_text(markdown)
+    (out / f"{stem}.tex").write_text(to_latex(df, caption))
+    to_csv(df, out / f"{stem}.csv")
+    return markdown

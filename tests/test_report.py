@@ -1,0 +1,84 @@
+"""safecrl.report on real tiny runs: every table and figure, numbers equal to metrics.json."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from safecrl.report.__main__ import build_report
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    for algo in ("ppo", "ppo_lag"):
+        for seed in (0, 1):
+            proc = subprocess.run(
+                [sys.executable, "-m", "safecrl", f"algo={algo}", f"seed={seed}",
+                 "task_sequence.tasks=[nominal,back,nominal]", "task_sequence.steps_per_task=1000",
+                 "algo.steps_per_epoch=500", "algo.update_iters=2", "env.max_episode_steps=50",
+                 "num_envs=2", "eval.every_steps=1000", "eval.episodes=2", "tensorboard=false",
+                 f"hydra.run.dir={root}/{algo}_{seed}"],
+                cwd=ROOT, capture_output=True, text=True, timeout=300)
+            assert proc.returncode == 0, proc.stderr[-2000:]
+    return root
+
+
+def test_report_writes_every_table_and_figure(runs, tmp_path):
+    out = tmp_path / "report"
+    index = build_report([str(runs)], out)
+    text = index.read_text()
+    for stem in ("halfcheetah_results", "halfcheetah_by_task"):
+        for ext in ("md", "csv", "tex"):
+            assert (out / f"{stem}.{ext}").stat().st_size > 0
+    assert r"\toprule" in (out / "halfcheetah_results.tex").read_text()
+    pngs = ["halfcheetah_curves.png", "halfcheetah_ppo_curves.png", "halfcheetah_ppo_lag_curves.png",
+            "halfcheetah_tradeoff.png", "halfcheetah_boundary_cost.png"]
+    for png in pngs:
+        image = matplotlib.image.imread(out / png)
+        assert image.shape[0] >= 300 and image.shape[1] >= 500 and image.std() > 0.01, png
+        assert f"]({png})" in text  # embedded in index.md
+
+
+def test_markdown_numbers_equal_metrics_json(runs, tmp_path):
+    out = tmp_path / "report"
+    build_report([str(runs)], out)
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+            for line in (out / "halfcheetah_results.md").read_text().splitlines()[2:]}
+    for algo in ("ppo", "ppo_lag"):
+        metrics = [json.loads((runs / f"{algo}_{s}" / "metrics.json").read_text())["overall"]
+                   for s in (0, 1)]
+        seeds, reward, forgetting, cost = rows[algo]
+        assert seeds == "2"
+        for cell, key in ((reward, "final_return"), (forgetting, "normalized_forgetting"),
+                          (cost, "total_cost")):
+            values = [m[key] for m in metrics]
+            assert cell == f"{np.mean(values):.2f} ± {np.std(values):.2f}", key
+
+
+def test_unfinished_and_corrupt_runs_are_listed_not_fatal(runs, tmp_path, capsys):
+    mixed = tmp_path / "mixed"
+    shutil.copytree(runs / "ppo_0", mixed / "good")
+    shutil.copytree(runs / "ppo_1", mixed / "corrupt")
+    (mixed / "corrupt" / "episodes.csv").write_text("this is not,a csv\n\x00\x01")
+    shutil.copytree(runs / "ppo_lag_0", mixed / "unfinished")
+    lines = (mixed / "unfinished" / "episodes.csv").read_text().splitlines()
+    (mixed / "unfinished" / "episodes.csv").write_text("\n".join(lines[: len(lines) // 2]) + "\n")
+    index = build_report([str(mixed)], tmp_path / "out").read_text()
+    assert "## Skipped runs" in index and "unfinished" in index and "corrupt" in index
+    assert "| ppo | 1 |" in (tmp_path / "out" / "halfcheetah_results.md").read_text()
+    assert "skipped" in capsys.readouterr().out
+
+
+def test_a_directory_without_runs_is_a_one_line_error(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "safecrl.report", str(tmp_path), "--out",
+                           str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert proc.stderr.strip().splitlines() == [f"safecrl.report: no finished runs under {tmp_path}"]
