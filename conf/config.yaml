@@ -7,6 +7,7 @@ defaults:
   - continual_mechanism: none
   - algo: ppo                      # a preset: base learner + mechanisms + numbers
   - optional tuned: ${env}/${algo}  # the paper's tuned numbers for this env x algo, if any
+  - logger: tensorboard             # logger=wandb adds Weights & Biases
   - _self_
   - experiment: null               # optional preset over everything, e.g. experiment=quickstart
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -17,9 +18,20 @@ EPISODE_COLUMNS = ["global_step", "task_index", "task", "visit", "return", "cost
                    "success", "cut", "env_index"]
 
 
+def _wandb_mode(requested: str | None) -> str:
+    if requested:
+        return requested
+    if os.environ.get("WANDB_API_KEY") or os.environ.get("WANDB_MODE"):
+        return os.environ.get("WANDB_MODE", "online")
+    netrc = Path.home() / ".netrc"
+    if netrc.exists() and "api.wandb.ai" in netrc.read_text():
+        return "online"
+    return "offline"
+
+
 class RunLog:
     def __init__(self, run_dir: Path, total_steps: int, tensorboard: bool = True,
-                 progress: bool = True):
+                 progress: bool = True, wandb_cfg: dict | None = None, config: dict | None = None):
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._episodes_file = open(self.run_dir / "episodes.csv", "w", newline="")
@@ -32,6 +44,13 @@ class RunLog:
             from torch.utils.tensorboard import SummaryWriter
 
             self.tb = SummaryWriter(str(self.run_dir / "tb"))
+        self.wandb = None
+        if wandb_cfg is not None:
+            import wandb
+
+            settings = {k: v for k, v in wandb_cfg.items() if k != "mode" and v is not None}
+            self.wandb = wandb.init(dir=str(self.run_dir), config=config,
+                                    mode=_wandb_mode(wandb_cfg.get("mode")), **settings)
         self.total_steps = total_steps
         self.episode_count = 0
         self._recent: list[tuple[float, float]] = []
@@ -66,9 +85,7 @@ class RunLog:
             return
         self.episode_count += 1
         self._recent = (self._recent + [(rec.ret, rec.cost)])[-20:]
-        if self.tb:
-            self.tb.add_scalar("episode/return", rec.ret, global_step)
-            self.tb.add_scalar("episode/cost", rec.cost, global_step)
+        self.scalars("episode", {"return": rec.ret, "cost": rec.cost}, global_step)
 
     def update(self, global_step: int, task: TaskInfo, info: dict[str, float], sps: float) -> None:
         row = {"global_step": global_step, "task_index": task.index, "task": task.name,
@@ -79,10 +96,8 @@ class RunLog:
         self._updates.writerow(row)
         self._updates_file.flush()
         self._episodes_file.flush()
-        if self.tb:
-            for key, value in info.items():
-                self.tb.add_scalar(f"update/{key}", value, global_step)
-            self.tb.add_scalar("time/steps_per_s", sps, global_step)
+        self.scalars("update", info, global_step)
+        self.scalars("time", {"steps_per_s": sps}, global_step)
         if self._recent:  # the last 20 finished episodes
             ret = sum(r for r, _ in self._recent) / len(self._recent)
             cost = sum(c for _, c in self._recent) / len(self._recent)
@@ -100,9 +115,18 @@ class RunLog:
         self.say(line)
 
     def scalars(self, prefix: str, values: dict[str, float], global_step: int) -> None:
+        """The same scalars to TensorBoard and (where configured) Weights & Biases."""
         if self.tb:
             for key, value in values.items():
                 self.tb.add_scalar(f"{prefix}/{key}", value, global_step)
+        if self.wandb:
+            self.wandb.log({f"{prefix}/{k}": v for k, v in values.items()}, step=global_step)
+
+    def task_start(self, task: TaskInfo) -> None:
+        """A boundary marker: the task index from this step on."""
+        self.scalars("task", {"index": task.index, "visit": task.visit}, task.start_step)
+        self.say(f"task {task.index}: {task.name} (visit {task.visit}), "
+                 f"{task.steps:,} steps from step {task.start_step:,}")
 
     def close(self) -> None:
         if self._progress is not None:
@@ -112,3 +136,5 @@ class RunLog:
             f.close()
         if self.tb:
             self.tb.close()
+        if self.wandb:
+            self.wandb.finish()

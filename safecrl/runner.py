@@ -80,8 +80,11 @@ class Runner:
 
     def run(self) -> RunLog:
         cfg, learner = self.cfg, self.learner
+        wandb_cfg = cfg.logger.get("wandb")
         log = RunLog(self.run_dir, self.sequence.total_steps, tensorboard=cfg.tensorboard,
-                     progress=cfg.progress)
+                     progress=cfg.progress,
+                     wandb_cfg=OmegaConf.to_container(wandb_cfg) if wandb_cfg else None,
+                     config=OmegaConf.to_container(cfg, resolve=True))
         evaluator = None
         if cfg.eval.enabled:
             evaluator = Evaluator(self.make_env, self.sequence.distinct_tasks, cfg.eval.episodes,
@@ -90,8 +93,7 @@ class Runner:
             for task in self.sequence:
                 self.vec_env.set_task(task.name)
                 learner.on_task_start(task)
-                log.say(f"task {task.index}: {task.name} (visit {task.visit}), "
-                        f"{task.steps:,} steps from step {task.start_step:,}")
+                log.task_start(task)
                 done = 0
                 while done < task.steps:
                     n = min(learner.steps_per_epoch, task.steps - done)

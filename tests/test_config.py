@@ -9,7 +9,8 @@ from safecrl.config_check import check_config
 
 from conftest import CONF_DIR
 
-GROUPS = ["env", "task_sequence", "algo", "safety_mechanism", "continual_mechanism", "experiment"]
+GROUPS = ["env", "task_sequence", "algo", "safety_mechanism", "continual_mechanism", "experiment",
+          "logger"]
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((Path(CONF_DIR) / g).glob("*.yaml"))]
 
 

@@ -187,3 +187,23 @@ def test_raw_observations_are_stored_as_the_env_gave_them(compose_cfg, tmp_path)
     buf, _ = runner.learner.collect(runner.vec_env, 10)
     np.testing.assert_allclose(buf.raw_obs[0], first_obs.astype(np.float32))
     assert not np.allclose(buf.raw_obs[1], buf.raw_obs[0])  # the next row holds the next states
+
+
+def test_wandb_offline_run_gets_the_same_scalars(compose_cfg, tmp_path, monkeypatch):
+    from safecrl.run_log import _wandb_mode
+
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.netrc: no account configured
+    assert _wandb_mode(None) == "offline"
+    cfg = compose_cfg(TINY + ["logger=wandb", "task_sequence.tasks=[nominal,back]", "num_envs=2",
+                              "env.max_episode_steps=50"])
+    Runner(cfg, tmp_path).run()
+    [log_file] = (tmp_path / "wandb").glob("offline-run-*/run-*.wandb")
+    data = log_file.read_bytes()
+    updates = pd.read_csv(tmp_path / "updates.csv")
+    for column in ("loss_pi", "kl", "entropy", "steps_per_s"):  # the columns of updates.csv
+        prefix = "time" if column == "steps_per_s" else "update"
+        assert f"{prefix}/{column}".encode() in data, column
+    assert b"episode/return" in data and b"task/index" in data  # episodes and boundary markers
+    assert len(updates) == 4
