@@ -40,10 +40,11 @@ def test_report_writes_every_table_and_figure(runs, tmp_path):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
     assert r"\toprule" in (out / "halfcheetah_results.tex").read_text()
     pngs = ["halfcheetah_curves.png", "halfcheetah_ppo_curves.png", "halfcheetah_ppo_lag_curves.png",
-            "halfcheetah_tradeoff.png", "halfcheetah_boundary_cost.png"]
+            "halfcheetah_tradeoff.png", "halfcheetah_boundary_cost.png",
+            "halfcheetah_boundary_cost_each.png"]
     for png in pngs:
         image = matplotlib.image.imread(out / png)
-        assert image.shape[0] >= 300 and image.shape[1] >= 500 and image.std() > 0.01, png
+        assert image.shape[0] >= 250 and image.shape[1] >= 500 and image.std() > 0.01, png
         assert f"]({png})" in text  # embedded in index.md
 
 

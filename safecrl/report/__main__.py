@@ -46,9 +46,13 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10) -> Pa
         plots.tradeoff(rows, out / f"{env}_tradeoff.png", f"{env}: reward, forgetting and cost")
         plots.boundary_cost(env_groups, out / f"{env}_boundary_cost.png",
                             f"{env}: cost around task switches", boundary_episodes)
+        plots.boundary_cost_each(env_groups, out / f"{env}_boundary_cost_each.png",
+                                 f"{env}: cost around each task switch", boundary_episodes)
         index += ["### Trade-off (paper Figure 4)", "", f"![tradeoff]({env}_tradeoff.png)", "",
                   "### Cost around task switches (paper Figure 6)", "",
-                  f"![boundary cost]({env}_boundary_cost.png)", ""]
+                  "Damage and repair switches, averaged over switches and seeds:", "",
+                  f"![boundary cost]({env}_boundary_cost.png)", "", "Every switch:", "",
+                  f"![boundary cost, each switch]({env}_boundary_cost_each.png)", ""]
     if skipped:
         index += ["## Skipped runs", ""] + [f"- `{path}`: {why}" for path, why in skipped] + [""]
     (out / "index.md").write_text("\n".join(index))

@@ -81,6 +81,47 @@ def tradeoff(rows: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def _around_switch(run: Run, index: int, k: int) -> np.ndarray:
+    """Episode costs of the last K finished episodes before switch ``index`` and the first K
+    after it (NaN where a visit has fewer)."""
+    done = run.episodes[run.episodes["cut"] == 0] if "cut" in run.episodes else run.episodes
+    before = done[done["task_index"] == index - 1]["cost"].to_numpy()[-k:]
+    after = done[done["task_index"] == index]["cost"].to_numpy()[:k]
+    trace = np.full(2 * k, np.nan)
+    trace[k - len(before):k] = before
+    trace[k:k + len(after)] = after
+    return trace
+
+
+def _nanmean(traces) -> np.ndarray:
+    with warnings.catch_warnings():  # visits shorter than K leave NaN slots
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(traces, 0)
+
+
+def boundary_cost_each(groups: dict[str, list[Run]], path: Path, title: str, k: int) -> None:
+    """One panel per task switch: cost in the K episodes before and after it, per algorithm."""
+    runs0 = next(iter(groups.values()))[0]
+    n = len(runs0.tasks) - 1
+    cols = min(4, max(n, 1))
+    rows = int(np.ceil(max(n, 1) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), sharey=True, squeeze=False)
+    offsets = np.arange(-k, k)
+    for i in range(1, n + 1):
+        ax = axes.flat[i - 1]
+        for algo, runs in groups.items():
+            ax.plot(offsets, _nanmean([_around_switch(r, i, k) for r in runs]), marker=".", label=algo)
+        ax.axvline(-0.5, color="k", lw=0.8, ls="--")
+        ax.set_title(f"{i}: {runs0.tasks[i - 1]} -> {runs0.tasks[i]}", fontsize=8)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    axes.flat[0].legend(fontsize=6)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int,
                   nominal: str = "nominal") -> None:
     """Mean episode cost in the K episodes before and after every task switch; damage and
@@ -89,22 +130,11 @@ def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int,
     offsets = np.arange(-k, k)
     for algo, runs in groups.items():
         for ax, kind in zip(axes, ("damage", "repair")):
-            traces = []
-            for run in runs:
-                done = run.episodes[run.episodes["cut"] == 0] if "cut" in run.episodes else run.episodes
-                for index in range(1, len(run.tasks)):
-                    if (run.tasks[index] == nominal) != (kind == "repair"):
-                        continue
-                    before = done[done["task_index"] == index - 1]["cost"].to_numpy()[-k:]
-                    after = done[done["task_index"] == index]["cost"].to_numpy()[:k]
-                    trace = np.full(2 * k, np.nan)
-                    trace[k - len(before):k] = before
-                    trace[k:k + len(after)] = after
-                    traces.append(trace)
+            traces = [_around_switch(run, index, k) for run in runs
+                      for index in range(1, len(run.tasks))
+                      if (run.tasks[index] == nominal) == (kind == "repair")]
             if traces:
-                with warnings.catch_warnings():  # visits shorter than K leave NaN slots
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    ax.plot(offsets, np.nanmean(traces, 0), marker=".", label=algo)
+                ax.plot(offsets, _nanmean(traces), marker=".", label=algo)
     for ax, kind in zip(axes, ("into a damaged task", "back to nominal (repair)")):
         ax.axvline(-0.5, color="k", lw=0.8, ls="--")
         ax.set_title(kind, fontsize=9)
