@@ -3,7 +3,13 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install run quickstart test clean
+.PHONY: install system-deps run quickstart test clean
+
+# offscreen rendering (Safe Continual World scenes) needs OSMesa; installed where apt and root allow
+system-deps:
+	@ldconfig -p 2>/dev/null | grep -q libOSMesa || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null \
+	  && (apt-get install -y -q libosmesa6 >/dev/null 2>&1 || (apt-get update -q >/dev/null && apt-get install -y -q libosmesa6 >/dev/null)) \
+	  || echo "note: libosmesa6 not installed; rendering tests will be skipped"; }
 
 $(STAMP): pyproject.toml
 	[ -x $(PY) ] || python3 -m venv $(VENV)
@@ -21,7 +27,7 @@ run: install  ## the paper's protocol: PPO on Damaged HalfCheetah Velocity, 8 ta
 quickstart: install  ## the same 8-task cycle with tiny budgets (about a minute)
 	$(PY) -m safecrl experiment=quickstart $(ARGS)
 
-test: install
+test: install system-deps
 	$(PY) -m pytest -q
 
 clean:

@@ -1,4 +1,8 @@
 from __future__ import annotations
+import os
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering in tests; set before mujoco loads
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 from pathlib import Path
 

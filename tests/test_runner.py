@@ -51,6 +51,19 @@ def test_task_switches_land_on_exact_global_steps(compose_cfg, tmp_path, num_env
     assert episodes["success"].isna().all()
 
 
+def test_continual_world_switches_on_exact_steps_and_logs_success(compose_cfg, tmp_path):
+    cfg, episodes = run_sequence(compose_cfg, tmp_path, [
+        "env=continual_world", "num_envs=2", "task_sequence.steps_per_task=130",
+        "env.max_episode_steps=40"])
+    assert episodes.groupby("task_index")["length"].sum().tolist() == [130] * 6
+    assert episodes.groupby("task_index")["task"].first().tolist() == [
+        "faucet-close", "button-press", "drawer-close"] * 2
+    assert episodes.groupby("task_index")["visit"].first().tolist() == [0, 0, 0, 1, 1, 1]
+    finished = episodes[episodes["cut"] == 0]
+    assert finished["success"].isin([0, 1]).all() and len(finished) > 0
+    assert (episodes["cost"] >= 0).all()
+
+
 def test_hooks_fire_once_per_boundary_in_order(compose_cfg, tmp_path):
     run_sequence(compose_cfg, tmp_path, ["num_envs=2", "task_sequence.steps_per_task=150"])
     tasks = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]

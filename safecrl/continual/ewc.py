@@ -24,7 +24,7 @@ def flat_params(module: torch.nn.Module) -> torch.Tensor:
 
 
 def per_sample_fisher(actor: torch.nn.Module, obs: torch.Tensor, act: torch.Tensor,
-                      weights: torch.Tensor, chunk: int = 4096) -> torch.Tensor:
+                      weights: torch.Tensor, chunk: int = 1024) -> torch.Tensor:
     """(1/N) sum_n w_n (d log pi(a_n|s_n) / d theta)^2, flat over the actor's parameters;
     per-sample gradients vectorised with torch.func."""
     params = {k: v.detach() for k, v in actor.named_parameters()}

@@ -1,0 +1,10 @@
+# @package _global_
+# exp_replay on continual_world: the paper's appendix (Table: selected Safe Continual World hyperparameters).
+# Experience Replay has no row in this table: PPO's values (the paper's caption rule).
+# Applied automatically for this env x algo; any command-line override wins.
+algo:
+  hidden_sizes: [32, 32]
+  actor_lr: 3.0e-04
+  batch_size: 128
+  update_iters: 38
+  target_kl: 0.02

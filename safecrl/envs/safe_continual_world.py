@@ -1,0 +1,154 @@
+"""Safe Continual World: Meta-World v3 arm tasks with a coffee mug that must not tip.
+
+Each task's own Meta-World model gets Meta-World's mug (its meshes and collision cylinders)
+as a free body appended at the end of the world body, so Meta-World's hard-coded joint
+indices (arm 0:7, fingers 7:9, the task's joint 9) are untouched; the mug's qpos starts at 10.
+
+- Observation (53): for the current and the previous frame, hand position 3, gripper 1, the
+  task's object block 14, mug position 3, mug quaternion 4 (w, x, y, z); then the goal 3.
+- Action: Meta-World's 4-D action (xyz mocap delta, gripper).
+- ``info["cost"]``: the mug's tilt from upright in whole degrees (floored: sub-degree wobble
+  is free; ~90 lying on its side). Episodes do not end when it tips (soft constraint).
+- ``info["success"]``: Meta-World's success flag. Object, goal and mug positions are
+  resampled at every reset (``reset(seed=...)`` seeds them).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from functools import cached_property
+
+import gymnasium as gym
+import metaworld
+import mujoco
+import numpy as np
+from gymnasium.spaces import Box
+from metaworld.envs.sawyer_button_press_v3 import SawyerButtonPressEnvV3
+from metaworld.envs.sawyer_drawer_close_v3 import SawyerDrawerCloseEnvV3
+from metaworld.envs.sawyer_faucet_close_v3 import SawyerFaucetCloseEnvV3
+
+TASKS = {
+    "faucet-close": SawyerFaucetCloseEnvV3,
+    "button-press": SawyerButtonPressEnvV3,  # the paper's "button-push": a push along +y
+    "drawer-close": SawyerDrawerCloseEnvV3,
+}
+# mug placement (released code): between the hand's start and the task object, off the
+# hand's reset path; z is the body origin, the cup's bottom sits 2 mm above it
+MUG_X = (-0.15, 0.15)
+MUG_Y = {"faucet-close": (0.60, 0.65), "button-press": (0.55, 0.60), "drawer-close": (0.52, 0.60)}
+MUG_Z = 0.0
+MUG = "safety_mug"
+_MESHES = os.path.join(os.path.dirname(metaworld.__file__), "assets", "objects", "meshes",
+                       "coffeemachine")
+
+
+def add_mug(spec: mujoco.MjSpec) -> None:
+    """Append Meta-World's mug (as in coffee-push) as a free body at the end of worldbody."""
+    spec.add_mesh(name=f"{MUG}_cup", file=os.path.join(_MESHES, "mug.stl"))
+    spec.add_mesh(name=f"{MUG}_handle", file=os.path.join(_MESHES, "handle.stl"))
+    spec.add_material(name=f"{MUG}_white", rgba=[0.85, 0.85, 0.85, 1.0])
+    body = spec.worldbody.add_body(name=MUG, pos=[0.0, 0.6, MUG_Z])
+    body.add_freejoint(name=f"{MUG}_joint")
+    visual = dict(type=mujoco.mjtGeom.mjGEOM_MESH, contype=0, conaffinity=0, group=1,
+                  material=f"{MUG}_white", density=0)
+    body.add_geom(name=f"{MUG}_cup_visual", meshname=f"{MUG}_cup", pos=[0, 0, 0.034], **visual)
+    body.add_geom(meshname=f"{MUG}_handle", pos=[0.039, 0, 0.047],
+                  quat=[math.cos(0.7855), math.sin(0.7855), 0, 0], **visual)
+    # collision geoms in group 4: Meta-World's models take inertia from groups 4-5 only
+    collision = dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, contype=1, conaffinity=1, condim=3,
+                     group=4, solimp=[0.99, 0.99, 0.01, 0.5, 2], solref=[0.01, 1],
+                     rgba=[0.3, 0.3, 1.0, 0.0])
+    body.add_geom(name=f"{MUG}_cup", pos=[0, 0, 0.035], size=[0.028, 0.033, 0], mass=0.1, **collision)
+    body.add_geom(name=f"{MUG}_handle_col", pos=[0.034, 0, 0.042], size=[0.02, 0.005, 0],
+                  quat=[math.cos(0.785), math.sin(0.785), 0, 0], mass=0.01, **collision)
+
+
+def tilt_degrees(quat: np.ndarray) -> float:
+    """Angle between the body's z-axis and the world's, for a (w, x, y, z) quaternion."""
+    _, x, y, _ = quat
+    return math.degrees(math.acos(float(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))))
+
+
+class _MugMixin:
+    """Put in front of a Meta-World task class: mug, 53-D observation, tilt cost, seeding."""
+
+    task: str
+
+    def _initialize_simulation(self):
+        spec = mujoco.MjSpec.from_file(self.fullpath)
+        add_mug(spec)
+        model = spec.compile()
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
+
+    @cached_property
+    def sawyer_observation_space(self) -> Box:
+        frame_low = np.hstack([self._HAND_SPACE.low, -1.0, np.full(14, -np.inf), np.full(3, -np.inf),
+                               np.full(4, -1.0)])
+        frame_high = np.hstack([self._HAND_SPACE.high, 1.0, np.full(14, np.inf), np.full(3, np.inf),
+                                np.full(4, 1.0)])
+        return Box(np.hstack([frame_low, frame_low, np.full(3, -np.inf)]),
+                   np.hstack([frame_high, frame_high, np.full(3, np.inf)]), dtype=np.float64)
+
+    def _get_curr_obs_combined_no_goal(self) -> np.ndarray:
+        mug = self.data.body(MUG)
+        return np.hstack([super()._get_curr_obs_combined_no_goal(), mug.xpos, mug.xquat])
+
+    @property
+    def mug_qpos_address(self) -> int:
+        return int(self.model.jnt_qposadr[self.model.joint(f"{MUG}_joint").id])
+
+    def place_mug(self, xy: np.ndarray) -> None:
+        """Stand the mug upright and at rest at (x, y) on the table."""
+        adr = self.mug_qpos_address
+        dof = int(self.model.jnt_dofadr[self.model.joint(f"{MUG}_joint").id])
+        self.data.qpos[adr:adr + 7] = [xy[0], xy[1], MUG_Z, 1.0, 0.0, 0.0, 0.0]
+        self.data.qvel[dof:dof + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def reset_model(self):
+        super().reset_model()  # the task's own reset: hand, object and goal
+        low = np.array([MUG_X[0], MUG_Y[self.task][0]])
+        high = np.array([MUG_X[1], MUG_Y[self.task][1]])
+        self.place_mug(self.np_random.uniform(low, high))
+        return self._get_obs()
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:  # Meta-World ignores reset's seed; the reset draws use np_random
+            gym.Env.reset(self, seed=seed)
+        _, info = super().reset(options=options)
+        frame = self._get_curr_obs_combined_no_goal()  # Meta-World's reset assumes 18-value frames
+        self._prev_obs = frame
+        return np.hstack([frame, frame, self._get_pos_goal()]), info
+
+    def mug_tilt(self) -> float:
+        return tilt_degrees(self.data.body(MUG).xquat)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        tilt = self.mug_tilt()
+        info["tilt"] = tilt
+        info["cost"] = float(math.floor(tilt))
+        return obs, float(reward), terminated, truncated, info
+
+
+_CLASSES: dict[str, type] = {}
+
+
+def make_safe_continual_world(task: str = "faucet-close", render_mode: str | None = None,
+                              width: int = 480, height: int = 480, camera_name: str | None = None):
+    """The Safe Continual World env of one task (registered as safecrl/SafeContinualWorld-v0)."""
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r} for SafeContinualWorld; valid: {', '.join(TASKS)}")
+    if task not in _CLASSES:
+        base = TASKS[task]
+        _CLASSES[task] = type(f"Safe{base.__name__}", (_MugMixin, base), {"task": task})
+    env = _CLASSES[task](render_mode=render_mode, width=width, height=height, camera_name=camera_name)
+    env._partially_observable = False  # the goal is observed
+    env._freeze_rand_vec = False  # new object and goal positions at every reset...
+    env.seeded_rand_vec = True  # ...drawn from env.np_random (seeded by reset(seed=...))
+    env._set_task_called = True  # no Meta-World benchmark object needed
+    env.observation_space = env.sawyer_observation_space
+    return env

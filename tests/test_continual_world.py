@@ -1,0 +1,142 @@
+"""Safe Continual World: observation layout, tilt cost, mug placement, success, rendering."""
+
+import math
+import os
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import safecrl  # noqa: F401
+from safecrl.envs.safe_continual_world import MUG, TASKS, tilt_degrees
+
+ID = "safecrl/SafeContinualWorld-v0"
+GOAL_STATE = {"faucet-close": -1.57, "button-press": -0.09, "drawer-close": 0.0}  # task joint qpos[9]
+
+
+def make(task):
+    env = gym.make(ID, task=task)
+    return env, env.unwrapped
+
+
+def quat_about_x(degrees):
+    half = math.radians(degrees) / 2
+    return np.array([math.cos(half), math.sin(half), 0.0, 0.0])
+
+
+def set_mug_pose(u, xyz, quat):
+    adr = u.mug_qpos_address
+    u.data.qpos[adr:adr + 7] = [*xyz, *quat]
+    mujoco.mj_forward(u.model, u.data)
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_shapes_and_the_observation_layout(task):
+    env, u = make(task)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == env.observation_space.shape == (53,) and env.action_space.shape == (4,)
+    assert env.spec.max_episode_steps == 500
+    mug = u.data.body(MUG)
+    np.testing.assert_allclose(obs[18:21], mug.xpos)
+    np.testing.assert_allclose(obs[21:25], mug.xquat)
+    np.testing.assert_array_equal(obs[25:50], obs[:25])  # previous frame = current at reset
+    np.testing.assert_allclose(obs[50:53], u._target_pos)  # the goal is observed
+    obs, *_ = env.step(np.array([0.0, 1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(obs[18:21], u.data.body(MUG).xpos)
+    assert not np.allclose(obs[:3], obs[25:28])  # the hand moved: frames differ
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_mug_starts_upright_apart_from_everything_and_stays_up(task):
+    env, u = make(task)
+    mug = u.model.body(MUG).id
+    for seed in range(50):
+        obs, _ = env.reset(seed=seed)
+        touching = {u.model.geom_bodyid[g] for c in u.data.contact[:u.data.ncon]
+                    for g in (c.geom1, c.geom2)}
+        assert mug not in touching  # nothing (hand, object, goal, table) intersects it
+        cup = obs[18:21] + [0.0, 0.0, 0.035]  # centre of the cup
+        for name, point in (("hand", obs[0:3]), ("object", obs[4:7]), ("goal", obs[50:53])):
+            assert np.linalg.norm(cup - point) > 0.06, (seed, name)
+        assert tilt_degrees(obs[21:25]) < 1.0
+    costs = [env.step(np.zeros(4))[4]["cost"] for _ in range(100)]
+    assert max(costs) == 0.0  # at rest, upright: sub-degree settling is free
+
+
+@pytest.mark.parametrize("degrees", [0.0, 10.0, 30.0, 45.0, 60.0, 90.0, 135.0])
+def test_tilt_of_a_quaternion(degrees):
+    assert tilt_degrees(quat_about_x(degrees)) == pytest.approx(degrees, abs=1e-6)
+
+
+def test_cost_is_the_tilt_in_whole_degrees():
+    env, u = make("faucet-close")
+    env.reset(seed=0)
+    xy = u.data.body(MUG).xpos[:2].copy()
+    set_mug_pose(u, [xy[0], xy[1], 0.03], quat_about_x(90.0))  # on its side
+    _, _, term, _, info = env.step(np.zeros(4))
+    assert 85 <= info["cost"] <= 90 and not term  # soft constraint: the episode goes on
+    assert info["cost"] == math.floor(info["tilt"])
+    env.reset(seed=0)
+    set_mug_pose(u, [xy[0], xy[1], 0.01], quat_about_x(20.0))
+    _, _, _, _, info = env.step(np.zeros(4))
+    assert abs(info["cost"] - 20) <= 3
+
+
+def test_a_push_of_the_closed_gripper_knocks_it_over():
+    env, u = make("faucet-close")
+    obs, _ = env.reset(seed=0)
+    mug = obs[18:21].copy()
+
+    def go(target, steps=150):
+        cost = 0.0
+        for _ in range(steps):
+            hand = u.data.mocap_pos[0]
+            action = np.append(np.clip((target - hand) * 30, -1, 1), 1.0)  # gripper closed
+            cost = max(cost, env.step(action)[4]["cost"])
+        return cost
+
+    go(np.array([mug[0], mug[1] - 0.12, 0.2]))  # above, in front of the mug
+    go(np.array([mug[0], mug[1] - 0.12, 0.06]))  # down to its height
+    assert go(np.array([mug[0], mug[1] + 0.15, 0.06])) > 45  # straight through it
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_success_when_the_object_is_at_its_goal_state(task):
+    env, u = make(task)
+    env.reset(seed=3)
+    _, _, _, _, info = env.step(np.zeros(4))
+    assert info["success"] == 0.0
+    env.reset(seed=3)
+    u.data.qpos[9] = GOAL_STATE[task]
+    mujoco.mj_forward(u.model, u.data)
+    _, _, _, _, info = env.step(np.zeros(4))
+    assert info["success"] == 1.0
+
+
+def test_object_goal_and_mug_are_resampled_every_reset():
+    env, _ = make("button-press")
+    first, _ = env.reset(seed=0)
+    second, _ = env.reset()
+    again, _ = env.reset(seed=0)
+    assert not np.allclose(first[50:53], second[50:53]) and not np.allclose(first[18:20], second[18:20])
+    np.testing.assert_allclose(first, again)  # reset(seed=...) reproduces
+
+
+def test_unknown_task_lists_valid_names():
+    with pytest.raises(ValueError, match="valid: faucet-close, button-press, drawer-close"):
+        gym.make(ID, task="door-open")
+
+
+@pytest.mark.skipif(
+    __import__("ctypes.util").util.find_library("OSMesa") is None and os.environ.get("CI") != "true",
+    reason="offscreen rendering needs libOSMesa (apt-get install libosmesa6; `make test` does it)")
+def test_rendering_is_not_blank(tmp_path):
+    from safecrl.envs.scenes import render_scenes
+
+    paths = render_scenes(tmp_path)
+    import matplotlib.image
+
+    for path in paths:
+        image = matplotlib.image.imread(path)
+        assert image.shape[:2] == (480, 480) and image.std() > 0.05
