@@ -23,6 +23,10 @@ def check_config(cfg: DictConfig) -> None:
     for key in ("num_envs", "torch_threads", "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters",
                 "algo.batch_size"):
         _positive_int(cfg, key)
+    limit = cfg.safety_mechanism.get("cost_limit")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
+        raise ConfigError(f"safety_mechanism.cost_limit={limit!r}: must be a number >= 0 "
+                          "(set per env with env.cost_limit)")
     if not isinstance(cfg.seed, int) or isinstance(cfg.seed, bool) or cfg.seed < 0:
         raise ConfigError(f"seed={cfg.seed!r}: must be a non-negative integer")
     tasks = cfg.task_sequence.tasks

@@ -21,7 +21,7 @@ from safecrl.metrics import write_metrics
 from safecrl.run_log import RunLog
 
 # env config keys the runner consumes itself; every other key is passed to gymnasium.make
-_RUNNER_ENV_KEYS = {"name", "id", "task_kwarg", "max_episode_steps"}
+_RUNNER_ENV_KEYS = {"name", "id", "task_kwarg", "max_episode_steps", "cost_limit"}
 
 
 def env_factory(env_cfg: DictConfig):

@@ -160,7 +160,8 @@ def test_every_preset_and_combination_runs_a_short_sequence(compose_cfg, tmp_pat
     ("algo.lr_schedule=cosine", "algo.lr_schedule"),
     ("+algo.update_iter=5", "algo"),  # a misspelt key reaches no argument: refused, not ignored
     ("algo._target_=os.system", "algo"),  # only trusted packages may be instantiated
-    ("safety_mechanism=cpo", "trust_region_step"),  # CPO on the PPO base: an impossible pair
+    ("safety_mechanism=cpo", "trust_region_step"),
+    ("env.cost_limit=-5", "cost_limit"),  # CPO on the PPO base: an impossible pair
     ("algo=safe_ewc safety_mechanism.location=both", "safety_mechanism.location"),
 ])
 def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):

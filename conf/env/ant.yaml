@@ -4,3 +4,4 @@ id: safecrl/DamagedAntVelocity-v0
 task_kwarg: damage
 max_episode_steps: 1000
 velocity_threshold: 2.6222  # cost 1 per step when the planar speed exceeds it
+cost_limit: 25               # per episode; the safety mechanisms' default (the paper's)

@@ -4,3 +4,4 @@ name: continual_world
 id: safecrl/SafeContinualWorld-v0
 task_kwarg: task
 max_episode_steps: 500      # Meta-World's max_path_length
+cost_limit: 25               # per episode; the safety mechanisms' default (the paper's)

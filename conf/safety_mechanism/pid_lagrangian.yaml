@@ -1,6 +1,6 @@
 # PID Lagrange multiplier (safecrl/safety/pid_lagrangian.py), the reference gains.
 _target_: safecrl.safety.pid_lagrangian.PIDLagrangian
-cost_limit: 25
+cost_limit: ${env.cost_limit}
 kp: 0.1
 ki: 0.01
 kd: 0.01
