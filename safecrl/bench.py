@@ -6,7 +6,7 @@
 Every run trains for ``--steps`` env steps in its own process, at the same settings for
 everyone: 20,000 steps per rollout, 40 passes, minibatch 64, 64x64 tanh networks, one env
 copy per process for SB3 and ``num_envs`` (default 8) in-process copies for safecrl, one torch
-thread. The steps are split over the env's first two tasks, so continual mechanisms pay for
+thread, and no KL early stop for the PPO-based presets (SB3 has none by default: equal work). The steps are split over the env's first two tasks, so continual mechanisms pay for
 their penalty on the second. Reported: end-to-end env-steps/s (wall clock over training:
 rollouts, updates, mechanisms, logging), peak RSS, the ratio to SB3 on the same env, and a
 breakdown of safecrl's time (env stepping, policy inference, update). Writes bench.json and
@@ -51,6 +51,8 @@ def run_safecrl(env: str, preset: str, steps: int, num_envs: int) -> dict:
                  f"algo.hidden_sizes=[{SETTINGS['hidden']},{SETTINGS['hidden']}]",
                  f"task_sequence.tasks=[{','.join(tasks)}]", f"task_sequence.steps_per_task={steps // 2}",
                  "eval.enabled=false", "progress=false"]
+    if preset != "cpo":  # equal work: all 40 passes, as SB3 (no KL early stop by default)
+        overrides.append("algo.target_kl=1e9")
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
         cfg = compose(config_name="config", overrides=overrides)
     with tempfile.TemporaryDirectory() as run_dir:

@@ -115,14 +115,24 @@ class Runner:
                 self.save_checkpoint()
         except BaseException:
             self.save_checkpoint()  # keep what was learned when a run fails or is interrupted
+            self._close(log, evaluator)
+            try:  # metrics of what there is; never hide the failure itself
+                self.write_metrics()
+            except Exception as err:  # noqa: BLE001
+                log.say(f"metrics.json not written: {err}")
             raise
-        finally:
-            log.close()
-            self.vec_env.close()
-            if evaluator:
-                evaluator.close()
-            write_metrics(self.run_dir, **OmegaConf.to_container(cfg.metrics))  # also after a failure
+        self._close(log, evaluator)
+        self.write_metrics()
         return log
+
+    def _close(self, log: RunLog, evaluator) -> None:
+        log.close()
+        self.vec_env.close()
+        if evaluator:
+            evaluator.close()
+
+    def write_metrics(self) -> dict:
+        return write_metrics(self.run_dir, **OmegaConf.to_container(self.cfg.metrics))
 
     def save_checkpoint(self) -> None:
         torch.save(self.learner.state_dict(), self.run_dir / "checkpoint.pt")
