@@ -22,7 +22,7 @@ eval:                  # every task of the sequence, periodically, without learn
 metrics:               # metrics.json at the end of a run (safecrl/metrics.py)
   window: 20           # episodes averaged at the start/end of a visit
   boundary_episodes: 10  # K: episodes before/after a task switch for the boundary cost spike
-  nominal_task: nominal  # switches into this task count as repairs
+  nominal_task: ${oc.select:env.nominal_task,null}  # switches into it are repairs (null: just switches)
   reference_runs: []   # single-task runs (with eval.csv) for forward transfer
 trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_
 progress: true         # live progress display when attached to a terminal

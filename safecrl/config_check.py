@@ -20,7 +20,7 @@ def _positive_int(cfg: DictConfig, key: str) -> None:
 
 
 def check_config(cfg: DictConfig) -> None:
-    for key in ("num_envs", "torch_threads", "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters",
+    for key in ("metrics.window", "metrics.boundary_episodes", "num_envs", "torch_threads", "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters",
                 "algo.batch_size"):
         _positive_int(cfg, key)
     limit = cfg.safety_mechanism.get("cost_limit")

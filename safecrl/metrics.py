@@ -13,11 +13,13 @@ only episodes the env ended count, except in total cost, which sums every step's
   cost, revisit start minus previous end (positive = the agent forgot to be safe).
 - overall: the means over tasks of ``final_return``, ``total_cost`` and ``success_rate``;
   ``normalized_forgetting`` = mean forgetting over all revisits / (overall final return -
-  initial return), initial return = mean return of the run's first W episodes (null when that
-  range is 0); ``forgetting`` and ``cost_forgetting`` = means over all revisits.
+  initial return), initial return = mean return of the run's first W episodes (with success
+  where the env reports it: / (success_rate - initial_success)); null when that range is 0;
+  ``forgetting`` and ``cost_forgetting`` = means over all revisits.
 - ``boundary_cost``: for each task switch, the mean episode cost of the first K episodes after
   it and of the last K before it; grouped into switches into a damaged task (``damage``) and
-  back to ``nominal`` (``repair``), with the ratio after / before of the group means.
+  back to ``nominal`` (``repair``), or all as ``switch`` where the env has no nominal task
+  (Safe Continual World), with the ratio after / before of the group means.
 
 From eval.csv (periodic evaluation on every task, also at every task end), with p_i(t) the
 mean success (or, where the env reports none, return) on task i at eval step t:
@@ -51,11 +53,11 @@ def _mean(values) -> float | None:
 
 
 def compute_metrics(episodes: pd.DataFrame, window: int = 20, boundary_episodes: int = 10,
-                    nominal_task: str = "nominal") -> dict:
+                    nominal_task: str | None = "nominal") -> dict:
     notes: list[str] = []
-    has_success = "success" in episodes and episodes["success"].notna().any()
     finished = episodes["cut"].fillna(0) == 0 if "cut" in episodes else slice(None)
     done = episodes[finished].sort_values("global_step", kind="stable")
+    has_success = "success" in done and done["success"].notna().any()
     visits = {}  # task index -> (name, that visit's finished episodes)
     for index, rows in episodes.groupby("task_index", sort=True):
         visits[int(index)] = (str(rows["task"].iloc[0]), done[done["task_index"] == index])
@@ -114,11 +116,12 @@ def compute_metrics(episodes: pd.DataFrame, window: int = 20, boundary_episodes:
                "total_cost": _mean(e["total_cost"] for e in per_task.values()),
                "forgetting": mean_forgetting, "cost_forgetting": _mean(cost_forgetting_all),
                "normalized_forgetting": None}
-    if has_success:
+    start, end = initial, final
+    if has_success:  # success replaces return in the forgetting metrics (and their range)
         overall["success_rate"] = _mean(e.get("success_rate") for e in per_task.values())
-        overall["initial_success"] = float(done["success"].iloc[:window].mean())
-    reference = overall["success_rate"] - overall["initial_success"] if has_success else (
-        None if final is None or initial is None else final - initial)
+        overall["initial_success"] = _mean([done["success"].iloc[:window].mean()])
+        start, end = overall["initial_success"], overall["success_rate"]
+    reference = None if start is None or end is None else end - start
     if mean_forgetting is not None and reference:
         overall["normalized_forgetting"] = mean_forgetting / reference
     elif mean_forgetting is not None:
@@ -138,12 +141,13 @@ def _boundary_cost(visits, k: int, nominal_task: str) -> dict:
             continue
         switches.append({
             "task_index": index, "from": before_name, "to": after_name,
-            "kind": "repair" if after_name == nominal_task else "damage",
+            "kind": ("switch" if nominal_task is None
+                     else "repair" if after_name == nominal_task else "damage"),
             "cost_before": float(before["cost"].iloc[-k:].mean()),
             "cost_after": float(after["cost"].iloc[:k].mean()),
         })
     out: dict = {"switches": switches}
-    for kind in ("damage", "repair"):
+    for kind in ("damage", "repair", "switch"):
         group = [s for s in switches if s["kind"] == kind]
         if group:
             before = float(np.mean([s["cost_before"] for s in group]))
@@ -215,16 +219,26 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m safecrl.metrics",
                                      description="(Re)compute metrics.json from a run's episodes.csv")
     parser.add_argument("run_dirs", nargs="+")
-    parser.add_argument("--window", type=int, default=20)
-    parser.add_argument("--boundary-episodes", type=int, default=10)
-    parser.add_argument("--reference", action="append", default=[],
+    parser.add_argument("--window", type=int, help="default: the run's metrics.window (20)")
+    parser.add_argument("--boundary-episodes", type=int, help="default: the run's (10)")
+    parser.add_argument("--reference", action="append",
                         help="a single-task reference run (for forward transfer); repeatable")
     args = parser.parse_args(argv)
     for run_dir in args.run_dirs:
         if not (Path(run_dir) / "episodes.csv").exists():
             raise SystemExit(f"safecrl.metrics: no episodes.csv in {run_dir}")
-        write_metrics(run_dir, reference_runs=args.reference, window=args.window,
-                      boundary_episodes=args.boundary_episodes)
+        settings = {"window": 20, "boundary_episodes": 10, "nominal_task": "nominal",
+                    "reference_runs": []}
+        config = Path(run_dir) / ".hydra" / "config.yaml"
+        if config.exists():  # the run's own settings, as the runner used them
+            from omegaconf import OmegaConf
+
+            settings.update(OmegaConf.to_container(OmegaConf.load(config).get("metrics", {}), resolve=True))
+        for key, value in (("window", args.window), ("boundary_episodes", args.boundary_episodes),
+                           ("reference_runs", args.reference)):
+            if value is not None:
+                settings[key] = value
+        write_metrics(run_dir, **settings)
         print(Path(run_dir) / "metrics.json")
 
 

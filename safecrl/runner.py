@@ -21,7 +21,7 @@ from safecrl.metrics import write_metrics
 from safecrl.run_log import RunLog
 
 # env config keys the runner consumes itself; every other key is passed to gymnasium.make
-_RUNNER_ENV_KEYS = {"name", "id", "task_kwarg", "max_episode_steps", "cost_limit"}
+_RUNNER_ENV_KEYS = {"name", "id", "task_kwarg", "max_episode_steps", "cost_limit", "nominal_task"}
 
 
 def env_factory(env_cfg: DictConfig):

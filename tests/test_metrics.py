@@ -110,3 +110,16 @@ def test_eval_metrics_by_hand():
     m = compute_eval_metrics(ev, ep, [ref])
     # AUC of A while training on A: mean(1, 4) = 2.5 against the reference's 2.0
     assert m["forward_transfer"]["A"] == pytest.approx((2.5 - 2.0) / 2.0)
+
+
+def test_success_reported_only_on_cut_episodes_and_plain_switches():
+    df = episodes([(0, "faucet", 0, []), (1, "button", 0, [])])  # every episode cut by a switch
+    df["success"] = 0.0
+    m = compute_metrics(df, window=2, nominal_task=None)
+    assert m["overall"]["normalized_forgetting"] is None
+    assert "success_rate" not in m["overall"]  # no finished episode carries a success flag
+    df = episodes([(0, "faucet", 0, [(1.0, 2.0)] * 3), (1, "button", 0, [(1.0, 4.0)] * 3)])
+    m = compute_metrics(df, window=2, boundary_episodes=2, nominal_task=None)
+    assert [s["kind"] for s in m["boundary_cost"]["switches"]] == ["switch"]
+    assert m["boundary_cost"]["switch"]["ratio"] == pytest.approx(2.0)
+    assert "damage" not in m["boundary_cost"] and "repair" not in m["boundary_cost"]

@@ -61,7 +61,7 @@ def test_markdown_numbers_equal_metrics_json(runs, tmp_path):
         for cell, key in ((reward, "final_return"), (forgetting, "normalized_forgetting"),
                           (cost, "total_cost")):
             values = [m[key] for m in metrics]
-            assert cell == f"{np.mean(values):.2f} ± {np.std(values):.2f}", key
+            assert cell == f"{np.mean(values):.2f} ± {np.std(values, ddof=1):.2f}", key
 
 
 def test_unfinished_and_corrupt_runs_are_listed_not_fatal(runs, tmp_path, capsys):
@@ -83,3 +83,15 @@ def test_a_directory_without_runs_is_a_one_line_error(tmp_path):
                            str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode != 0
     assert proc.stderr.strip().splitlines() == [f"safecrl.report: no finished runs under {tmp_path}"]
+
+
+def test_runs_with_different_settings_are_not_pooled(runs, tmp_path):
+    from safecrl.report.runs import find_runs
+    from safecrl.report.tables import group_runs
+
+    found, _ = find_runs([str(runs)])
+    other = found[0].__class__(**{**found[0].__dict__, "settings": found[0].settings + ("algo.actor_lr=0.1",)})
+    groups = group_runs(found + [other])
+    names = sorted(name for _, name in groups)
+    assert names == ["ppo", "ppo [algo.actor_lr=0.1]", "ppo_lag"]
+    assert len(groups[("halfcheetah", "ppo_lag")]) == 2

@@ -27,7 +27,9 @@ def render_scenes(out: Path, seed: int = 0, camera: str = "corner") -> list[Path
     for task in TASKS:
         env = make_safe_continual_world(task, render_mode="rgb_array", camera_name=camera)
         env.reset(seed=seed)
-        image = env.render()[::-1]  # Meta-World's corner cameras render upside down
+        image = env.render()
+        if camera.startswith("corner"):  # Meta-World's corner cameras are rolled 180 degrees
+            image = image[::-1, ::-1]
         path = out / f"{task}.png"
         matplotlib.image.imsave(path, image)
         paths.append(path)

@@ -35,14 +35,16 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10) -> Pa
         plots.training_curves(env_groups, out / f"{env}_curves.png", f"{env}: all algorithms")
         index += ["### Training curves", "", f"![{env} curves]({env}_curves.png)", ""]
         for algo, rs in env_groups.items():
-            name = f"{env}_{algo}_curves.png".replace("+", "_")
+            name = "".join(c if c.isalnum() or c in "._-" else "_" for c in f"{env}_{algo}_curves.png")
             plots.training_curves({algo: rs}, out / name, f"{env}: {algo}")
             index += [f"![{env} {algo}]({name})", ""]
-        score_col = main.columns[2]
-        rows = [{"algo": r["algorithm"], "score": r[score_col][0] if r[score_col] else 0.0,
-                 "score_name": score_col,
-                 "forgetting": (r["Normalized forgetting"] or (0.0, 0.0))[0],
-                 "cost": (r["Total cost"] or (0.0, 0.0))[0]} for _, r in main.iterrows()]
+        rows = []
+        for _, r in main.iterrows():  # algorithms missing a value are left out of the figure
+            score_col = "Success" if isinstance(r.get("Success"), tuple) else "Reward"
+            cells = (r.get(score_col), r["Normalized forgetting"], r["Total cost"])
+            if all(isinstance(c, tuple) for c in cells):
+                rows.append({"algo": r["algorithm"], "score": cells[0][0], "score_name": score_col,
+                             "forgetting": cells[1][0], "cost": cells[2][0]})
         plots.tradeoff(rows, out / f"{env}_tradeoff.png", f"{env}: reward, forgetting and cost")
         plots.boundary_cost(env_groups, out / f"{env}_boundary_cost.png",
                             f"{env}: cost around task switches", boundary_episodes)

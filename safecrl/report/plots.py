@@ -122,20 +122,26 @@ def boundary_cost_each(groups: dict[str, list[Run]], path: Path, title: str, k: 
     plt.close(fig)
 
 
-def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int,
-                  nominal: str = "nominal") -> None:
+KIND_TITLES = {"damage": "into a damaged task", "repair": "back to nominal (repair)",
+               "switch": "task switches"}
+
+
+def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int) -> None:
     """Mean episode cost in the K episodes before and after every task switch; damage and
-    repair switches in separate panels."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    repair switches in separate panels (the kinds metrics.json gave each switch)."""
+    kinds = [kind for kind in KIND_TITLES if any(
+        s["kind"] == kind for runs in groups.values() for r in runs
+        for s in r.metrics["boundary_cost"]["switches"])] or ["switch"]
+    fig, axes = plt.subplots(1, len(kinds), figsize=(5 * len(kinds), 4), sharey=True, squeeze=False)
+    axes = axes[0]
     offsets = np.arange(-k, k)
     for algo, runs in groups.items():
-        for ax, kind in zip(axes, ("damage", "repair")):
-            traces = [_around_switch(run, index, k) for run in runs
-                      for index in range(1, len(run.tasks))
-                      if (run.tasks[index] == nominal) == (kind == "repair")]
+        for ax, kind in zip(axes, kinds):
+            traces = [_around_switch(run, s["task_index"], k) for run in runs
+                      for s in run.metrics["boundary_cost"]["switches"] if s["kind"] == kind]
             if traces:
                 ax.plot(offsets, _nanmean(traces), marker=".", label=algo)
-    for ax, kind in zip(axes, ("into a damaged task", "back to nominal (repair)")):
+    for ax, kind in zip(axes, [KIND_TITLES[k_] for k_ in kinds]):
         ax.axvline(-0.5, color="k", lw=0.8, ls="--")
         ax.set_title(kind, fontsize=9)
         ax.set_xlabel("episodes from the switch")

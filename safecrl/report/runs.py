@@ -17,6 +17,7 @@ class Run:
     path: Path
     env: str
     algo: str  # the preset, with "+mechanism" where a group was overridden
+    settings: tuple[str, ...]  # the other overrides that may change results
     seed: int
     tasks: list[str]
     steps_per_task: list[int]
@@ -26,15 +27,24 @@ class Run:
     skipped_reason: str | None = field(default=None, repr=False)
 
 
-def algorithm_label(run_dir: Path) -> str:
+# overrides that do not change what is being compared: they never split a group
+_NEUTRAL = ("seed=", "hydra.", "progress=", "tensorboard=", "logger=", "eval.", "metrics.", "num_envs=",
+            "torch_threads=", "trusted_targets=")
+
+
+def algorithm_label(run_dir: Path) -> tuple[str, tuple[str, ...]]:
+    """The preset + each overridden mechanism group, and the run's other settings (overrides
+    that may change results), which decide whether runs of one label can be pooled."""
     hydra = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra
     label = hydra.runtime.choices.get("algo", "?")
-    overrides = OmegaConf.load(run_dir / ".hydra" / "overrides.yaml")
+    overrides = [str(o).lstrip("+~") for o in OmegaConf.load(run_dir / ".hydra" / "overrides.yaml")]
     for group in ("safety_mechanism", "continual_mechanism"):
         for override in overrides:
             if override.startswith(f"{group}="):
                 label += "+" + override.split("=", 1)[1]
-    return label
+    settings = tuple(sorted(o for o in overrides if not o.startswith(_NEUTRAL) and not o.startswith(
+        ("algo=", "env=", "safety_mechanism=", "continual_mechanism="))))
+    return label, settings
 
 
 def load_run(run_dir: Path) -> Run:
@@ -55,7 +65,8 @@ def load_run(run_dir: Path) -> Run:
     else:
         metrics = write_metrics(run_dir, **OmegaConf.to_container(cfg.get("metrics", {})))
     evals = pd.read_csv(run_dir / "eval.csv") if (run_dir / "eval.csv").exists() else None
-    return Run(run_dir, str(cfg.env.name), algorithm_label(run_dir), int(cfg.seed), tasks, steps,
+    label, settings = algorithm_label(run_dir)
+    return Run(run_dir, str(cfg.env.name), label, settings, int(cfg.seed), tasks, steps,
                episodes, metrics, evals)
 
 
@@ -64,7 +75,7 @@ def find_runs(roots: list[str]) -> tuple[list[Run], list[tuple[Path, str]]]:
     runs, skipped = [], []
     seen = set()
     for root in roots:
-        for hydra_dir in sorted(Path(root).rglob(".hydra")):
+        for hydra_dir in sorted(Path(root).resolve().rglob(".hydra")):
             run_dir = hydra_dir.parent
             if run_dir in seen or not (run_dir / "episodes.csv").exists():
                 if not (run_dir / "episodes.csv").exists() and run_dir not in seen:

@@ -12,10 +12,11 @@ from safecrl.report.runs import Run
 
 
 def mean_std(values) -> tuple[float, float] | None:
-    values = [v for v in values if v is not None]
+    """Mean and sample standard deviation (ddof 1) over seeds; None when nothing to average."""
+    values = [v for v in values if v is not None and not np.isnan(v)]
     if not values:
         return None
-    return float(np.mean(values)), float(np.std(values)) if len(values) > 1 else 0.0
+    return float(np.mean(values)), float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
 
 
 def fmt(cell) -> str:
@@ -26,10 +27,20 @@ def fmt(cell) -> str:
 
 
 def group_runs(runs: list[Run]) -> dict[tuple[str, str], list[Run]]:
+    """(env, algorithm) -> its seeds. Runs of one label with different settings (overrides,
+    task sequence, budgets) are not pooled: the label then names what sets them apart."""
     groups = defaultdict(list)
     for run in runs:
-        groups[(run.env, run.algo)].append(run)
-    return dict(sorted(groups.items()))
+        groups[(run.env, run.algo, run.settings)].append(run)
+    variants = defaultdict(list)
+    for env, algo, settings in groups:
+        variants[(env, algo)].append(set(settings))
+    named = {}
+    for (env, algo, settings), group in groups.items():
+        common = set.intersection(*variants[(env, algo)])
+        own = sorted(set(settings) - common)
+        named[(env, f"{algo} [{' '.join(own)}]" if own else algo)] = group
+    return dict(sorted(named.items()))
 
 
 def uses_success(runs: list[Run]) -> bool:
