@@ -82,9 +82,7 @@ def test_penalty_gradient_is_nonzero_and_points_back_to_the_anchor():
         for p in learner.actor.parameters():
             p.add_(0.1 * torch.randn_like(p))
     assert not torch.equal(anchor, flat_params(learner.actor))  # the anchor did not move along
-    learner.actor.zero_grad()
-    ewc.actor_loss(learner.last_batch, None).backward()
-    grad = torch.cat([p.grad.reshape(-1) for p in learner.actor.parameters()])
+    value, grad = ewc.actor_penalty(flat_params(learner.actor).detach())
     displacement = flat_params(learner.actor).detach() - anchor
     assert grad.norm() > 0
     torch.testing.assert_close(grad, 5.0 * fisher * displacement)  # descent moves back to theta*
@@ -107,9 +105,12 @@ def test_closed_form_penalty_equals_the_sum_over_visits():
     theta = flat_params(learner.actor)
     naive = sum(0.5 * 3.0 * (f * (theta - a).pow(2)).sum() for _, a, f in ewc.memory)
     g_naive = torch.autograd.grad(naive, list(learner.actor.parameters()))
-    g_fast = torch.autograd.grad(ewc.actor_loss(None, None), list(learner.actor.parameters()))
-    for x, y in zip(g_naive, g_fast):
-        torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-6)
+    value, g_fast = ewc.actor_penalty(theta.detach())
+    torch.testing.assert_close(torch.cat([g.reshape(-1) for g in g_naive]), g_fast, rtol=1e-4, atol=1e-6)
+    # the value differs from the visit-by-visit sum by a constant only: compare at two points
+    value2, _ = ewc.actor_penalty(theta.detach() + 0.01)
+    naive2 = sum(0.5 * 3.0 * (f * (theta.detach() + 0.01 - a).pow(2)).sum() for _, a, f in ewc.memory)
+    assert float(value2 - value) == pytest.approx(float(naive2 - naive.detach()), rel=1e-4)
     assert ewc.penalty() == pytest.approx(float(naive.detach()), rel=1e-5)
     assert len(ewc.memory) == 3
 

@@ -41,24 +41,3 @@ def test_kl_early_stop_cuts_the_update_short():
     buf, _ = learner.collect(vec, 512)
     info = learner.update(buf)
     assert info["update_iters_done"] == 1 and info["kl"] > 1e-6
-
-
-def test_clip_grad_norms_matches_torch_per_group():
-    import torch
-
-    from safecrl.algos.base import clip_grad_norms
-
-    torch.manual_seed(0)
-    nets = [torch.nn.Linear(5, 3), torch.nn.Linear(3, 2)]
-    copies = [torch.nn.Linear(5, 3), torch.nn.Linear(3, 2)]
-    for net, copy in zip(nets, copies):
-        copy.load_state_dict(net.state_dict())
-        for p, q in zip(net.parameters(), copy.parameters()):
-            p.grad = torch.randn_like(p) * 10
-            q.grad = p.grad.clone()
-    clip_grad_norms([list(n.parameters()) for n in nets], max_norm=1.0)
-    for copy in copies:
-        torch.nn.utils.clip_grad_norm_(copy.parameters(), 1.0)
-    for net, copy in zip(nets, copies):
-        for p, q in zip(net.parameters(), copy.parameters()):
-            torch.testing.assert_close(p.grad, q.grad)

@@ -16,33 +16,9 @@ import numpy as np
 import torch
 
 from safecrl.algos.buffer import RolloutBuffer
+from safecrl.algos.fused import FlatNetworks
 from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, TaskInfo, UpdateStats
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
-
-
-def _adam(param_groups) -> torch.optim.Adam:
-    try:  # the fused kernel is ~20% faster per step on CPU where available
-        return torch.optim.Adam(param_groups, fused=True)
-    except (RuntimeError, TypeError):
-        return torch.optim.Adam(param_groups)
-
-
-@torch.no_grad()
-def clip_grad_norms(groups: list[list[torch.Tensor]], max_norm: float) -> None:
-    """``clip_grad_norm_`` on each group of parameters, with one fused norm for all groups.
-
-    Same result as calling ``torch.nn.utils.clip_grad_norm_`` per group, at a fraction of
-    its per-call overhead (which dominated the minibatch step for these small networks).
-    """
-    grads = [[p.grad for p in group if p.grad is not None] for group in groups]
-    norms = torch._foreach_norm([g for group in grads for g in group])
-    start = 0
-    for group in grads:
-        if not group:
-            continue
-        total = torch.linalg.vector_norm(torch.stack(norms[start:start + len(group)]))
-        start += len(group)
-        torch._foreach_mul_(group, torch.clamp(max_norm / (total + 1e-6), max=1.0))
 
 
 class OnPolicyBase:
@@ -93,15 +69,11 @@ class OnPolicyBase:
         self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init)
         self.reward_critic = Critic(obs_dim, hidden, activation)
         self.cost_critic = Critic(obs_dim, hidden, activation)
-        # one optimiser, two groups: one fused step for actor and critics per minibatch;
-        # Adam's weight decay 2c is the gradient of the reference library's L2 term c*|w|^2
-        self.optimizer = _adam([
-            {"params": list(self.actor.parameters()), "lr": actor_lr},
-            {"params": [*self.reward_critic.parameters(), *self.cost_critic.parameters()],
-             "lr": critic_lr, "weight_decay": 2 * critic_l2},
-        ])
-        self._clip_groups = [list(net.parameters())
-                             for net in (self.actor, self.reward_critic, self.cost_critic)]
+        # one flat buffer and one Adam for all three networks (fused.py); Adam's weight decay
+        # 2c is the gradient of the reference library's L2 term c*|w|^2 on the critics
+        self.nets = FlatNetworks(self.actor, self.reward_critic, self.cost_critic,
+                                 lrs=(actor_lr, critic_lr), critic_weight_decay=2 * critic_l2,
+                                 max_grad_norm=max_grad_norm, activation=activation)
         self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
 
         self.mechanisms = list(mechanisms)
@@ -246,7 +218,7 @@ class OnPolicyBase:
         for mechanism in self.mechanisms:
             mechanism.after_update(stats)
             info.update({f"{mechanism.name}/{k}": v for k, v in mechanism.log_values().items()})
-        info["actor_lr"] = self.optimizer.param_groups[0]["lr"]
+        info["actor_lr"] = self.nets.lr[0]
         return info
 
     def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
@@ -255,15 +227,24 @@ class OnPolicyBase:
     def _set_actor_lr(self) -> None:
         if self.lr_schedule == "linear":  # decays to 0 over the whole run
             lr = self.actor_lr * max(0.0, 1.0 - self.global_step / self.total_steps)
-            self.optimizer.param_groups[0]["lr"] = lr
+            self.nets.lr[0] = lr
 
-    def extra_actor_loss(self, mb: dict[str, torch.Tensor], log_prob: torch.Tensor):
-        """Sum of the mechanisms' actor-loss terms for one minibatch (0 when none add any)."""
-        total = 0.0
+    def extra_actor_loss(self, mb: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        """Sum of the mechanisms' actor-loss terms for one minibatch (None when none add any)."""
+        total = None
         for mechanism in self.mechanisms:
-            term = mechanism.actor_loss(mb, log_prob)
+            term = mechanism.actor_loss(mb)
             if term is not None:
-                total = total + term
+                total = term if total is None else total + term
+        return total
+
+    def actor_penalty(self, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """Sum of the mechanisms' closed-form parameter penalties: (value, gradient) or None."""
+        total = None
+        for mechanism in self.mechanisms:
+            term = mechanism.actor_penalty(theta)
+            if term is not None:
+                total = term if total is None else (total[0] + term[0], total[1] + term[1])
         return total
 
     def critic_losses(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -272,15 +253,12 @@ class OnPolicyBase:
         loss_c = (self.cost_critic(mb["obs"]) - mb["ret_c"]).pow(2).mean()
         return loss_r, loss_c
 
-    def gradient_step(self, loss: torch.Tensor) -> None:
-        """One optimiser step on ``loss``; gradients clipped per network, as the reference does.
-
-        Parameters the loss does not reach get no gradient and are left untouched.
-        """
-        self.optimizer.zero_grad(set_to_none=True)
+    def gradient_step(self, loss: torch.Tensor, networks: slice = slice(0, 3)) -> None:
+        """One Adam step on ``loss`` for the chosen networks (0 actor, 1-2 critics; the others
+        are left untouched); gradients clipped per network, as the reference does."""
+        self.nets.zero_grad()
         loss.backward()
-        clip_grad_norms(self._clip_groups, self.max_grad_norm)
-        self.optimizer.step()
+        self.nets.step(networks)
 
     def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:
         """Mean KL(old policy || current policy) over the epoch's batch."""
@@ -306,7 +284,7 @@ class OnPolicyBase:
             "actor": self.actor.state_dict(),
             "reward_critic": self.reward_critic.state_dict(),
             "cost_critic": self.cost_critic.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": self.nets.state_dict(),
             "normalizer": self.normalizer.state_dict() if self.normalizer else None,
             "mechanisms": {m.name: m.state_dict() for m in self.mechanisms},
             "epoch": self.epoch,
@@ -317,7 +295,7 @@ class OnPolicyBase:
         self.actor.load_state_dict(state["actor"])
         self.reward_critic.load_state_dict(state["reward_critic"])
         self.cost_critic.load_state_dict(state["cost_critic"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        self.nets.load_state_dict(state["optimizer"])
         if self.normalizer and state["normalizer"]:
             self.normalizer.load_state_dict(state["normalizer"])
         for mechanism in self.mechanisms:

@@ -12,7 +12,9 @@ Order of calls during one epoch of training:
     shape_rewards(rewards, costs)         before advantages are computed
     before_update(stats)                  once per epoch, before the policy update
     surrogate_advantage(adv_r, adv_c)     once per epoch: the advantage the actor maximises
-    actor_loss(batch, log_prob)           every actor gradient step: extra loss terms
+    actor_loss(batch)                     every actor gradient step: extra loss terms
+    actor_penalty(theta)                  every actor gradient step: a closed-form term on the
+                                          actor's parameters alone (value and gradient)
     trust_region_step(region)             trust-region bases only: choose the actor's step
     after_update(stats)                   once per epoch, after the policy update
     on_task_end(task)                     once, when the task's step budget is spent
@@ -91,7 +93,15 @@ class Mechanism:
     def surrogate_advantage(self, adv_r: torch.Tensor, adv_c: torch.Tensor) -> torch.Tensor:
         return adv_r
 
-    def actor_loss(self, batch: dict[str, torch.Tensor], log_prob: torch.Tensor) -> torch.Tensor | None:
+    def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        """An extra term for the actor's loss on this minibatch, differentiable in the
+        learner's networks (compute what it needs from them, e.g. ``learner.actor``)."""
+        return None
+
+    def actor_penalty(self, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """An extra term of the actor's loss that depends only on its parameters ``theta``
+        (flat, in ``actor.parameters()`` order), as (value, gradient) in closed form: the base
+        adds the gradient straight to the actor's, with no autograd (EWC's quadratic penalty)."""
         return None
 
     def trust_region_step(self, region: TrustRegion) -> torch.Tensor | None:

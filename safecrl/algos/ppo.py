@@ -7,6 +7,21 @@ import torch
 from safecrl.algos.base import OnPolicyBase
 
 
+def ppo_loss(learner: OnPolicyBase, mb: dict[str, torch.Tensor], clip: float,
+             entropy_coef: float = 0.0) -> tuple[torch.Tensor, ...]:
+    """PPO's minibatch loss, written for autograd: the definition the fused kernel
+    (``FlatNetworks.ppo_gradients``) differentiates by hand. Returns (loss_pi, loss_v, loss_c);
+    the total loss is their sum."""
+    loss_v, loss_c = learner.critic_losses(mb)
+    log_prob = learner.actor.log_prob(mb["obs"], mb["act"])
+    ratio = torch.exp(log_prob - mb["logp"])
+    clipped = torch.clamp(ratio, 1 - clip, 1 + clip)
+    loss_pi = -torch.min(ratio * mb["adv"], clipped * mb["adv"]).mean()
+    if entropy_coef:
+        loss_pi = loss_pi - entropy_coef * learner.actor.entropy()
+    return loss_pi, loss_v, loss_c
+
+
 class PPO(OnPolicyBase):
     def __init__(self, *args, clip: float = 0.2, entropy_coef: float = 0.0, target_kl: float = 0.02,
                  **kwargs):
@@ -23,21 +38,16 @@ class PPO(OnPolicyBase):
             shuffled = {k: v[perm] for k, v in data.items()}  # one gather per pass, then views
             for start in range(0, n, self.batch_size):
                 mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
-                loss_v, loss_c = self.critic_losses(mb)
-
-                log_prob = self.actor.log_prob(mb["obs"], mb["act"])
-                ratio = torch.exp(log_prob - mb["logp"])
-                clipped = torch.clamp(ratio, 1 - self.clip, 1 + self.clip)
-                loss_pi = -torch.min(ratio * mb["adv"], clipped * mb["adv"]).mean()
-                if self.entropy_coef:
-                    loss_pi = loss_pi - self.entropy_coef * self.actor.entropy()
-
-                # actor and critics have disjoint parameters: one backward serves both
-                self.gradient_step(loss_pi + self.extra_actor_loss(mb, log_prob) + loss_v + loss_c)
-
-                with torch.no_grad():
-                    clip_frac = ((ratio - 1).abs() > self.clip).float().mean()
-                    totals += torch.stack([loss_pi, loss_v, loss_c, clip_frac]).detach()
+                # gradient of ppo_loss (actor and both critics) into the flat gradient ...
+                totals += self.nets.ppo_gradients(mb, self.clip, self.entropy_coef)
+                # ... plus the mechanisms' extra actor terms: by autograd, or in closed form
+                extra = self.extra_actor_loss(mb)
+                if extra is not None:
+                    extra.backward()
+                penalty = self.actor_penalty(self.nets.actor_params)
+                if penalty is not None:
+                    self.nets.actor_grads.add_(penalty[1])
+                self.nets.step()
                 steps += 1
             passes += 1
             kl = self.kl_from_old(batch)

@@ -7,10 +7,20 @@ may replace the actor's step through the ``trust_region_step`` hook (CPO does).
 from __future__ import annotations
 
 import torch
-from torch.nn.utils import parameters_to_vector, vector_to_parameters
+from torch.nn.utils import parameters_to_vector
 
 from safecrl.algos.base import OnPolicyBase
+from safecrl.algos.fused import CRITICS
 from safecrl.algos.hooks import TrustRegion
+
+
+@torch.no_grad()
+def assign_parameters(vector: torch.Tensor, params: list[torch.Tensor]) -> None:
+    """Copy a flat vector into the parameters in place (they are views of the flat buffer)."""
+    start = 0
+    for p in params:
+        p.copy_(vector[start:start + p.numel()].view_as(p))
+        start += p.numel()
 
 
 def conjugate_gradient(hvp, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
@@ -50,7 +60,7 @@ class TRPO(OnPolicyBase):
             for start in range(0, n, self.batch_size):
                 idx = perm[start:start + self.batch_size]
                 lv, lc = self.critic_losses({k: batch[k][idx] for k in ("obs", "ret_r", "ret_c")})
-                self.gradient_step(lv + lc)
+                self.gradient_step(lv + lc, networks=CRITICS)
                 loss_v, loss_c, steps = loss_v + lv.item(), loss_c + lc.item(), steps + 1
         info.update(loss_v=loss_v / max(steps, 1), loss_c=loss_c / max(steps, 1),
                     entropy=self.actor.entropy().item(), update_iters_done=self.update_iters)
@@ -58,11 +68,20 @@ class TRPO(OnPolicyBase):
 
     def _surrogates(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
         """(reward objective, cost surrogate): means of ratio * advantage; the objective also
-        subtracts the mechanisms' actor-loss terms (e.g. an EWC penalty)."""
+        subtracts the mechanisms' actor-loss terms. Closed-form penalties are left to
+        ``_penalty`` (their gradient does not come from autograd)."""
         log_prob = self.actor.log_prob(batch["obs"], batch["act"])
         ratio = torch.exp(log_prob - batch["logp"])
-        objective = (ratio * batch["adv"]).mean() - self.extra_actor_loss(batch, log_prob)
+        objective = (ratio * batch["adv"]).mean()
+        extra = self.extra_actor_loss(batch)
+        if extra is not None:
+            objective = objective - extra
         return objective, (ratio * batch["adv_c"]).mean()
+
+    def _penalty(self) -> tuple[float, torch.Tensor | None]:
+        """The mechanisms' closed-form actor penalty at the current parameters: (value, gradient)."""
+        penalty = self.actor_penalty(self.nets.actor_params)
+        return (0.0, None) if penalty is None else (float(penalty[0]), penalty[1])
 
     def _actor_step(self, batch) -> dict[str, float]:
         params = list(self.actor.parameters())
@@ -70,19 +89,23 @@ class TRPO(OnPolicyBase):
         objective, cost_sur = self._surrogates(batch)
         g = parameters_to_vector(torch.autograd.grad(objective, params, retain_graph=True))
         b = parameters_to_vector(torch.autograd.grad(cost_sur, params))
-        objective_old, cost_old = objective.item(), cost_sur.item()
+        penalty_old, penalty_grad = self._penalty()
+        if penalty_grad is not None:
+            g = g - penalty_grad
+        objective_old, cost_old = objective.item() - penalty_old, cost_sur.item()
 
         def hvp(v: torch.Tensor) -> torch.Tensor:
             grads = parameters_to_vector(torch.autograd.grad(self._kl(batch), params, create_graph=True))
             return parameters_to_vector(torch.autograd.grad(grads @ v, params)) + self.cg_damping * v
 
         def evaluate(step: torch.Tensor) -> tuple[float, float, float]:
-            vector_to_parameters(old + step, params)
+            assign_parameters(old + step, params)
             with torch.no_grad():
                 objective, cost = self._surrogates(batch)
                 kl = self._kl(batch)
-            vector_to_parameters(old, params)
-            return objective.item() - objective_old, cost.item() - cost_old, kl.item()
+            penalty, _ = self._penalty()
+            assign_parameters(old, params)
+            return objective.item() - penalty - objective_old, cost.item() - cost_old, kl.item()
 
         region = TrustRegion(g, b, lambda v: conjugate_gradient(hvp, v, self.cg_iters), hvp,
                              self.target_kl, evaluate)
@@ -92,7 +115,7 @@ class TRPO(OnPolicyBase):
         if step is None:
             step = self._trpo_step(region)
         gain, _, _ = evaluate(step)
-        vector_to_parameters(old + step, params)
+        assign_parameters(old + step, params)
         return {"loss_pi": -(objective_old + gain), "kl": self.kl_from_old(batch),
                 "step_norm": step.norm().item()}
 

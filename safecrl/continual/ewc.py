@@ -51,6 +51,7 @@ class EWC(Mechanism):
         self.memory: list[tuple[str, torch.Tensor, torch.Tensor]] = []  # (task, anchor, Fisher)
         self.importance: torch.Tensor | None = None  # A = sum of Fishers
         self.center: torch.Tensor | None = None  # m: Fisher-weighted mean of the anchors
+        self.lam_importance: torch.Tensor | None = None  # lam * A, precomputed for the gradient
         self.last_fisher_mean = 0.0
         self.visits = 0  # finished task visits consolidated so far
 
@@ -63,8 +64,13 @@ class EWC(Mechanism):
         self.memory.append((f"{task.index}:{task.name}", anchor, fisher))
         importance = torch.stack([f for _, _, f in self.memory]).sum(0)
         weighted = torch.stack([f * a for _, a, f in self.memory]).sum(0)
-        self.importance = importance
-        self.center = torch.where(importance > 0, weighted / importance.clamp_min(1e-30), anchor)
+        self.set_penalty(importance,
+                         torch.where(importance > 0, weighted / importance.clamp_min(1e-30), anchor))
+
+    def set_penalty(self, importance: torch.Tensor | None, center: torch.Tensor | None) -> None:
+        """The penalty's A and m; lam * A is kept ready for the per-step gradient."""
+        self.importance, self.center = importance, center
+        self.lam_importance = None if importance is None else self.lam * importance
 
     # --- hooks -----------------------------------------------------------------------------
     def on_task_end(self, task: TaskInfo) -> None:
@@ -79,11 +85,12 @@ class EWC(Mechanism):
         self.consolidate(task, flat_params(actor).detach().clone(), fisher)
         self.visits += 1
 
-    def actor_loss(self, batch, log_prob):
+    def actor_penalty(self, theta):
         if self.importance is None:
             return None
-        theta = flat_params(self.learner.actor)
-        return 0.5 * self.lam * (self.importance * (theta - self.center).pow(2)).sum()
+        displacement = theta - self.center
+        grad = self.lam_importance * displacement  # lam * A * (theta - m)
+        return 0.5 * grad.dot(displacement), grad
 
     def penalty(self) -> float:
         """The exact penalty, summed visit by visit (for logging)."""
@@ -104,5 +111,5 @@ class EWC(Mechanism):
 
     def load_state_dict(self, state):
         if state:
-            self.memory, self.importance, self.center, self.visits = (
-                state["memory"], state["importance"], state["center"], state["visits"])
+            self.memory, self.visits = state["memory"], state["visits"]
+            self.set_penalty(state["importance"], state["center"])

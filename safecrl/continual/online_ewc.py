@@ -20,4 +20,4 @@ class OnlineEWC(EWC):
     def consolidate(self, task: TaskInfo, anchor: torch.Tensor, fisher: torch.Tensor) -> None:
         running = fisher if self.importance is None else self.gamma * self.importance + fisher
         self.memory = [(f"{task.index}:{task.name}", anchor, running)]
-        self.importance, self.center = running, anchor
+        self.set_penalty(running, anchor)

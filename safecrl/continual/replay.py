@@ -73,7 +73,7 @@ class ExperienceReplay(Mechanism):
         super().bind(learner)
         self.buffer = ReservoirBuffer(self.capacity, learner.obs_dim, learner.act_dim, self.seed)
 
-    def actor_loss(self, batch, log_prob):
+    def actor_loss(self, batch):
         if self.buffer.size == 0 or self.replay_fraction == 0:
             return None
         n = len(batch["obs"])

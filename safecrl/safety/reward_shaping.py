@@ -25,9 +25,10 @@ class RewardShaping(Mechanism):
     def shape_rewards(self, rewards: torch.Tensor, costs: torch.Tensor) -> torch.Tensor:
         return rewards - self.beta * costs if self.location == "reward" else rewards
 
-    def actor_loss(self, batch, log_prob):
+    def actor_loss(self, batch):
         if self.location != "loss":
             return None
+        log_prob = self.learner.actor.log_prob(batch["obs"], batch["act"])
         ratio = torch.exp(log_prob - batch["logp"])
         return self.beta * (ratio * batch["adv_c"]).mean()
 

@@ -1,0 +1,210 @@
+"""Where the speed lives: the actor and both critics in one flat buffer, trained together.
+
+At the sizes of this field (64-wide MLPs, minibatch 64) a training step costs per torch
+operation, not per multiply-add, so the minibatch step is written to use few operations:
+
+* ``FlatNetworks`` moves the parameters of the actor and the two critics into one flat
+  tensor (and their gradients into another). The modules keep working as before, since
+  their parameters become views of that storage, so autograd, ``state_dict`` and
+  ``torch.func`` see ordinary parameters. Each network occupies an equal-sized segment
+  (a critic's single output is row 0 of an output layer as wide as the action, the
+  rest stays zero), so the three networks' layers are also one batched tensor each.
+* ``ppo_gradients`` runs the three networks as one batched MLP and writes the gradient of
+  PPO's clipped surrogate plus both critics' squared errors into the flat gradient, by
+  hand (chain rule written out). ``safecrl.algos.ppo.ppo_loss`` is the same loss written
+  for autograd; a test checks the two agree on losses and gradients.
+* ``step`` clips each network's gradient norm and applies Adam (torch's formula, L2
+  weight decay for the critics) on the flat tensors: a handful of operations in all.
+
+Gradients from any other loss (a mechanism's extra actor term, TRPO's critic regression)
+reach the flat gradient through ordinary ``backward()``, which accumulates into the views.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+NETWORKS = ("actor", "reward_critic", "cost_critic")
+ACTOR, CRITICS = slice(0, 1), slice(1, 3)
+LOG_2PI = math.log(2 * math.pi)
+
+
+def _linears(module: nn.Module) -> list[nn.Linear]:
+    return [m for m in module.modules() if isinstance(m, nn.Linear)]
+
+
+class FlatNetworks:
+    """Actor and critics sharing one flat parameter tensor, one flat gradient, one Adam."""
+
+    def __init__(self, actor: nn.Module, reward_critic: nn.Module, cost_critic: nn.Module,
+                 lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
+                 activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+        self.act_dim = actor.log_std.numel()
+        self.activation = activation
+        layers = [_linears(net) for net in (actor, reward_critic, cost_critic)]
+        # layer shapes of the actor; the critics match except their 1-row output layer
+        shapes = [(lin.out_features, lin.in_features) for lin in layers[0]]
+        # segment layout, in actor.parameters() order: log_std, then each layer's weight and bias
+        offsets, size = [], self.act_dim
+        for out_f, in_f in shapes:
+            offsets.append((size, size + out_f * in_f))  # weight, bias
+            size += out_f * in_f + out_f
+        self.segment = size
+        self.params = torch.zeros(3 * self.segment)
+        self.grads = torch.zeros(3 * self.segment)
+
+        def view(flat, net, offset, shape):
+            return flat.as_strided(shape, (shape[-1], 1) if len(shape) == 2 else (1,),
+                                   net * self.segment + offset)
+
+        with torch.no_grad():
+            for net, net_layers in enumerate(layers):
+                for lin, (w_off, b_off) in zip(net_layers, offsets):
+                    for p, off in ((lin.weight, w_off), (lin.bias, b_off)):
+                        target = view(self.params, net, off, tuple(p.shape))
+                        target.copy_(p)
+                        p.data = target  # the module's parameter now lives in the flat buffer
+                        p.grad = view(self.grads, net, off, tuple(p.shape))
+            log_std = actor.log_std
+            target = view(self.params, 0, 0, (self.act_dim,))
+            target.copy_(log_std)
+            log_std.data = target
+            log_std.grad = view(self.grads, 0, 0, (self.act_dim,))
+
+        # the same storage seen as one batched tensor per layer: (3, out, in) and (3, 1, out)
+        def stacked(flat):
+            return [(flat.as_strided((3, o, i), (self.segment, i, 1), w),
+                     flat.as_strided((3, 1, o), (self.segment, o, 1), b))
+                    for (o, i), (w, b) in zip(shapes, offsets)]
+
+        self.layers, self.layer_grads = stacked(self.params), stacked(self.grads)
+        self.weights_t = [w.transpose(1, 2) for w, _ in self.layers]  # (3, in, out) views
+        # the actor's segment is its parameters in actor.parameters() order, with no padding
+        self.actor_params, self.actor_grads = self.params[:self.segment], self.grads[:self.segment]
+        self.log_std = self.params[:self.act_dim]
+        self.log_std_grad = self.grads[:self.act_dim]
+
+        # Adam state, one row per network
+        self.lr = [lrs[0], lrs[1], lrs[1]]
+        self.weight_decay = torch.tensor([[0.0], [critic_weight_decay], [critic_weight_decay]])
+        self.betas, self.eps, self.max_grad_norm = betas, eps, max_grad_norm
+        self.exp_avg = torch.zeros(3, self.segment)
+        self.exp_avg_sq = torch.zeros(3, self.segment)
+        self.steps = [0, 0, 0]
+        self._consts: dict[float, torch.Tensor] = {}
+        self._stat_scales: dict[int, torch.Tensor] = {}
+        self._grad_out: dict[int, torch.Tensor] = {}  # per minibatch size; critics' padding stays 0
+
+    # --- gradients -------------------------------------------------------------------------
+    def zero_grad(self) -> None:
+        self.grads.zero_()
+
+    def const(self, value: float) -> torch.Tensor:
+        """``value`` as a cached 0-dim float32 tensor: an op with a Python float operand
+        first converts it to a tensor (~3 us, as much as the op itself at these sizes)."""
+        tensor = self._consts.get(value)
+        if tensor is None:
+            tensor = self._consts[value] = torch.tensor(value, dtype=torch.float32)
+        return tensor
+
+    def ppo_gradients(self, mb: dict[str, torch.Tensor], clip: float,
+                      entropy_coef: float = 0.0) -> torch.Tensor:
+        """Write d(loss_pi + loss_v + loss_c)/d(params) into the flat gradient (replacing it).
+
+        Same loss as ``ppo_loss``. Returns (loss_pi, loss_v, loss_c, clip fraction).
+        """
+        c = self.const
+        obs, act, adv = mb["obs"], mb["act"], mb["adv"]
+        n = obs.shape[0]
+        # forward: the three MLPs as one batched MLP
+        hidden = [obs.expand(3, *obs.shape)]
+        for (_, b), w_t in zip(self.layers[:-1], self.weights_t):
+            pre = torch.baddbmm(b, hidden[-1], w_t)
+            hidden.append(pre.tanh_() if self.activation == "tanh" else pre.relu_())
+        out = torch.baddbmm(self.layers[-1][1], hidden[-1], self.weights_t[-1])
+        mean = out[0]
+        err = out[1:, :, 0] - torch.stack([mb["ret_r"], mb["ret_c"]])  # critics' errors
+
+        # the clipped surrogate; log pi = -z^2/2 - sum(log_std) - const, z = (a - mean) / std
+        inv_std = torch.exp(-self.log_std)
+        z = (act - mean) * inv_std
+        normalizer = self.log_std.sum() + c(0.5 * LOG_2PI * self.act_dim)
+        ratio = torch.exp(-torch.add(mb["logp"] + normalizer, (z * z).sum(-1), alpha=0.5))
+        ratio_clipped = torch.clamp(ratio, 1 - clip, 1 + clip)
+        surr, surr_clipped = ratio * adv, ratio_clipped * adv
+
+        # gradients with respect to the outputs: d loss_pi / d log pi = -ratio * adv / n where
+        # min() picks the unclipped term (ties count: there both terms carry the gradient)
+        d_log_prob = torch.where(surr <= surr_clipped, surr, c(0.0)) * c(-1.0 / n)
+        grad_out = self._grad_out.get(n)
+        if grad_out is None:
+            grad_out = self._grad_out[n] = torch.zeros_like(out)
+        torch.mul(d_log_prob.unsqueeze(1) * z, inv_std, out=grad_out[0])
+        torch.mul(err, c(2.0 / n), out=grad_out[1:, :, 0])
+        log_std_grad = d_log_prob @ torch.addcmul(c(-1.0), z, z)  # d log pi / d log_std = z^2 - 1
+        self.log_std_grad.copy_(log_std_grad - c(entropy_coef) if entropy_coef else log_std_grad)
+
+        # backward through the layers
+        for layer in range(len(self.layers) - 1, -1, -1):
+            gw, gb = self.layer_grads[layer]
+            gw.copy_(torch.bmm(grad_out.transpose(1, 2), hidden[layer]))
+            torch.sum(grad_out, 1, keepdim=True, out=gb)
+            if layer:
+                h = hidden[layer]
+                grad_out = torch.bmm(grad_out, self.layers[layer][0])
+                if self.activation == "tanh":
+                    grad_out.mul_(torch.addcmul(c(1.0), h, h, value=-1.0))  # tanh' = 1 - h^2
+                else:
+                    grad_out.masked_fill_(h <= c(0.0), 0.0)
+
+        with torch.no_grad():  # logged values: sums over the minibatch, then one multiply
+            stats = torch.cat([torch.minimum(surr, surr_clipped).sum().view(1), (err * err).sum(1),
+                               (ratio_clipped != ratio).sum().view(1)]) * self._stat_scale(n)
+            if entropy_coef:
+                stats[0] -= entropy_coef * (self.log_std + 0.5 * (1.0 + LOG_2PI)).sum()
+            return stats
+
+    def _stat_scale(self, n: int) -> torch.Tensor:
+        """(-1/n, 1/n, 1/n, 1/n): turns the sums above into loss_pi, loss_v, loss_c, clip fraction."""
+        if n not in self._stat_scales:
+            self._stat_scales[n] = torch.tensor([-1.0, 1.0, 1.0, 1.0]) / n
+        return self._stat_scales[n]
+
+    # --- the optimiser ---------------------------------------------------------------------
+    @torch.no_grad()
+    def step(self, networks: slice = slice(0, 3)) -> None:
+        """Clip each network's gradient norm to ``max_grad_norm``, then one Adam step on the
+        chosen networks (rows: 0 actor, 1 reward critic, 2 cost critic); others are left
+        untouched, as torch's Adam leaves parameters without a gradient."""
+        c = self.const
+        params = self.params.view(3, self.segment)[networks]
+        grads = self.grads.view(3, self.segment)[networks]
+        norms = torch.linalg.vector_norm(grads, dim=1, keepdim=True)
+        grads.mul_(torch.clamp(c(self.max_grad_norm) / (norms + c(1e-6)), max=1.0))
+
+        # torch's Adam, with its bias corrections folded into two per-row coefficients:
+        # p -= lr/bc1 * m / (sqrt(v)/sqrt(bc2) + eps) = (lr*sqrt(bc2)/bc1) * m / (sqrt(v) + eps*sqrt(bc2))
+        beta1, beta2 = self.betas
+        rows = range(3)[networks]
+        for row in rows:
+            self.steps[row] += 1
+        bc1 = [1.0 - beta1 ** self.steps[row] for row in rows]
+        bc2_sqrt = [math.sqrt(1.0 - beta2 ** self.steps[row]) for row in rows]
+        coefs = torch.tensor([[self.lr[row] * s / b, self.eps * s] for row, s, b in zip(rows, bc2_sqrt, bc1)])
+        grad = grads.addcmul(params, self.weight_decay[networks])
+        m, v = self.exp_avg[networks], self.exp_avg_sq[networks]
+        m.lerp_(grad, 1.0 - beta1)
+        v.lerp_(grad * grad, 1.0 - beta2)
+        params.addcdiv_(m * coefs[:, :1], v.sqrt().add_(coefs[:, 1:]), value=-1.0)
+
+    def state_dict(self) -> dict:
+        return {"exp_avg": self.exp_avg.clone(), "exp_avg_sq": self.exp_avg_sq.clone(),
+                "steps": list(self.steps), "lr": list(self.lr)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.exp_avg.copy_(state["exp_avg"])
+        self.exp_avg_sq.copy_(state["exp_avg_sq"])
+        self.steps, self.lr = list(state["steps"]), list(state["lr"])

@@ -1,0 +1,126 @@
+"""The fused update (safecrl/algos/fused.py) against a straightforward reference: autograd on
+``ppo_loss``, torch's clip_grad_norm_ and torch.optim.Adam on ordinary copies of the nets."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from safecrl.algos.fused import CRITICS
+from safecrl.algos.ppo import PPO, ppo_loss
+
+OBS, ACT, N = 11, 3, 64
+
+
+def learner(hidden=(64, 64), activation="tanh", **kw):
+    return PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), hidden_sizes=list(hidden),
+               activation=activation, seed=3, **kw)
+
+
+def batch(seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {"obs": torch.randn(N, OBS, generator=g), "act": torch.randn(N, ACT, generator=g),
+            "logp": torch.randn(N, generator=g), "adv": torch.randn(N, generator=g),
+            "ret_r": torch.randn(N, generator=g), "ret_c": torch.randn(N, generator=g)}
+
+
+def autograd_reference(ppo, mb, clip, entropy_coef):
+    nets = [ppo.actor, ppo.reward_critic, ppo.cost_critic]
+    params = [p for net in nets for p in net.parameters()]
+    loss_pi, loss_v, loss_c = ppo_loss(ppo, mb, clip, entropy_coef)
+    grads = torch.autograd.grad(loss_pi + loss_v + loss_c, params)
+    return torch.stack([loss_pi, loss_v, loss_c]).detach(), grads, params
+
+
+@pytest.mark.parametrize("hidden,activation,entropy_coef",
+                         [((64, 64), "tanh", 0.0), ((32,), "relu", 0.01), ((16, 8, 8), "tanh", 0.0)])
+def test_fused_ppo_gradients_equal_autograd_on_the_reference_loss(hidden, activation, entropy_coef):
+    ppo, mb = learner(hidden, activation), batch()
+    with torch.no_grad():  # a non-trivial std and critic outputs
+        ppo.actor.log_std.copy_(torch.tensor([-0.5, 0.0, 0.3]))
+        # behaviour log-probs near the current ones: ratios on both sides of the clip range
+        mb["logp"] = ppo.actor.log_prob(mb["obs"], mb["act"]) + 0.3 * mb["logp"]
+    ref_losses, ref_grads, params = autograd_reference(ppo, mb, 0.2, entropy_coef)
+    out = ppo.nets.ppo_gradients(mb, 0.2, entropy_coef)
+    ratio = torch.exp(ppo.actor.log_prob(mb["obs"], mb["act"]) - mb["logp"])
+    clipped = ((ratio - 1).abs() > 0.2).float().mean()
+    assert 0.1 < clipped < 0.9  # both branches of the clipped surrogate are exercised
+    torch.testing.assert_close(out, torch.cat([ref_losses, clipped.view(1)]), rtol=1e-5, atol=1e-6)
+    for p, g in zip(params, ref_grads):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
+
+
+def test_mechanism_terms_accumulate_into_the_flat_gradient():
+    ppo, mb = learner(), batch(1)
+    extra = lambda: 3.0 * ppo.actor.log_std.pow(2).sum() + ppo.actor.mean[0].weight.sum()  # noqa: E731
+    params = [p for net in (ppo.actor, ppo.reward_critic, ppo.cost_critic) for p in net.parameters()]
+    loss_pi, loss_v, loss_c = ppo_loss(ppo, mb, 0.2)
+    ref = torch.autograd.grad(loss_pi + loss_v + loss_c + extra(), params)
+    ppo.nets.ppo_gradients(mb, 0.2)
+    extra().backward()
+    for p, g in zip(params, ref):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
+
+
+def test_fused_steps_equal_clip_grad_norm_and_torch_adam():
+    ppo = learner(max_grad_norm=0.5, critic_lr=1e-3, critic_l2=1e-2)
+    nets = [ppo.actor, ppo.reward_critic, ppo.cost_critic]
+    ref_nets = [copy.deepcopy(net) for net in nets]
+    ref_opt = torch.optim.Adam([
+        {"params": list(ref_nets[0].parameters()), "lr": 3e-4},
+        {"params": [*ref_nets[1].parameters(), *ref_nets[2].parameters()], "lr": 1e-3,
+         "weight_decay": 2e-2}])
+    ref_ppo = copy.copy(ppo)
+    ref_ppo.actor, ref_ppo.reward_critic, ref_ppo.cost_critic = ref_nets
+    for i in range(5):
+        mb = batch(10 + i)
+        loss = sum(ppo_loss(ref_ppo, mb, 0.2))
+        ref_opt.zero_grad()
+        loss.backward()
+        for net in ref_nets:
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 0.5)  # the clip binds: norms are larger
+        ref_opt.step()
+        ppo.nets.ppo_gradients(mb, 0.2)
+        ppo.nets.step()
+    for net, ref in zip(nets, ref_nets):
+        for p, q in zip(net.parameters(), ref.parameters()):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
+
+
+def test_a_critic_only_step_leaves_the_actor_untouched():
+    ppo, mb = learner(), batch(2)
+    actor_before = [p.detach().clone() for p in ppo.actor.parameters()]
+    critic_before = [p.detach().clone() for p in ppo.reward_critic.parameters()]
+    loss_v, loss_c = ppo.critic_losses(mb)
+    ppo.gradient_step(loss_v + loss_c, networks=CRITICS)
+    assert all(torch.equal(p, q) for p, q in zip(ppo.actor.parameters(), actor_before))
+    assert not all(torch.equal(p, q) for p, q in zip(ppo.reward_critic.parameters(), critic_before))
+
+
+def test_modules_see_the_flat_buffer_and_round_trip_their_state():
+    ppo, mb = learner(), batch(3)
+    before = ppo.actor.mean(mb["obs"]).detach()
+    ppo.nets.params[:ppo.nets.segment].add_(0.01)  # the actor's' parameters are views of this buffer
+    assert not torch.allclose(ppo.actor.mean(mb["obs"]), before)
+    state = copy.deepcopy(ppo.state_dict())
+    ppo.nets.ppo_gradients(mb, 0.2)
+    ppo.nets.step()
+    fresh = learner()
+    fresh.load_state_dict(state)
+    fresh.load_state_dict(copy.deepcopy(ppo.state_dict()))
+    torch.testing.assert_close(fresh.nets.params, ppo.nets.params)
+    torch.testing.assert_close(fresh.nets.exp_avg, ppo.nets.exp_avg)
+    assert fresh.nets.steps == ppo.nets.steps == [1, 1, 1]
+    storage = fresh.nets.params.untyped_storage().data_ptr()
+    assert all(p.untyped_storage().data_ptr() == storage for p in fresh.actor.parameters())  # aliased
+
+
+def test_the_actor_segment_is_its_parameters_in_order():
+    from safecrl.continual.ewc import flat_params
+
+    ppo = learner((16, 8))
+    torch.testing.assert_close(ppo.nets.actor_params, flat_params(ppo.actor).detach())
+    ppo.nets.actor_grads.copy_(torch.arange(ppo.nets.segment, dtype=torch.float32))
+    torch.testing.assert_close(torch.cat([p.grad.reshape(-1) for p in ppo.actor.parameters()]),
+                               ppo.nets.actor_grads)
