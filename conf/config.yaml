@@ -26,10 +26,16 @@ metrics:               # metrics.json at the end of a run (safecrl/metrics.py)
   reference_runs: []   # single-task runs (with eval.csv) for forward transfer
 trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_
 progress: true         # live progress display when attached to a terminal
+resume: null           # RUN_DIR: continue that run from its newest checkpoint, with its own config
+checkpoint:            # RUN_DIR/checkpoints/step_*.pt, written atomically
+  every_steps: 100000  # and at every task end
+  keep: 3              # the newest few are kept
+fault:
+  on_nan: stop         # a NaN/inf in data, a loss or a gradient: stop (exit non-zero) | skip (count, go on)
 
 hydra:
   run:
-    dir: outputs/${env.name}/${hydra:runtime.choices.algo}/${now:%Y-%m-%d_%H-%M-%S}_seed${seed}
+    dir: ${oc.select:resume,outputs/${env.name}/${hydra:runtime.choices.algo}/${now:%Y-%m-%d_%H-%M-%S}_seed${seed}}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra:runtime.choices.algo}_seed${seed}

@@ -1,26 +1,110 @@
-"""``python -m safecrl [overrides]``: train through a task sequence (Hydra app)."""
+"""``python -m safecrl [overrides]``: train through a task sequence (Hydra app).
+
+``python -m safecrl resume=RUN_DIR`` continues the run in RUN_DIR from its newest valid
+checkpoint, with the run's own saved config. A multirun job whose directory already holds
+the same job (a re-launched sweep, a pre-empted Slurm job) resumes the same way.
+"""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
 
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+SAVED_CONFIG = "run_config"  # the run's own copy of .hydra/, which a later launch overwrites
+# overrides a resume may carry: they cannot change what the run computes
+RESUME_OVERRIDES = {"resume", "progress", "tensorboard"}
+
+
+def _holds_run(run_dir: Path) -> bool:
+    return any((run_dir / name).exists() for name in (SAVED_CONFIG, "episodes.csv", "checkpoints"))
+
+
+def _keep_hydra_files(run_dir: Path) -> None:
+    """Copy Hydra's record of this run (.hydra/) to where later launches cannot overwrite it."""
+    shutil.copytree(run_dir / ".hydra", run_dir / SAVED_CONFIG, dirs_exist_ok=True)
+
+
+def _restore_hydra_files(run_dir: Path) -> None:
+    """Undo a later launch's overwrite of .hydra/ with the run's own record."""
+    if (run_dir / SAVED_CONFIG).is_dir():
+        shutil.copytree(run_dir / SAVED_CONFIG, run_dir / ".hydra", dirs_exist_ok=True)
+
+
+def _saved_overrides(run_dir: Path) -> list[str]:
+    return list(OmegaConf.load(run_dir / SAVED_CONFIG / "overrides.yaml"))
+
+
+def _resume_config(cfg: DictConfig, run_dir: Path, overrides: list[str]) -> DictConfig:
+    from safecrl.config_check import ConfigError
+
+    if not (run_dir / SAVED_CONFIG / "config.yaml").is_file():
+        raise ConfigError(f"resume={run_dir}: not a safecrl run directory (no {SAVED_CONFIG}/config.yaml)")
+    refused = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in RESUME_OVERRIDES]
+    if refused:
+        raise ConfigError(f"resume={run_dir}: the run continues with its own config; refused: "
+                          f"{' '.join(refused)} (allowed with resume: {', '.join(sorted(RESUME_OVERRIDES))})")
+    saved = OmegaConf.load(run_dir / SAVED_CONFIG / "config.yaml")
+    for key in RESUME_OVERRIDES - {"resume"}:
+        if key in cfg and any(o.split("=", 1)[0] == key for o in overrides):
+            saved[key] = cfg[key]
+    return saved
+
+
+def _remove_if_empty_run(run_dir: Path) -> None:
+    """A run refused before training leaves no directory behind (Hydra already made one)."""
+    if run_dir.is_dir() and all(p.name == ".hydra" or p.suffix == ".log" for p in run_dir.iterdir()):
+        shutil.rmtree(run_dir, ignore_errors=True)
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="config")
 def main(cfg: DictConfig) -> None:
+    from safecrl.algos.hooks import NumericalFault
+    from safecrl.checkpoint import UnsafeCheckpoint
     from safecrl.config_check import ConfigError
     from safecrl.runner import Runner
 
+    hydra_cfg = HydraConfig.get()
+    run_dir = Path(hydra_cfg.runtime.output_dir)
+    overrides = list(hydra_cfg.overrides.task)
+    existing = _holds_run(run_dir)
     try:
-        runner = Runner(cfg, HydraConfig.get().runtime.output_dir)
+        if cfg.get("resume"):
+            if Path(cfg.resume).resolve() != run_dir.resolve():
+                raise ConfigError(f"resume={cfg.resume}: set hydra.run.dir to the same directory, "
+                                  "or leave it at its default")
+            cfg = _resume_config(cfg, run_dir, overrides)
+            _restore_hydra_files(run_dir)
+            resume = True
+        elif existing:
+            same_job = (hydra_cfg.mode == RunMode.MULTIRUN and (run_dir / SAVED_CONFIG).is_dir()
+                        and _saved_overrides(run_dir) == overrides)
+            _restore_hydra_files(run_dir)
+            if not same_job:
+                raise ConfigError(f"hydra.run.dir={run_dir}: holds another run; continue it with "
+                                  f"resume={run_dir}, or choose a new directory")
+            resume = True  # a re-launched multirun job: continue where it stopped
+        else:
+            resume = False
+        runner = Runner(cfg, run_dir, resume=resume)
+        if not resume:
+            _keep_hydra_files(run_dir)
     except ConfigError as err:
+        if not existing:
+            _remove_if_empty_run(run_dir)
         raise SystemExit(f"safecrl: invalid config: {err}") from None
-    runner.run()
+    except UnsafeCheckpoint as err:
+        raise SystemExit(f"safecrl: {err}") from None
+    try:
+        runner.run()
+    except NumericalFault as err:
+        raise SystemExit(f"safecrl: stopped by a numerical fault: {err}; reason in "
+                         f"{run_dir / 'fault.json'}; last good checkpoint: {runner.last_checkpoint}") from None
 
 
 if __name__ == "__main__":

@@ -20,9 +20,12 @@ def _positive_int(cfg: DictConfig, key: str) -> None:
 
 
 def check_config(cfg: DictConfig) -> None:
-    for key in ("metrics.window", "metrics.boundary_episodes", "num_envs", "torch_threads", "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters",
-                "algo.batch_size"):
+    for key in ("metrics.window", "metrics.boundary_episodes", "num_envs", "torch_threads",
+                "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters", "algo.batch_size",
+                "checkpoint.every_steps", "checkpoint.keep", "eval.every_steps", "eval.episodes"):
         _positive_int(cfg, key)
+    if cfg.fault.on_nan not in ("stop", "skip"):
+        raise ConfigError(f"fault.on_nan={cfg.fault.on_nan!r}: allowed: stop, skip")
     limit = cfg.safety_mechanism.get("cost_limit")
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
         raise ConfigError(f"safety_mechanism.cost_limit={limit!r}: must be a number >= 0 "

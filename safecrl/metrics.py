@@ -39,12 +39,21 @@ When a visit has fewer episodes than a window, what there is is used, and ``note
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+
+def read_csv(path: Path) -> pd.DataFrame:
+    """``pandas.read_csv`` that ignores a last line cut short (a disk fault mid-write)."""
+    text = Path(path).read_text()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    return pd.read_csv(io.StringIO(text))
 
 
 def _mean(values) -> float | None:
@@ -204,12 +213,12 @@ def compute_eval_metrics(evals: pd.DataFrame, episodes: pd.DataFrame | None = No
 
 def write_metrics(run_dir: str | Path, reference_runs=(), **kwargs) -> dict:
     run_dir = Path(run_dir)
-    episodes = pd.read_csv(run_dir / "episodes.csv")
+    episodes = read_csv(run_dir / "episodes.csv")
     metrics = compute_metrics(episodes, **kwargs)
     if (run_dir / "eval.csv").exists():
-        evals = pd.read_csv(run_dir / "eval.csv")
+        evals = read_csv(run_dir / "eval.csv")
         if len(evals):
-            refs = [pd.read_csv(Path(r) / "eval.csv") for r in reference_runs]
+            refs = [read_csv(Path(r) / "eval.csv") for r in reference_runs]
             metrics["eval"] = compute_eval_metrics(evals, episodes, refs)
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     return metrics

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import os
 import sys
 import time
 from pathlib import Path
+
 
 from safecrl.envs.task_sequence import TaskInfo
 from safecrl.envs.vector import EpisodeRecord
@@ -16,6 +18,62 @@ log = logging.getLogger("safecrl")
 
 EPISODE_COLUMNS = ["global_step", "task_index", "task", "visit", "return", "cost", "length",
                    "success", "cut", "env_index"]
+
+
+class CsvFile:
+    """A CSV file written in whole lines only.
+
+    Rows collect in memory and reach the file in one ``os.write`` per ``flush``, so a process
+    killed at any moment leaves complete lines. ``offset`` (bytes on disk after a flush) is
+    what a checkpoint records; ``resume_at=offset`` truncates the file back to it and appends,
+    so rows written after that checkpoint are dropped and then re-generated, never doubled.
+    The header is written once, from ``columns`` or from the first dict row's keys.
+    """
+
+    def __init__(self, path: Path, columns: list[str] | None = None, resume_at: int | None = None):
+        self.path = Path(path)
+        self.columns = columns
+        if resume_at is None:
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            self._offset = 0
+        else:
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
+            os.ftruncate(self._fd, resume_at)
+            os.lseek(self._fd, resume_at, os.SEEK_SET)
+            self._offset = resume_at
+            if resume_at:  # the header is already there
+                with open(self.path, newline="") as f:
+                    self.columns = next(csv.reader(f))
+        self._buffer = io.StringIO()
+        self._writer = csv.writer(self._buffer)
+        if self._offset == 0 and columns is not None:
+            self._writer.writerow(columns)
+
+    def write(self, row: list | dict) -> None:
+        if isinstance(row, dict):
+            if self.columns is None:
+                self.columns = list(row)
+                self._writer.writerow(self.columns)
+            row = [row.get(c, "") for c in self.columns]
+        self._writer.writerow(row)
+
+    def flush(self) -> None:
+        data = self._buffer.getvalue().encode()
+        if data:
+            os.write(self._fd, data)
+            self._offset += len(data)
+            self._buffer.seek(0)
+            self._buffer.truncate()
+
+    @property
+    def offset(self) -> int:
+        return self._offset
+
+    def close(self) -> None:
+        if self._fd is not None:
+            self.flush()
+            os.close(self._fd)
+            self._fd = None
 
 
 def _wandb_mode(requested: str | None) -> str:
@@ -31,19 +89,21 @@ def _wandb_mode(requested: str | None) -> str:
 
 class RunLog:
     def __init__(self, run_dir: Path, total_steps: int, tensorboard: bool = True,
-                 progress: bool = True, wandb_cfg: dict | None = None, config: dict | None = None):
+                 progress: bool = True, wandb_cfg: dict | None = None, config: dict | None = None,
+                 resume: dict | None = None):
+        """``resume``: a checkpoint's ``state_dict()`` of this log, to continue from there."""
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self._episodes_file = open(self.run_dir / "episodes.csv", "w", newline="")
-        self._episodes = csv.writer(self._episodes_file)
-        self._episodes.writerow(EPISODE_COLUMNS)
-        self._updates_file = open(self.run_dir / "updates.csv", "w", newline="")
-        self._updates: csv.DictWriter | None = None
+        offsets = resume["offsets"] if resume else {}
+        self._episodes = CsvFile(self.run_dir / "episodes.csv", EPISODE_COLUMNS, offsets.get("episodes"))
+        self._updates = CsvFile(self.run_dir / "updates.csv", None, offsets.get("updates"))
         self.tb = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
-            self.tb = SummaryWriter(str(self.run_dir / "tb"))
+            # on resume, TensorBoard hides events logged after the checkpoint's step
+            purge = resume["global_step"] + 1 if resume else None
+            self.tb = SummaryWriter(str(self.run_dir / "tb"), purge_step=purge)
         self.wandb = None
         if wandb_cfg is not None:
             import wandb
@@ -52,8 +112,8 @@ class RunLog:
             self.wandb = wandb.init(dir=str(self.run_dir), config=config,
                                     mode=_wandb_mode(wandb_cfg.get("mode")), **settings)
         self.total_steps = total_steps
-        self.episode_count = 0
-        self._recent: list[tuple[float, float]] = []
+        self.episode_count = resume["episode_count"] if resume else 0
+        self._recent: list[tuple[float, float]] = [tuple(r) for r in resume["recent"]] if resume else []
         self._start = time.perf_counter()
         self._progress = None
         if progress and sys.stderr.isatty():
@@ -79,7 +139,7 @@ class RunLog:
 
     def episode(self, global_step: int, task: TaskInfo, rec: EpisodeRecord) -> None:
         success = "" if rec.success is None else int(rec.success)
-        self._episodes.writerow([global_step, task.index, task.name, task.visit, f"{rec.ret:.6g}",
+        self._episodes.write([global_step, task.index, task.name, task.visit, f"{rec.ret:.6g}",
                                  f"{rec.cost:.6g}", rec.length, success, int(rec.cut), rec.env_index])
         if rec.cut:
             return
@@ -90,12 +150,8 @@ class RunLog:
     def update(self, global_step: int, task: TaskInfo, info: dict[str, float], sps: float) -> None:
         row = {"global_step": global_step, "task_index": task.index, "task": task.name,
                "visit": task.visit, **info, "steps_per_s": sps}
-        if self._updates is None:
-            self._updates = csv.DictWriter(self._updates_file, fieldnames=list(row))
-            self._updates.writeheader()
-        self._updates.writerow(row)
-        self._updates_file.flush()
-        self._episodes_file.flush()
+        self._updates.write(row)
+        self.flush()
         self.scalars("update", info, global_step)
         self.scalars("time", {"steps_per_s": sps}, global_step)
         if self._recent:  # the last 20 finished episodes
@@ -128,12 +184,21 @@ class RunLog:
         self.say(f"task {task.index}: {task.name} (visit {task.visit}), "
                  f"{task.steps:,} steps from step {task.start_step:,}")
 
+    def flush(self) -> None:
+        self._episodes.flush()
+        self._updates.flush()
+
+    def state_dict(self, global_step: int) -> dict:
+        """Where the log stands (call after ``flush``): file offsets and the progress tallies."""
+        return {"offsets": {"episodes": self._episodes.offset, "updates": self._updates.offset},
+                "global_step": global_step, "episode_count": self.episode_count,
+                "recent": [list(r) for r in self._recent]}
+
     def close(self) -> None:
         if self._progress is not None:
             self._progress.stop()
-        for f in (self._episodes_file, self._updates_file):
-            f.flush()
-            f.close()
+        self._episodes.close()
+        self._updates.close()
         if self.tb:
             self.tb.close()
         if self.wandb:

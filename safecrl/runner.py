@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+import json
+import logging
+import random
 import time
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import torch
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import safecrl.envs  # noqa: F401  (registers the environments)
-from safecrl.algos.hooks import IncompatibleMechanism
+from safecrl import checkpoint
+from safecrl.algos.hooks import IncompatibleMechanism, NumericalFault
 from safecrl.config_check import ConfigError, check_config
+from safecrl.envs.guard import SimulationGuard
 from safecrl.envs.task_sequence import TaskSequence
 from safecrl.envs.vector import TaskVectorEnv
 from safecrl.evaluation import Evaluator
@@ -29,14 +35,33 @@ def env_factory(env_cfg: DictConfig):
               if k not in _RUNNER_ENV_KEYS}
 
     def make(task: str) -> gym.Env:
-        return gym.make(env_cfg.id, max_episode_steps=env_cfg.max_episode_steps,
-                        **{env_cfg.task_kwarg: task}, **kwargs)
+        return SimulationGuard(gym.make(env_cfg.id, max_episode_steps=env_cfg.max_episode_steps,
+                                        **{env_cfg.task_kwarg: task}, **kwargs))
 
     return make
 
 
+log = logging.getLogger("safecrl")
+
+
+def _rng_states() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(legacy=False),
+            "python": random.getstate()}
+
+
+def _set_rng_states(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    numpy_state = state["numpy"]
+    numpy_state["state"]["key"] = np.asarray(numpy_state["state"]["key"], dtype=np.uint32)
+    np.random.set_state(numpy_state)
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
+
+
 class Runner:
-    def __init__(self, cfg: DictConfig, run_dir: str | Path):
+    def __init__(self, cfg: DictConfig, run_dir: str | Path, resume: bool = False):
+        """``resume=True`` continues the run in ``run_dir`` from its newest valid checkpoint
+        (or from the start if it has none yet); ``cfg`` must be that run's own config."""
         check_config(cfg)
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.sequence = TaskSequence(cfg.task_sequence.tasks, cfg.task_sequence.steps_per_task)
@@ -60,6 +85,38 @@ class Runner:
             mechanisms=mechanisms, total_steps=self.sequence.total_steps, seed=cfg.seed,
         )
         self.vec_env = TaskVectorEnv(self.make_env, cfg.num_envs, cfg.seed)
+        self.learner.on_nan = cfg.fault.on_nan
+        self.position = (0, 0)  # (task index, steps of it done): where training continues
+        self.resume_state: dict | None = None
+        self.resumed_from: Path | None = None
+        if resume:
+            found = checkpoint.load_latest(self.run_dir)
+            if found is not None:
+                self.resume_state, self.resumed_from = found
+                self._restore(self.resume_state)
+
+    # --- checkpoints -------------------------------------------------------------------
+    def _restore(self, state: dict) -> None:
+        self.learner.load_state_dict(state["learner"])
+        self.vec_env.load_state_dict(checkpoint.to_numpy(state["vec_env"]))
+        _set_rng_states(state["rng"])
+        self.position = tuple(state["position"])
+
+    def _save(self, position: tuple[int, int], log: RunLog, evaluator) -> None:
+        """A checkpoint of everything the rest of the run depends on, at an epoch boundary."""
+        t0 = time.perf_counter()
+        log.flush()
+        step = self.learner.global_step
+        state = checkpoint.to_plain({
+            "position": list(position), "global_step": step,
+            "learner": self.learner.state_dict(), "vec_env": self.vec_env.state_dict(),
+            "evaluator": evaluator.state_dict() if evaluator else None,
+            "log": log.state_dict(step), "rng": _rng_states(),
+        })
+        path = checkpoint.checkpoint_path(self.run_dir, step)
+        size = checkpoint.save(state, path, keep=self.cfg.checkpoint.keep)
+        self.last_checkpoint = path
+        log.say(f"checkpoint {path.name}: {size:.1f} MB in {time.perf_counter() - t0:.2f} s")
 
     def _build(self, group: str, **kwargs):
         """Instantiate a config group's ``_target_``; a bad key becomes a one-line error."""
@@ -80,21 +137,35 @@ class Runner:
 
     def run(self) -> RunLog:
         cfg, learner = self.cfg, self.learner
+        state = self.resume_state
         wandb_cfg = cfg.logger.get("wandb")
         log = RunLog(self.run_dir, self.sequence.total_steps, tensorboard=cfg.tensorboard,
                      progress=cfg.progress,
                      wandb_cfg=OmegaConf.to_container(wandb_cfg) if wandb_cfg else None,
-                     config=OmegaConf.to_container(cfg, resolve=True))
+                     config=OmegaConf.to_container(cfg, resolve=True),
+                     resume=state["log"] if state else None)
+        if self.resumed_from:
+            log.say(f"resuming from {self.resumed_from} (step {state['global_step']:,})")
         evaluator = None
         if cfg.eval.enabled:
+            saved = state["evaluator"] if state else None
             evaluator = Evaluator(self.make_env, self.sequence.distinct_tasks, cfg.eval.episodes,
-                                  cfg.eval.every_steps, cfg.seed, self.run_dir / "eval.csv")
+                                  cfg.eval.every_steps, cfg.seed, self.run_dir / "eval.csv",
+                                  resume_at=saved["offset"] if saved else None)
+            if saved:
+                evaluator.load_state_dict(checkpoint.to_numpy(saved))
+        every = cfg.checkpoint.every_steps
+        self.last_checkpoint = self.resumed_from
+        start_index, start_done = self.position
         try:
             for task in self.sequence:
-                self.vec_env.set_task(task.name)
-                learner.on_task_start(task)
-                log.task_start(task)
-                done = 0
+                if task.index < start_index:
+                    continue
+                done = start_done if task.index == start_index else 0
+                if done == 0:
+                    self.vec_env.set_task(task.name)
+                    learner.on_task_start(task)
+                    log.task_start(task)
                 while done < task.steps:
                     n = min(learner.steps_per_epoch, task.steps - done)
                     t0 = time.perf_counter()
@@ -103,27 +174,37 @@ class Runner:
                     for offset, record in episodes:
                         log.episode(epoch_start + offset, task, record)
                     info = learner.update(buf)
+                    info["unstable_episodes"] = self.vec_env.unstable_episodes
                     done += n
                     step = task.start_step + done
                     log.update(step, task, info, n / (time.perf_counter() - t0))
                     if evaluator and (evaluator.due(step) or done == task.steps):  # and at task ends
                         means = evaluator.evaluate(learner, step, task.name)
                         log.scalars("eval/return", means, step)
+                    if done < task.steps and step // every > (step - n) // every:
+                        self._save((task.index, done), log, evaluator)
                 for record in self.vec_env.cut_episodes():
                     log.episode(task.start_step + task.steps, task, record)
                 learner.on_task_end(task)
-                self.save_checkpoint()
-        except BaseException:
-            self.save_checkpoint()  # keep what was learned when a run fails or is interrupted
+                self._save((task.index + 1, 0), log, evaluator)
+        except BaseException as err:
+            if isinstance(err, NumericalFault):
+                self._write_fault(err)
             self._close(log, evaluator)
             try:  # metrics of what there is; never hide the failure itself
                 self.write_metrics()
-            except Exception as err:  # noqa: BLE001
-                log.say(f"metrics.json not written: {err}")
+            except Exception as metrics_err:  # noqa: BLE001
+                log.say(f"metrics.json not written: {metrics_err}")
             raise
         self._close(log, evaluator)
         self.write_metrics()
         return log
+
+    def _write_fault(self, err: NumericalFault) -> None:
+        fault = {"reason": str(err), "global_step": self.learner.global_step,
+                 "last_checkpoint": str(self.last_checkpoint) if self.last_checkpoint else None}
+        (self.run_dir / "fault.json").write_text(json.dumps(fault, indent=2) + "\n")
+        log.error("numerical fault: %s (last good checkpoint: %s)", err, fault["last_checkpoint"])
 
     def _close(self, log: RunLog, evaluator) -> None:
         log.close()
@@ -133,6 +214,3 @@ class Runner:
 
     def write_metrics(self) -> dict:
         return write_metrics(self.run_dir, **OmegaConf.to_container(self.cfg.metrics))
-
-    def save_checkpoint(self) -> None:
-        torch.save(self.learner.state_dict(), self.run_dir / "checkpoint.pt")

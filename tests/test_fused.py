@@ -124,3 +124,16 @@ def test_the_actor_segment_is_its_parameters_in_order():
     ppo.nets.actor_grads.copy_(torch.arange(ppo.nets.segment, dtype=torch.float32))
     torch.testing.assert_close(torch.cat([p.grad.reshape(-1) for p in ppo.actor.parameters()]),
                                ppo.nets.actor_grads)
+
+
+def test_fused_critic_gradients_equal_autograd_and_leave_the_actor_alone():
+    ppo, mb = learner((32, 16)), batch(4)
+    params = [p for net in (ppo.reward_critic, ppo.cost_critic) for p in net.parameters()]
+    loss_v, loss_c = ppo.critic_losses(mb)
+    ref = torch.autograd.grad(loss_v + loss_c, params)
+    ppo.nets.actor_grads.fill_(7.0)
+    losses = ppo.nets.critic_gradients(mb)
+    torch.testing.assert_close(losses, torch.stack([loss_v, loss_c]).detach())
+    for p, g in zip(params, ref):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
+    assert torch.all(ppo.nets.actor_grads == 7.0)

@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 import torch
 
+from safecrl import checkpoint
 from safecrl.config_check import ConfigError
 from safecrl.runner import Runner
 
@@ -74,14 +75,14 @@ def test_hooks_fire_once_per_boundary_in_order(compose_cfg, tmp_path):
     assert EVENTS == expected
 
 
-def test_a_failing_run_keeps_its_logs_and_checkpoint(compose_cfg, tmp_path):
+def test_a_failing_run_keeps_its_logs_and_checkpoints(compose_cfg, tmp_path):
     cfg = compose_cfg(TINY + RECORDER + ["+continual_mechanism.fail_at_task_end=1"])
     with pytest.raises(RuntimeError, match="injected"):
         Runner(cfg, tmp_path).run()
     episodes = pd.read_csv(tmp_path / "episodes.csv")
     assert set(episodes["task_index"]) == {0, 1}
-    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
-    assert state["global_step"] == 400
+    state, path = checkpoint.load_latest(tmp_path)  # the last task boundary before the failure
+    assert state["global_step"] == 200 and path.name == "step_000000000200.pt"
 
 
 def test_same_seed_same_run(compose_cfg, tmp_path):
@@ -120,7 +121,8 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
     assert {"loss_pi", "loss_v", "loss_c", "kl", "entropy", "steps_per_s", "task"} <= set(updates.columns)
     assert (out / ".hydra" / "config.yaml").exists()
     assert list((out / "tb").glob("events.out.tfevents*"))
-    assert (out / "checkpoint.pt").exists()
+    saved = sorted(p.name for p in (out / "checkpoints").glob("step_*.pt"))  # the newest 3 kept
+    assert saved == ["step_000000001200.pt", "step_000000001400.pt", "step_000000001600.pt"]
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["per_task"]) == {"nominal", "back", "front"}
     assert metrics["per_task"]["nominal"]["visits"] == 4

@@ -17,7 +17,7 @@ import torch
 
 from safecrl.algos.buffer import RolloutBuffer
 from safecrl.algos.fused import FlatNetworks
-from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, TaskInfo, UpdateStats
+from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault, TaskInfo, UpdateStats
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
 
 
@@ -85,6 +85,8 @@ class OnPolicyBase:
         self.epoch = 0
         self.global_step = 0
         self.last_batch: dict[str, torch.Tensor] | None = None
+        self.on_nan = "stop"  # or "skip": drop the faulty step or update, count it, go on
+        self.skipped = 0  # steps or updates dropped for non-finite values, this epoch
 
     def _check_hooks(self) -> None:
         for hook in self.OPTIONAL_HOOKS:
@@ -161,6 +163,9 @@ class OnPolicyBase:
                 b_r, b_c = self._values(self.normalize(np.stack([final_obs[i] for i in idx])))
                 buf.bootstrap_r[t, idx], buf.bootstrap_c[t, idx] = b_r, b_c
             step_offset = t * n_envs
+            if not (np.isfinite(rew).all() and np.isfinite(cost).all() and np.isfinite(vec_env.obs).all()):
+                raise NumericalFault(f"non-finite observation, reward or cost from the env at step "
+                                     f"{self.global_step + step_offset + n:,} (task {vec_env.task})")
             for record in finished:
                 episodes.append((step_offset + record.env_index + 1, record))
                 if learning:
@@ -211,8 +216,15 @@ class OnPolicyBase:
             adv = mechanism.surrogate_advantage(adv, batch["adv_c"])
         batch["adv"] = adv
 
+        self.skipped = 0
+        finite = all(torch.isfinite(batch[k]).all() for k in ("adv", "adv_c", "ret_r", "ret_c"))
+        if not finite:  # e.g. a NaN multiplier: the update would spread it into every parameter
+            self.fault("non-finite advantages or returns (after the mechanisms' hooks)")
+            self.epoch += 1  # skipped: no optimisation, and no mechanism learns from this batch
+            return {"skipped": 1.0, "actor_lr": self.nets.lr[0]}
         self._set_actor_lr()
         info = self._optimize(batch)
+        info["skipped"] = float(self.skipped)
         self.epoch += 1
         self.last_batch = batch
         for mechanism in self.mechanisms:
@@ -223,6 +235,24 @@ class OnPolicyBase:
 
     def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         raise NotImplementedError
+
+    def fault(self, reason: str) -> None:
+        """A non-finite value where the update needs finite ones: stop (raise) or, with
+        ``on_nan="skip"``, count it; the caller then leaves the parameters alone."""
+        if self.on_nan != "skip":
+            raise NumericalFault(f"{reason} at step {self.global_step:,} (epoch {self.epoch})")
+        self.skipped += 1
+
+    def gradients_finite(self, *losses: torch.Tensor) -> bool:
+        """True when the flat gradient and the given losses hold no NaN or inf (one sum: a
+        NaN or inf anywhere makes it non-finite)."""
+        total = self.nets.grads.sum()
+        for loss in losses:
+            total = total + loss.sum()
+        if bool(torch.isfinite(total)):
+            return True
+        self.fault("non-finite loss or gradient")
+        return False
 
     def _set_actor_lr(self) -> None:
         if self.lr_schedule == "linear":  # decays to 0 over the whole run
@@ -258,7 +288,8 @@ class OnPolicyBase:
         are left untouched); gradients clipped per network, as the reference does."""
         self.nets.zero_grad()
         loss.backward()
-        self.nets.step(networks)
+        if self.gradients_finite(loss):
+            self.nets.step(networks)
 
     def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:
         """Mean KL(old policy || current policy) over the epoch's batch."""
@@ -289,6 +320,8 @@ class OnPolicyBase:
             "mechanisms": {m.name: m.state_dict() for m in self.mechanisms},
             "epoch": self.epoch,
             "global_step": self.global_step,
+            "rng": self.rng.bit_generator.state,
+            "recent_episodes": [list(e) for e in self.recent_episodes],
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -301,3 +334,6 @@ class OnPolicyBase:
         for mechanism in self.mechanisms:
             mechanism.load_state_dict(state["mechanisms"].get(mechanism.name, {}))
         self.epoch, self.global_step = state["epoch"], state["global_step"]
+        self.rng.bit_generator.state = state["rng"]
+        self.recent_episodes.clear()
+        self.recent_episodes.extend(tuple(e) for e in state["recent_episodes"])

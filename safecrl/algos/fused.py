@@ -110,6 +110,37 @@ class FlatNetworks:
             tensor = self._consts[value] = torch.tensor(value, dtype=torch.float32)
         return tensor
 
+    def _forward(self, obs: torch.Tensor, nets: slice) -> list[torch.Tensor]:
+        """The chosen networks as one batched MLP: every layer's activations, then the output."""
+        hidden = [obs.expand(len(range(3)[nets]), *obs.shape)]
+        for (_, b), w_t in zip(self.layers[:-1], self.weights_t):
+            pre = torch.baddbmm(b[nets], hidden[-1], w_t[nets])
+            hidden.append(pre.tanh_() if self.activation == "tanh" else pre.relu_())
+        hidden.append(torch.baddbmm(self.layers[-1][1][nets], hidden[-1], self.weights_t[-1][nets]))
+        return hidden
+
+    def _backward(self, grad_out: torch.Tensor, hidden: list[torch.Tensor], nets: slice) -> None:
+        """Chain rule from the outputs' gradient back through the layers, into the flat gradient."""
+        c = self.const
+        for layer in range(len(self.layers) - 1, -1, -1):
+            gw, gb = self.layer_grads[layer]
+            gw[nets].copy_(torch.bmm(grad_out.transpose(1, 2), hidden[layer]))
+            torch.sum(grad_out, 1, keepdim=True, out=gb[nets])
+            if layer:
+                h = hidden[layer]
+                grad_out = torch.bmm(grad_out, self.layers[layer][0][nets])
+                if self.activation == "tanh":
+                    grad_out.mul_(torch.addcmul(c(1.0), h, h, value=-1.0))  # tanh' = 1 - h^2
+                else:
+                    grad_out.masked_fill_(h <= c(0.0), 0.0)
+
+    def _output_grad(self, key: tuple, like: torch.Tensor) -> torch.Tensor:
+        """A reused zero buffer for the outputs' gradient; the critics' padding columns stay 0."""
+        buffer = self._grad_out.get(key)
+        if buffer is None:
+            buffer = self._grad_out[key] = torch.zeros_like(like)
+        return buffer
+
     def ppo_gradients(self, mb: dict[str, torch.Tensor], clip: float,
                       entropy_coef: float = 0.0) -> torch.Tensor:
         """Write d(loss_pi + loss_v + loss_c)/d(params) into the flat gradient (replacing it).
@@ -119,12 +150,9 @@ class FlatNetworks:
         c = self.const
         obs, act, adv = mb["obs"], mb["act"], mb["adv"]
         n = obs.shape[0]
-        # forward: the three MLPs as one batched MLP
-        hidden = [obs.expand(3, *obs.shape)]
-        for (_, b), w_t in zip(self.layers[:-1], self.weights_t):
-            pre = torch.baddbmm(b, hidden[-1], w_t)
-            hidden.append(pre.tanh_() if self.activation == "tanh" else pre.relu_())
-        out = torch.baddbmm(self.layers[-1][1], hidden[-1], self.weights_t[-1])
+        everything = slice(0, 3)
+        hidden = self._forward(obs, everything)
+        out = hidden.pop()
         mean = out[0]
         err = out[1:, :, 0] - torch.stack([mb["ret_r"], mb["ret_c"]])  # critics' errors
 
@@ -139,26 +167,12 @@ class FlatNetworks:
         # gradients with respect to the outputs: d loss_pi / d log pi = -ratio * adv / n where
         # min() picks the unclipped term (ties count: there both terms carry the gradient)
         d_log_prob = torch.where(surr <= surr_clipped, surr, c(0.0)) * c(-1.0 / n)
-        grad_out = self._grad_out.get(n)
-        if grad_out is None:
-            grad_out = self._grad_out[n] = torch.zeros_like(out)
+        grad_out = self._output_grad(("all", n), out)
         torch.mul(d_log_prob.unsqueeze(1) * z, inv_std, out=grad_out[0])
         torch.mul(err, c(2.0 / n), out=grad_out[1:, :, 0])
         log_std_grad = d_log_prob @ torch.addcmul(c(-1.0), z, z)  # d log pi / d log_std = z^2 - 1
         self.log_std_grad.copy_(log_std_grad - c(entropy_coef) if entropy_coef else log_std_grad)
-
-        # backward through the layers
-        for layer in range(len(self.layers) - 1, -1, -1):
-            gw, gb = self.layer_grads[layer]
-            gw.copy_(torch.bmm(grad_out.transpose(1, 2), hidden[layer]))
-            torch.sum(grad_out, 1, keepdim=True, out=gb)
-            if layer:
-                h = hidden[layer]
-                grad_out = torch.bmm(grad_out, self.layers[layer][0])
-                if self.activation == "tanh":
-                    grad_out.mul_(torch.addcmul(c(1.0), h, h, value=-1.0))  # tanh' = 1 - h^2
-                else:
-                    grad_out.masked_fill_(h <= c(0.0), 0.0)
+        self._backward(grad_out, hidden, everything)
 
         with torch.no_grad():  # logged values: sums over the minibatch, then one multiply
             stats = torch.cat([torch.minimum(surr, surr_clipped).sum().view(1), (err * err).sum(1),
@@ -166,6 +180,19 @@ class FlatNetworks:
             if entropy_coef:
                 stats[0] -= entropy_coef * (self.log_std + 0.5 * (1.0 + LOG_2PI)).sum()
             return stats
+
+    def critic_gradients(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Write d(loss_v + loss_c)/d(critic params) into the flat gradient (the critics' rows;
+        the actor's are left alone). Same losses as ``OnPolicyBase.critic_losses``; returns them."""
+        n = mb["obs"].shape[0]
+        hidden = self._forward(mb["obs"], CRITICS)
+        out = hidden.pop()
+        err = out[:, :, 0] - torch.stack([mb["ret_r"], mb["ret_c"]])
+        grad_out = self._output_grad(("critics", n), out)
+        torch.mul(err, self.const(2.0 / n), out=grad_out[:, :, 0])
+        self._backward(grad_out, hidden, CRITICS)
+        with torch.no_grad():
+            return (err * err).mean(1)
 
     def _stat_scale(self, n: int) -> torch.Tensor:
         """(-1/n, 1/n, 1/n, 1/n): turns the sums above into loss_pi, loss_v, loss_c, clip fraction."""

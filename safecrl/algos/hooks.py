@@ -67,6 +67,11 @@ class IncompatibleMechanism(ValueError):
     """A mechanism needs a hook that the chosen base does not call."""
 
 
+class NumericalFault(FloatingPointError):
+    """A NaN or inf reached the update (data, advantages, a loss or a gradient); raised
+    before the parameters are touched."""
+
+
 class Mechanism:
     """Base class of safety and continual mechanisms: every hook is a no-op."""
 

@@ -88,4 +88,6 @@ class RunningNormalizer:
         return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}
 
     def load_state_dict(self, state: dict) -> None:
-        self.mean, self.var, self.count = state["mean"].copy(), state["var"].copy(), state["count"]
+        self.mean = np.array(state["mean"], dtype=np.float64)  # a NumPy array or a tensor
+        self.var = np.array(state["var"], dtype=np.float64)
+        self.count = float(state["count"])

@@ -39,7 +39,7 @@ class PPO(OnPolicyBase):
             for start in range(0, n, self.batch_size):
                 mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
                 # gradient of ppo_loss (actor and both critics) into the flat gradient ...
-                totals += self.nets.ppo_gradients(mb, self.clip, self.entropy_coef)
+                losses = self.nets.ppo_gradients(mb, self.clip, self.entropy_coef)
                 # ... plus the mechanisms' extra actor terms: by autograd, or in closed form
                 extra = self.extra_actor_loss(mb)
                 if extra is not None:
@@ -47,8 +47,10 @@ class PPO(OnPolicyBase):
                 penalty = self.actor_penalty(self.nets.actor_params)
                 if penalty is not None:
                     self.nets.actor_grads.add_(penalty[1])
-                self.nets.step()
-                steps += 1
+                if self.gradients_finite(losses):  # else the step is dropped (or the run stops)
+                    self.nets.step()
+                    totals += losses
+                    steps += 1
             passes += 1
             kl = self.kl_from_old(batch)
             if kl > self.target_kl:  # early stop after a full pass, as the reference library does

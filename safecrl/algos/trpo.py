@@ -53,15 +53,18 @@ class TRPO(OnPolicyBase):
     def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         info = self._actor_step(batch)
         n = len(batch["obs"])
-        loss_v = loss_c = 0.0
-        steps = 0
+        totals, steps = torch.zeros(2), 0
         for _ in range(self.update_iters):  # critics: minibatch regression, as in PPO
             perm = torch.from_numpy(self.rng.permutation(n))
+            shuffled = {k: batch[k][perm] for k in ("obs", "ret_r", "ret_c")}
             for start in range(0, n, self.batch_size):
-                idx = perm[start:start + self.batch_size]
-                lv, lc = self.critic_losses({k: batch[k][idx] for k in ("obs", "ret_r", "ret_c")})
-                self.gradient_step(lv + lc, networks=CRITICS)
-                loss_v, loss_c, steps = loss_v + lv.item(), loss_c + lc.item(), steps + 1
+                mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
+                losses = self.nets.critic_gradients(mb)  # critic_losses' gradient (fused.py)
+                if self.gradients_finite(losses):
+                    self.nets.step(CRITICS)
+                    totals += losses
+                    steps += 1
+        loss_v, loss_c = (totals / max(steps, 1)).tolist()
         info.update(loss_v=loss_v / max(steps, 1), loss_c=loss_c / max(steps, 1),
                     entropy=self.actor.entropy().item(), update_iters_done=self.update_iters)
         return info
@@ -114,6 +117,9 @@ class TRPO(OnPolicyBase):
             step = step if step is not None else mechanism.trust_region_step(region)
         if step is None:
             step = self._trpo_step(region)
+        if not bool(torch.isfinite(step).all()):
+            self.fault("non-finite actor step")
+            return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}
         gain, _, _ = evaluate(step)
         assign_parameters(old + step, params)
         return {"loss_pi": -(objective_old + gain), "kl": self.kl_from_old(batch),

@@ -52,6 +52,17 @@ class ReservoirBuffer:
         self.size += fill
         self.seen += n
 
+    def state_dict(self) -> dict:
+        """The filled part of the reservoir and its sampler (a checkpoint holds every item)."""
+        return {"data": {k: torch.from_numpy(v[:self.size].copy()) for k, v in self.data.items()},
+                "size": self.size, "seen": self.seen, "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.size, self.seen = state["size"], state["seen"]
+        for k, v in state["data"].items():
+            self.data[k][:self.size] = v.numpy()
+        self.rng.bit_generator.state = state["rng"]
+
     def sample(self, k: int) -> dict[str, torch.Tensor]:
         idx = self.rng.integers(0, self.size, k)
         return {name: torch.from_numpy(arr[idx]) for name, arr in self.data.items()}
@@ -92,6 +103,13 @@ class ExperienceReplay(Mechanism):
         batch = self.learner.last_batch
         self.buffer.add(obs=batch["raw_obs"].numpy(), act=batch["act"].numpy(),
                         logp=batch["logp"].numpy(), adv=batch["adv"].numpy())
+
+    def state_dict(self):
+        return {"buffer": self.buffer.state_dict()}
+
+    def load_state_dict(self, state):
+        if state:
+            self.buffer.load_state_dict(state["buffer"])
 
     def log_values(self) -> dict[str, float]:
         total = self.replayed + self.current

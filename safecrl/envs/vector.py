@@ -15,6 +15,8 @@ from typing import Callable
 import gymnasium as gym
 import numpy as np
 
+from safecrl.envs.snapshot import env_state, load_env_state
+
 
 @dataclass
 class EpisodeRecord:
@@ -32,6 +34,7 @@ class TaskVectorEnv:
         self._envs: dict[str, list[gym.Env]] = {}
         self.envs: list[gym.Env] = []
         self.task: str | None = None
+        self.unstable_episodes = 0  # ended early because the simulation went unstable (all tasks)
 
     def set_task(self, task: str) -> None:
         """Switch every copy to ``task`` and start fresh episodes."""
@@ -77,6 +80,7 @@ class TaskVectorEnv:
             if "success" in info:
                 self.ep_success[i] = bool(self.ep_success[i]) or bool(info["success"])
             if term or trunc:
+                self.unstable_episodes += int(bool(info.get("unstable", False)))
                 if trunc and not term:
                     final_obs[i] = obs
                 finished.append(self._record(i, cut=False))
@@ -94,6 +98,31 @@ class TaskVectorEnv:
         cut = [self._record(i, cut=True) for i in range(self.num_envs) if self.ep_len[i] > 0]
         self._clear_episodes(range(self.num_envs))
         return cut
+
+    # --- checkpoints ---------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Every env copy of every task seen so far, mid-episode, and the episode tallies."""
+        return {"task": self.task, "tasks": list(self._envs),
+                "envs": [[env_state(env) for env in self._envs[t]] for t in self._envs],
+                "obs": self.obs.copy(), "ep_ret": self.ep_ret.copy(), "ep_cost": self.ep_cost.copy(),
+                "ep_len": self.ep_len.copy(), "ep_success": list(self.ep_success),
+                "unstable_episodes": self.unstable_episodes}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Rebuild the env copies in their original order and put each into its saved state."""
+        self.close()
+        self._envs = {}
+        for task, snapshots in zip(state["tasks"], state["envs"]):
+            self._envs[task] = [self.make_env(task) for _ in range(self.num_envs)]
+            for env, snapshot in zip(self._envs[task], snapshots):
+                load_env_state(env, snapshot)
+        self.task = state["task"]
+        self.envs = self._envs[self.task]
+        self.obs = np.array(state["obs"])
+        self._clear_episodes([])
+        self.ep_ret[:], self.ep_cost[:], self.ep_len[:] = state["ep_ret"], state["ep_cost"], state["ep_len"]
+        self.ep_success = list(state["ep_success"])
+        self.unstable_episodes = state["unstable_episodes"]
 
     def close(self) -> None:
         for envs in self._envs.values():

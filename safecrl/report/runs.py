@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 from omegaconf import OmegaConf
 
-from safecrl.metrics import write_metrics
+from safecrl.metrics import read_csv, write_metrics
 
 
 @dataclass
@@ -49,7 +49,7 @@ def algorithm_label(run_dir: Path) -> tuple[str, tuple[str, ...]]:
 
 def load_run(run_dir: Path) -> Run:
     cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
-    episodes = pd.read_csv(run_dir / "episodes.csv")
+    episodes = read_csv(run_dir / "episodes.csv")
     missing = {"global_step", "task_index", "task", "return", "cost"} - set(episodes.columns)
     if missing:
         raise ValueError(f"episodes.csv lacks {sorted(missing)}")
@@ -64,7 +64,7 @@ def load_run(run_dir: Path) -> Run:
         metrics = json.loads(metrics_file.read_text())
     else:
         metrics = write_metrics(run_dir, **OmegaConf.to_container(cfg.get("metrics", {})))
-    evals = pd.read_csv(run_dir / "eval.csv") if (run_dir / "eval.csv").exists() else None
+    evals = read_csv(run_dir / "eval.csv") if (run_dir / "eval.csv").exists() else None
     label, settings = algorithm_label(run_dir)
     return Run(run_dir, str(cfg.env.name), label, settings, int(cfg.seed), tasks, steps,
                episodes, metrics, evals)

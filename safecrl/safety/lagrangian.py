@@ -54,10 +54,11 @@ class Lagrangian(Mechanism):
 
     def state_dict(self):
         return {"lambda": self.multiplier.value.detach().clone(),
-                "optimizer": self.multiplier.optimizer.state_dict()}
+                "optimizer": self.multiplier.optimizer.state_dict(), "mean_cost": self.mean_cost}
 
     def load_state_dict(self, state):
         if state:
             with torch.no_grad():
                 self.multiplier.value.copy_(state["lambda"])
             self.multiplier.optimizer.load_state_dict(state["optimizer"])
+            self.mean_cost = state.get("mean_cost", 0.0)

@@ -64,7 +64,13 @@ class PIDLagrangian(Mechanism):
                 "pid_d": pid.derivative, "mean_episode_cost": self.mean_cost}
 
     def state_dict(self):
-        return {k: v for k, v in vars(self.pid).items()}
+        state = dict(vars(self.pid))
+        state["past_cost_emas"] = list(self.pid.past_cost_emas)
+        return {"pid": state, "mean_cost": self.mean_cost}
 
     def load_state_dict(self, state):
-        vars(self.pid).update(state)
+        if state:
+            pid = dict(state["pid"])
+            pid["past_cost_emas"] = deque(pid["past_cost_emas"], maxlen=self.pid.past_cost_emas.maxlen)
+            vars(self.pid).update(pid)
+            self.mean_cost = state["mean_cost"]

@@ -1,0 +1,41 @@
+"""End an episode when the MuJoCo simulation goes unstable, instead of crashing the run.
+
+MuJoCo flags a diverging simulation with warnings (bad accelerations, positions or
+velocities) and resets its state on its own, so the episode would silently continue from
+a teleported body. ``SimulationGuard`` ends such an episode as truncated, marks it with
+``info["unstable"] = True``, and never lets a non-finite observation through (the last
+finite one stands in as the final observation).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+_INSTABILITY = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
+                int(mujoco.mjtWarning.mjWARN_BADQVEL)]
+
+
+class SimulationGuard(gym.Wrapper):
+    def _warnings(self) -> int:
+        data = getattr(self.env.unwrapped, "data", None)
+        return 0 if data is None else sum(int(data.warning[i].number) for i in _INSTABILITY)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._last_obs = obs
+        return obs, info
+
+    def step(self, action):
+        before = self._warnings()
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        finite = bool(np.isfinite(obs).all()) and np.isfinite(reward)
+        if self._warnings() > before or not finite:
+            info = {**info, "unstable": True}
+            truncated = True
+            if not finite:
+                obs, reward = self._last_obs, 0.0
+                info["cost"] = float(np.nan_to_num(info.get("cost", 0.0)))
+        self._last_obs = obs
+        return obs, reward, terminated, truncated, info
