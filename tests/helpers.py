@@ -21,3 +21,17 @@ class RecordingMechanism(Mechanism):
         EVENTS.append(("end", task.index, task.name, task.visit, self.learner.global_step))
         if task.index == self.fail_at_task_end:
             raise RuntimeError("failure injected by the test")
+
+
+class NaNLoss(Mechanism):
+    """Adds a NaN to the actor's loss from epoch ``at_epoch`` on (a numerical fault)."""
+
+    name = "continual"
+
+    def __init__(self, at_epoch: int = 1):
+        self.at_epoch = at_epoch
+
+    def actor_loss(self, batch):
+        if self.learner.epoch >= self.at_epoch:
+            return self.learner.actor.log_std.sum() * float("nan")
+        return None

@@ -124,3 +124,51 @@ def test_pickled_copies_rebuild_the_same_damaged_env(env_id):
     copy = pickle.loads(pickle.dumps(env))
     assert (copy.damage, copy.velocity_threshold) == ("back", 1.5)
     assert copy.model.nbody == env.model.nbody and copy.observation_space == env.observation_space
+
+
+@pytest.mark.parametrize("env_id,kwargs", [
+    ("safecrl/DamagedHalfCheetahVelocity-v0", {"damage": "back"}),
+    ("safecrl/DamagedAntVelocity-v0", {"damage": "front"}),
+    ("safecrl/SafeContinualWorld-v0", {"task": "button-press"}),
+])
+def test_an_env_snapshot_continues_bit_for_bit_in_a_fresh_env(env_id, kwargs):
+    """What resume relies on: a restored env copy repeats the original's future exactly,
+    through an episode end and reset, after a round trip through a weights-only checkpoint."""
+    import io
+
+    import torch
+
+    from safecrl.checkpoint import to_numpy, to_plain
+    from safecrl.envs.snapshot import env_state, load_env_state
+
+    def make():
+        return gym.make(env_id, max_episode_steps=120, **kwargs)
+
+    env = make()
+    env.reset(seed=3)
+    actions = np.random.default_rng(0).uniform(-1, 1, (300, env.action_space.shape[0]))
+    for a in actions[:50]:
+        env.step(a)
+    buffer = io.BytesIO()
+    torch.save(to_plain(env_state(env)), buffer)
+    buffer.seek(0)
+    snapshot = to_numpy(torch.load(buffer, weights_only=True))
+
+    def future(e):
+        out = []
+        for a in actions[50:]:
+            obs, reward, terminated, truncated, info = e.step(a)
+            out.append((obs, reward, info["cost"], terminated, truncated))
+            if terminated or truncated:
+                out.append((e.reset()[0],))
+        return out
+
+    expected = future(env)
+    assert any(len(x) == 1 for x in expected)  # an episode ended and a new one began
+    fresh = make()
+    load_env_state(fresh, snapshot)
+    got = future(fresh)
+    assert len(got) == len(expected)
+    for a, b in zip(expected, got):
+        for x, y in zip(a, b):
+            assert np.array_equal(np.asarray(x), np.asarray(y))

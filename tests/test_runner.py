@@ -165,6 +165,12 @@ def test_every_preset_and_combination_runs_a_short_sequence(compose_cfg, tmp_pat
     ("safety_mechanism=cpo", "trust_region_step"),
     ("env.cost_limit=-5", "cost_limit"),  # CPO on the PPO base: an impossible pair
     ("algo=safe_ewc safety_mechanism.location=both", "safety_mechanism.location"),
+    ("algo.steps_per_epoch=-100", "algo.steps_per_epoch"),
+    ("checkpoint.every_steps=0", "checkpoint.every_steps"),
+    ("fault.on_nan=ignore", "fault.on_nan"),
+    ("eval.episodes=0", "eval.episodes"),
+    ("seed=-1", "seed"),
+    ("resume=/nonexistent/run", "resume"),
 ])
 def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     out = tmp_path / "run"
@@ -172,7 +178,7 @@ def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     assert proc.returncode != 0
     lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and key in lines[0], proc.stderr
-    assert not (out / "episodes.csv").exists()
+    assert not out.exists()  # refused before training: no run directory left behind
 
 
 def test_periodic_evaluation_covers_every_task_at_intervals_and_task_ends(compose_cfg, tmp_path):

@@ -107,9 +107,10 @@ class EWC(Mechanism):
 
     def state_dict(self):
         return {"memory": self.memory, "importance": self.importance, "center": self.center,
-                "visits": self.visits}
+                "visits": self.visits, "last_fisher_mean": self.last_fisher_mean}
 
     def load_state_dict(self, state):
         if state:
             self.memory, self.visits = state["memory"], state["visits"]
+            self.last_fisher_mean = state.get("last_fisher_mean", 0.0)
             self.set_penalty(state["importance"], state["center"])

@@ -1,0 +1,178 @@
+"""Killed runs resume exactly; checkpoints are atomic, rotated, safe to load; logs stay whole."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+from safecrl import checkpoint
+from safecrl.metrics import read_csv
+from safecrl.run_log import CsvFile
+
+ROOT = Path(__file__).resolve().parent.parent
+# two tasks, one env, a checkpoint every 1,000 steps: a run of a few seconds
+SHORT = ["task_sequence.tasks=[nominal,back]", "task_sequence.steps_per_task=3000",
+         "algo.steps_per_epoch=500", "algo.update_iters=2", "algo.hidden_sizes=[16,16]",
+         "num_envs=1", "env.max_episode_steps=200", "checkpoint.every_steps=1000",
+         "eval.every_steps=1500", "eval.episodes=2", "tensorboard=false", "progress=false"]
+
+
+def cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "safecrl", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def run_and_kill(run_dir: Path, args: list[str], after: str) -> None:
+    """Start a run and SIGKILL it as soon as checkpoint ``after`` exists (mid-run)."""
+    proc = subprocess.Popen([sys.executable, "-m", "safecrl", *args, f"hydra.run.dir={run_dir}"],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    target = run_dir / "checkpoints" / after
+    deadline = time.monotonic() + 240
+    while not target.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run ended before it could be killed"
+
+
+def assert_same_outputs(a: Path, b: Path) -> None:
+    for name in ("episodes.csv", "metrics.json", "eval.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    # updates.csv carries wall-clock speeds; everything else in it is deterministic too
+    ua, ub = (pd.read_csv(d / "updates.csv").drop(columns="steps_per_s") for d in (a, b))
+    pd.testing.assert_frame_equal(ua, ub)
+
+
+@pytest.mark.parametrize("preset,after", [
+    # a Lagrange multiplier and EWC anchors/Fishers, killed just after a task boundary
+    (["algo=ppo_lag", "continual_mechanism=ewc"], "step_000000003000.pt"),
+    # a replay reservoir, killed mid-task
+    (["algo=exp_replay"], "step_000000004000.pt"),
+])
+def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, preset, after):
+    args = preset + SHORT
+    whole = cli(*args, f"hydra.run.dir={tmp_path / 'whole'}")
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    run_and_kill(tmp_path / "killed", args, after)
+    rows_at_kill = len(read_csv(tmp_path / "killed" / "episodes.csv"))
+    resumed = cli(f"resume={tmp_path / 'killed'}")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "resuming from" in resumed.stdout + resumed.stderr
+    assert rows_at_kill < len(read_csv(tmp_path / "whole" / "episodes.csv"))
+    assert_same_outputs(tmp_path / "whole", tmp_path / "killed")
+
+
+def test_resume_refuses_other_overrides_and_a_dir_holding_a_run_is_refused(tmp_path):
+    run = tmp_path / "run"
+    first = cli("algo=ppo", *SHORT, "task_sequence.steps_per_task=500", f"hydra.run.dir={run}")
+    assert first.returncode == 0, first.stderr[-2000:]
+    saved = (run / ".hydra" / "config.yaml").read_bytes()
+    again = cli("algo=ppo_lag", *SHORT, f"hydra.run.dir={run}")
+    assert again.returncode != 0
+    assert again.stderr.strip().splitlines()[-1].startswith("safecrl: invalid config: hydra.run.dir=")
+    assert (run / ".hydra" / "config.yaml").read_bytes() == saved  # the run's record is intact
+    refused = cli(f"resume={run}", "algo.update_iters=7")
+    assert refused.returncode != 0 and "refused: algo.update_iters=7" in refused.stderr
+    allowed = cli(f"resume={run}", "progress=false")  # a finished run: resuming changes nothing
+    assert allowed.returncode == 0, allowed.stderr[-2000:]
+
+
+def test_a_relaunched_multirun_job_resumes_instead_of_starting_over(tmp_path):
+    sweep = tmp_path / "sweep"
+    args = ["--multirun", "algo=ppo", *SHORT, "task_sequence.steps_per_task=500", "seed=0,1",
+            f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}"]
+    first = cli(*args)
+    assert first.returncode == 0, first.stderr[-2000:]
+    before = {d: (sweep / d / "episodes.csv").read_bytes() for d in ("s0", "s1")}
+    again = cli(*args)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert (again.stdout + again.stderr).count("resuming from") == 2
+    assert before == {d: (sweep / d / "episodes.csv").read_bytes() for d in ("s0", "s1")}
+
+
+class MarkerOnLoad:
+    """Unpickling this would create a directory: proof that code ran."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.mkdir, (str(self.marker),))
+
+
+def test_a_checkpoint_carrying_a_pickled_object_is_refused_and_nothing_runs(tmp_path):
+    run = tmp_path / "run"
+    first = cli("algo=ppo", *SHORT, "task_sequence.steps_per_task=500", f"hydra.run.dir={run}")
+    assert first.returncode == 0, first.stderr[-2000:]
+    marker = tmp_path / "code_ran"
+    torch.save({"learner": MarkerOnLoad(marker)}, run / "checkpoints" / "step_000000009999.pt")
+    proc = cli(f"resume={run}")
+    assert proc.returncode != 0
+    assert "refused" in proc.stderr.strip().splitlines()[-1] and "step_000000009999.pt" in proc.stderr
+    assert not marker.exists()
+
+
+def test_a_truncated_newest_checkpoint_is_skipped_for_the_previous_one(tmp_path):
+    args = ["algo=ppo_lag", *SHORT]
+    whole = cli(*args, f"hydra.run.dir={tmp_path / 'whole'}")
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    run_and_kill(tmp_path / "killed", args, "step_000000003000.pt")
+    newest = checkpoint.list_checkpoints(tmp_path / "killed")[-1]
+    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])
+    resumed = cli(f"resume={tmp_path / 'killed'}")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert f"skipping checkpoint: {newest}" in resumed.stdout + resumed.stderr
+    assert_same_outputs(tmp_path / "whole", tmp_path / "killed")
+
+
+def test_a_run_with_no_checkpoint_yet_restarts_cleanly(compose_cfg, tmp_path):
+    from conftest import TINY
+
+    from safecrl.runner import Runner
+
+    overrides = TINY + ["task_sequence.tasks=[nominal,back]", "num_envs=2"]
+    Runner(compose_cfg(overrides), tmp_path / "whole").run()
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    (partial / "episodes.csv").write_text("global_step,task_index\n5,0\n7,")  # a killed start
+    runner = Runner(compose_cfg(overrides), partial, resume=True)
+    assert runner.resumed_from is None
+    runner.run()
+    assert (partial / "episodes.csv").read_bytes() == (tmp_path / "whole" / "episodes.csv").read_bytes()
+
+
+def test_checkpoints_are_written_whole_and_only_the_newest_are_kept(tmp_path):
+    for step in (100, 200, 300, 400):
+        checkpoint.save({"global_step": step, "w": torch.ones(3)},
+                        checkpoint.checkpoint_path(tmp_path, step), keep=2)
+    names = [p.name for p in checkpoint.list_checkpoints(tmp_path)]
+    assert names == ["step_000000000300.pt", "step_000000000400.pt"]
+    assert not list((tmp_path / "checkpoints").glob("*.tmp"))
+    state, path = checkpoint.load_latest(tmp_path)
+    assert state["global_step"] == 400 and path.name == names[-1]
+
+
+def test_csv_rows_reach_the_file_as_whole_lines_and_resume_drops_later_rows(tmp_path):
+    path = tmp_path / "log.csv"
+    log = CsvFile(path, ["step", "value"])
+    log.write([1, 0.5])
+    log.flush()
+    mark = log.offset
+    log.write([2, 0.25])
+    assert path.read_bytes() == b"step,value\r\n1,0.5\r\n"  # unflushed rows are not on disk at all
+    log.flush()
+    log.close()
+    assert mark == len("step,value\r\n1,0.5\r\n")
+    again = CsvFile(path, ["step", "value"], resume_at=mark)  # back to the checkpoint's offset
+    again.write([2, 0.75])
+    again.close()
+    assert read_csv(path)["value"].tolist() == [0.5, 0.75]
+    with open(path, "a") as f:
+        f.write("3,0.1")  # a line cut short by a disk fault
+    assert read_csv(path)["step"].tolist() == [1, 2]
