@@ -10,6 +10,7 @@ defaults:
   - logger: tensorboard             # logger=wandb adds Weights & Biases
   - _self_
   - experiment: null               # optional preset over everything, e.g. experiment=quickstart
+  - optional sweep: null           # a hyperparameter search (files in sweeps/): --multirun sweep=NAME
 
 seed: 0
 num_envs: 8            # parallel copies of the env stepped in-process (see README: Vectorisation)
@@ -26,6 +27,10 @@ metrics:               # metrics.json at the end of a run (safecrl/metrics.py)
   reference_runs: []   # single-task runs (with eval.csv) for forward transfer
 trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_
 progress: true         # live progress display when attached to a terminal
+objective:             # what a run returns to a sweeper, from its last evaluation (safecrl/sweeps.py)
+  kind: return         # return | return_minus_cost | continual (mean over the sequence's first two tasks)
+  cost_weight: 1.0     # return_minus_cost: return - cost_weight * cost (per evaluation episode)
+  study: null          # set by a sweep: its study's name
 resume: null           # RUN_DIR: continue that run from its newest checkpoint, with its own config
 checkpoint:            # RUN_DIR/checkpoints/step_*.pt, written atomically
   every_steps: 100000  # and at every task end

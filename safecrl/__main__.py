@@ -62,8 +62,23 @@ def _remove_if_empty_run(run_dir: Path) -> None:
         shutil.rmtree(run_dir, ignore_errors=True)
 
 
+class JobFailed(RuntimeError):
+    """A multirun job's failure: an ordinary exception, so the sweeper records the trial as
+    failed and goes on (SystemExit would end the whole sweep)."""
+
+
 @hydra.main(config_path=CONFIG_DIR, config_name="config")
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float | None:
+    """Train; returns the run's sweep objective (``objective``, from its last evaluation)."""
+    try:
+        return _main(cfg)
+    except SystemExit as err:
+        if HydraConfig.get().mode == RunMode.MULTIRUN and err.code not in (0, None):
+            raise JobFailed(str(err.code)) from None
+        raise
+
+
+def _main(cfg: DictConfig) -> float | None:
     from safecrl.algos.hooks import NumericalFault
     from safecrl.checkpoint import UnsafeCheckpoint
     from safecrl.config_check import ConfigError
@@ -105,6 +120,11 @@ def main(cfg: DictConfig) -> None:
     except NumericalFault as err:
         raise SystemExit(f"safecrl: stopped by a numerical fault: {err}; reason in "
                          f"{run_dir / 'fault.json'}; last good checkpoint: {runner.last_checkpoint}") from None
+    if not cfg.eval.enabled:
+        return None
+    from safecrl.sweeps import objective
+
+    return objective(run_dir, cfg.objective.kind, list(cfg.task_sequence.tasks), cfg.objective.cost_weight)
 
 
 if __name__ == "__main__":

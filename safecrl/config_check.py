@@ -24,6 +24,8 @@ def check_config(cfg: DictConfig) -> None:
                 "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters", "algo.batch_size",
                 "checkpoint.every_steps", "checkpoint.keep", "eval.every_steps", "eval.episodes"):
         _positive_int(cfg, key)
+    if cfg.objective.kind not in ("return", "return_minus_cost", "continual"):
+        raise ConfigError(f"objective.kind={cfg.objective.kind!r}: allowed: return, return_minus_cost, continual")
     if cfg.fault.on_nan not in ("stop", "skip"):
         raise ConfigError(f"fault.on_nan={cfg.fault.on_nan!r}: allowed: stop, skip")
     limit = cfg.safety_mechanism.get("cost_limit")

@@ -26,10 +26,10 @@ TINY = [
 
 @pytest.fixture
 def compose_cfg():
-    def _compose(overrides: list[str]):
+    def _compose(overrides: list[str], hydra: bool = False):
         GlobalHydra.instance().clear()
         with initialize_config_dir(config_dir=CONF_DIR):
-            return compose(config_name="config", overrides=overrides)
+            return compose(config_name="config", overrides=overrides, return_hydra_config=hydra)
 
     yield _compose
     GlobalHydra.instance().clear()

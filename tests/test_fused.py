@@ -137,3 +137,19 @@ def test_fused_critic_gradients_equal_autograd_and_leave_the_actor_alone():
     for p, g in zip(params, ref):
         torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
     assert torch.all(ppo.nets.actor_grads == 7.0)
+
+
+def test_extra_surrogate_samples_join_the_actor_rows_only():
+    ppo, mb = learner(), batch(5)
+    extra = {k: v[:32] for k, v in batch(6).items() if k in ("obs", "act", "logp", "adv")}
+    with torch.no_grad():
+        extra["logp"] = ppo.actor.log_prob(extra["obs"], extra["act"]) + 0.3 * extra["logp"]
+    params = [p for net in (ppo.actor, ppo.reward_critic, ppo.cost_critic) for p in net.parameters()]
+    loss_pi, loss_v, loss_c = ppo_loss(ppo, mb, 0.2, extra=extra)
+    ref_grads = torch.autograd.grad(loss_pi + loss_v + loss_c, params)
+    out = ppo.nets.ppo_gradients(mb, 0.2, extra=extra)
+    own_loss_pi, _, _ = ppo_loss(ppo, mb, 0.2)  # the logged loss is the minibatch's own
+    torch.testing.assert_close(out[:3], torch.stack([own_loss_pi, loss_v, loss_c]).detach(),
+                               rtol=1e-5, atol=1e-6)
+    for p, g in zip(params, ref_grads):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)

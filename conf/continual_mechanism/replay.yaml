@@ -2,5 +2,4 @@
 _target_: safecrl.continual.replay.ExperienceReplay
 capacity: 5000000
 replay_fraction: 0.5    # share of replayed samples in each actor minibatch
-clip: 0.2
 seed: ${seed}

@@ -259,6 +259,13 @@ class OnPolicyBase:
             lr = self.actor_lr * max(0.0, 1.0 - self.global_step / self.total_steps)
             self.nets.lr[0] = lr
 
+    def surrogate_samples(self, mb: dict[str, torch.Tensor]) -> dict[str, torch.Tensor] | None:
+        """The mechanisms' extra surrogate samples for this batch, concatenated (or None)."""
+        parts = [p for p in (m.surrogate_samples(mb) for m in self.mechanisms) if p is not None]
+        if len(parts) <= 1:
+            return parts[0] if parts else None
+        return {k: torch.cat([p[k] for p in parts]) for k in ("obs", "act", "logp", "adv")}
+
     def extra_actor_loss(self, mb: dict[str, torch.Tensor]) -> torch.Tensor | None:
         """Sum of the mechanisms' actor-loss terms for one minibatch (None when none add any)."""
         total = None

@@ -141,42 +141,48 @@ class FlatNetworks:
             buffer = self._grad_out[key] = torch.zeros_like(like)
         return buffer
 
-    def ppo_gradients(self, mb: dict[str, torch.Tensor], clip: float,
-                      entropy_coef: float = 0.0) -> torch.Tensor:
+    def ppo_gradients(self, mb: dict[str, torch.Tensor], clip: float, entropy_coef: float = 0.0,
+                      extra: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         """Write d(loss_pi + loss_v + loss_c)/d(params) into the flat gradient (replacing it).
 
-        Same loss as ``ppo_loss``. Returns (loss_pi, loss_v, loss_c, clip fraction).
+        Same loss as ``ppo_loss``; ``extra`` samples join the actor's rows only. Returns
+        (loss_pi, loss_v, loss_c, clip fraction), over the minibatch's own samples.
         """
         c = self.const
-        obs, act, adv = mb["obs"], mb["act"], mb["adv"]
+        obs, act, logp, adv = mb["obs"], mb["act"], mb["logp"], mb["adv"]
         n = obs.shape[0]
+        if extra is not None:  # one batched pass over both; the critics' rows past n get no gradient
+            obs, act, logp, adv = (torch.cat([x, extra[k]]) for x, k in
+                                   ((obs, "obs"), (act, "act"), (logp, "logp"), (adv, "adv")))
+        own = slice(0, n)
         everything = slice(0, 3)
         hidden = self._forward(obs, everything)
         out = hidden.pop()
         mean = out[0]
-        err = out[1:, :, 0] - torch.stack([mb["ret_r"], mb["ret_c"]])  # critics' errors
+        err = out[1:, own, 0] - torch.stack([mb["ret_r"], mb["ret_c"]])  # critics' errors
 
         # the clipped surrogate; log pi = -z^2/2 - sum(log_std) - const, z = (a - mean) / std
         inv_std = torch.exp(-self.log_std)
         z = (act - mean) * inv_std
         normalizer = self.log_std.sum() + c(0.5 * LOG_2PI * self.act_dim)
-        ratio = torch.exp(-torch.add(mb["logp"] + normalizer, (z * z).sum(-1), alpha=0.5))
+        ratio = torch.exp(-torch.add(logp + normalizer, (z * z).sum(-1), alpha=0.5))
         ratio_clipped = torch.clamp(ratio, 1 - clip, 1 + clip)
         surr, surr_clipped = ratio * adv, ratio_clipped * adv
 
         # gradients with respect to the outputs: d loss_pi / d log pi = -ratio * adv / n where
         # min() picks the unclipped term (ties count: there both terms carry the gradient)
         d_log_prob = torch.where(surr <= surr_clipped, surr, c(0.0)) * c(-1.0 / n)
-        grad_out = self._output_grad(("all", n), out)
+        grad_out = self._output_grad(("all", n, obs.shape[0]), out)
         torch.mul(d_log_prob.unsqueeze(1) * z, inv_std, out=grad_out[0])
-        torch.mul(err, c(2.0 / n), out=grad_out[1:, :, 0])
+        torch.mul(err, c(2.0 / n), out=grad_out[1:, own, 0])
         log_std_grad = d_log_prob @ torch.addcmul(c(-1.0), z, z)  # d log pi / d log_std = z^2 - 1
         self.log_std_grad.copy_(log_std_grad - c(entropy_coef) if entropy_coef else log_std_grad)
         self._backward(grad_out, hidden, everything)
 
         with torch.no_grad():  # logged values: sums over the minibatch, then one multiply
-            stats = torch.cat([torch.minimum(surr, surr_clipped).sum().view(1), (err * err).sum(1),
-                               (ratio_clipped != ratio).sum().view(1)]) * self._stat_scale(n)
+            stats = torch.cat([torch.minimum(surr[own], surr_clipped[own]).sum().view(1),
+                               (err * err).sum(1),
+                               (ratio_clipped[own] != ratio[own]).sum().view(1)]) * self._stat_scale(n)
             if entropy_coef:
                 stats[0] -= entropy_coef * (self.log_std + 0.5 * (1.0 + LOG_2PI)).sum()
             return stats

@@ -12,6 +12,8 @@ Order of calls during one epoch of training:
     shape_rewards(rewards, costs)         before advantages are computed
     before_update(stats)                  once per epoch, before the policy update
     surrogate_advantage(adv_r, adv_c)     once per epoch: the advantage the actor maximises
+    surrogate_samples(batch)              every actor gradient step: extra samples for the
+                                          actor's surrogate (replay)
     actor_loss(batch)                     every actor gradient step: extra loss terms
     actor_penalty(theta)                  every actor gradient step: a closed-form term on the
                                           actor's parameters alone (value and gradient)
@@ -97,6 +99,13 @@ class Mechanism:
 
     def surrogate_advantage(self, adv_r: torch.Tensor, adv_c: torch.Tensor) -> torch.Tensor:
         return adv_r
+
+    def surrogate_samples(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor] | None:
+        """Extra samples for the actor's surrogate in this minibatch (PPO) or epoch (TRPO):
+        ``obs`` (normalised), ``act``, ``logp`` (behaviour log-prob) and ``adv``. Each counts
+        like one of the batch's own samples: the surrogate is summed over both and divided by
+        the batch's size. The critics never see them."""
+        return None
 
     def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor | None:
         """An extra term for the actor's loss on this minibatch, differentiable in the

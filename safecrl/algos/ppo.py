@@ -8,15 +8,22 @@ from safecrl.algos.base import OnPolicyBase
 
 
 def ppo_loss(learner: OnPolicyBase, mb: dict[str, torch.Tensor], clip: float,
-             entropy_coef: float = 0.0) -> tuple[torch.Tensor, ...]:
+             entropy_coef: float = 0.0, extra: dict[str, torch.Tensor] | None = None
+             ) -> tuple[torch.Tensor, ...]:
     """PPO's minibatch loss, written for autograd: the definition the fused kernel
-    (``FlatNetworks.ppo_gradients``) differentiates by hand. Returns (loss_pi, loss_v, loss_c);
-    the total loss is their sum."""
+    (``FlatNetworks.ppo_gradients``) differentiates by hand. ``extra``: a mechanism's extra
+    surrogate samples (replay), each counting like one of the minibatch's. Returns
+    (loss_pi, loss_v, loss_c); the total loss is their sum."""
     loss_v, loss_c = learner.critic_losses(mb)
-    log_prob = learner.actor.log_prob(mb["obs"], mb["act"])
-    ratio = torch.exp(log_prob - mb["logp"])
-    clipped = torch.clamp(ratio, 1 - clip, 1 + clip)
-    loss_pi = -torch.min(ratio * mb["adv"], clipped * mb["adv"]).mean()
+
+    def surrogate_sum(samples):
+        log_prob = learner.actor.log_prob(samples["obs"], samples["act"])
+        ratio = torch.exp(log_prob - samples["logp"])
+        clipped = torch.clamp(ratio, 1 - clip, 1 + clip)
+        return torch.min(ratio * samples["adv"], clipped * samples["adv"]).sum()
+
+    total = surrogate_sum(mb) + (surrogate_sum(extra) if extra is not None else 0.0)
+    loss_pi = -total / len(mb["obs"])
     if entropy_coef:
         loss_pi = loss_pi - entropy_coef * learner.actor.entropy()
     return loss_pi, loss_v, loss_c
@@ -39,11 +46,12 @@ class PPO(OnPolicyBase):
             for start in range(0, n, self.batch_size):
                 mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
                 # gradient of ppo_loss (actor and both critics) into the flat gradient ...
-                losses = self.nets.ppo_gradients(mb, self.clip, self.entropy_coef)
+                extra = self.surrogate_samples(mb)
+                losses = self.nets.ppo_gradients(mb, self.clip, self.entropy_coef, extra)
                 # ... plus the mechanisms' extra actor terms: by autograd, or in closed form
-                extra = self.extra_actor_loss(mb)
-                if extra is not None:
-                    extra.backward()
+                extra_loss = self.extra_actor_loss(mb)
+                if extra_loss is not None:
+                    extra_loss.backward()
                 penalty = self.actor_penalty(self.nets.actor_params)
                 if penalty is not None:
                     self.nets.actor_grads.add_(penalty[1])

@@ -69,13 +69,17 @@ class TRPO(OnPolicyBase):
                     entropy=self.actor.entropy().item(), update_iters_done=self.update_iters)
         return info
 
-    def _surrogates(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
-        """(reward objective, cost surrogate): means of ratio * advantage; the objective also
-        subtracts the mechanisms' actor-loss terms. Closed-form penalties are left to
-        ``_penalty`` (their gradient does not come from autograd)."""
+    def _surrogates(self, batch, extra=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(reward objective, cost surrogate): means of ratio * advantage (the objective also
+        over the mechanisms' extra samples, each counting like one of the batch's); the
+        objective subtracts the mechanisms' actor-loss terms. Closed-form penalties are left
+        to ``_penalty`` (their gradient does not come from autograd)."""
         log_prob = self.actor.log_prob(batch["obs"], batch["act"])
         ratio = torch.exp(log_prob - batch["logp"])
         objective = (ratio * batch["adv"]).mean()
+        if extra is not None:
+            ratio_extra = torch.exp(self.actor.log_prob(extra["obs"], extra["act"]) - extra["logp"])
+            objective = objective + (ratio_extra * extra["adv"]).sum() / len(batch["obs"])
         extra = self.extra_actor_loss(batch)
         if extra is not None:
             objective = objective - extra
@@ -89,7 +93,8 @@ class TRPO(OnPolicyBase):
     def _actor_step(self, batch) -> dict[str, float]:
         params = list(self.actor.parameters())
         old = parameters_to_vector(params).detach()
-        objective, cost_sur = self._surrogates(batch)
+        extra = self.surrogate_samples(batch)  # drawn once: every line-search step sees the same
+        objective, cost_sur = self._surrogates(batch, extra)
         g = parameters_to_vector(torch.autograd.grad(objective, params, retain_graph=True))
         b = parameters_to_vector(torch.autograd.grad(cost_sur, params))
         penalty_old, penalty_grad = self._penalty()
@@ -104,7 +109,7 @@ class TRPO(OnPolicyBase):
         def evaluate(step: torch.Tensor) -> tuple[float, float, float]:
             assign_parameters(old + step, params)
             with torch.no_grad():
-                objective, cost = self._surrogates(batch)
+                objective, cost = self._surrogates(batch, extra)
                 kl = self._kl(batch)
             penalty, _ = self._penalty()
             assign_parameters(old, params)

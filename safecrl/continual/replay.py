@@ -3,8 +3,9 @@
 After each update the epoch's samples (raw obs, action, behaviour log-prob, and the
 advantage the actor maximised) enter a reservoir buffer that keeps a uniform sample of
 everything seen. Each actor minibatch is then matched by replayed samples, 50/50 by
-default, scored with the same clipped surrogate against their stored log-probs. Raw
-observations are stored and normalised with the current statistics when replayed, so the
+default, handed to the base through the ``surrogate_samples`` hook: it scores them with its
+own surrogate (PPO's clipped one, in the same fused pass as the minibatch; TRPO's, one draw
+per epoch) against their stored log-probs. Raw observations are stored and normalised with the current statistics when replayed, so the
 current policy is scored on the same states the behaviour policy acted in.
 
 Memory is float32 with each observation stored once and no next-observation copy:
@@ -71,33 +72,45 @@ class ReservoirBuffer:
 class ExperienceReplay(Mechanism):
     name = "continual"
 
-    def __init__(self, capacity: int = 5_000_000, replay_fraction: float = 0.5, clip: float = 0.2,
-                 seed: int = 0):
+    # replayed samples are gathered from the reservoir this many minibatches' worth at a time
+    POOL_MINIBATCHES = 64
+
+    def __init__(self, capacity: int = 5_000_000, replay_fraction: float = 0.5, seed: int = 0):
         if not 0.0 <= replay_fraction < 1.0:
             raise ValueError(f"continual_mechanism.replay_fraction={replay_fraction}: must be in [0, 1)")
-        self.capacity, self.replay_fraction, self.clip, self.seed = capacity, replay_fraction, clip, seed
+        self.capacity, self.replay_fraction, self.seed = capacity, replay_fraction, seed
         self.buffer: ReservoirBuffer | None = None
         self.replayed = 0
         self.current = 0
+        self._pool: dict[str, torch.Tensor] | None = None  # sampled and normalised, not yet used
+        self._pool_pos = 0
 
     def bind(self, learner) -> None:
         super().bind(learner)
         self.buffer = ReservoirBuffer(self.capacity, learner.obs_dim, learner.act_dim, self.seed)
 
-    def actor_loss(self, batch):
+    def surrogate_samples(self, batch):
         if self.buffer.size == 0 or self.replay_fraction == 0:
             return None
         n = len(batch["obs"])
-        k = max(1, round(n * self.replay_fraction / (1 - self.replay_fraction)))
-        old = self.buffer.sample(k)
-        old["obs"] = torch.from_numpy(self.learner.normalize(old["obs"].numpy()))
-        ratio = torch.exp(self.learner.actor.log_prob(old["obs"], old["act"]) - old["logp"])
-        clipped = torch.clamp(ratio, 1 - self.clip, 1 + self.clip)
-        loss = -torch.min(ratio * old["adv"], clipped * old["adv"]).mean()
+        k = max(1, round(n * self.replay_fraction / (1 - self.replay_fraction)))  # k : n mix
         self.replayed += k
         self.current += n
-        # weight k/n makes (current loss + this) proportional to the mean over the mixed batch
-        return loss * (k / n)
+        return self._draw(k)
+
+    def _draw(self, k: int) -> dict[str, torch.Tensor]:
+        """k uniform draws (with replacement) from the reservoir. They come from a pool
+        gathered in bulk (one random gather over the big buffer per many minibatches: the
+        same distribution at a fraction of the cost), normalised with the current statistics."""
+        if self._pool is None or self._pool_pos + k > len(self._pool["obs"]):
+            pool = self.buffer.sample(k * self.POOL_MINIBATCHES)
+            pool["obs"] = torch.from_numpy(self.learner.normalize(pool["obs"].numpy()))
+            self._pool, self._pool_pos = pool, 0
+        start, self._pool_pos = self._pool_pos, self._pool_pos + k
+        return {key: value[start:self._pool_pos] for key, value in self._pool.items()}
+
+    def before_update(self, stats) -> None:
+        self._pool = None  # the buffer and the normaliser changed since the last update
 
     def after_update(self, stats) -> None:
         batch = self.learner.last_batch
