@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 import torch
 
-from safecrl.algos.networks import GaussianActor
 from safecrl.algos.ppo import PPO
 from safecrl.continual.cf_ewc import CostFisherEWC
 from safecrl.continual.ewc import EWC, flat_params, per_sample_fisher
@@ -18,11 +17,13 @@ from toy import Target
 
 
 class FakeLearner:
-    """Just what the EWC mechanisms read: an actor and the last epoch's samples."""
+    """Just what the EWC mechanisms read: the actor (in a learner's flat buffer) and the last
+    epoch's samples."""
 
     def __init__(self, n=64, costs=None, seed=0):
         torch.manual_seed(seed)
-        self.actor = GaussianActor(3, 2, [8, 8], "tanh")
+        self.nets = PPO(3, 2, -np.ones(2), np.ones(2), hidden_sizes=[8, 8], seed=seed).nets
+        self.actor = self.nets.actor_module
         self.last_batch = {"obs": torch.randn(n, 3), "act": torch.randn(n, 2),
                            "cost": torch.zeros(n) if costs is None else costs}
 

@@ -153,3 +153,16 @@ def test_extra_surrogate_samples_join_the_actor_rows_only():
                                rtol=1e-5, atol=1e-6)
     for p, g in zip(params, ref_grads):
         torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("hidden,activation", [((64, 64), "tanh"), ((32,), "relu")])
+def test_the_closed_form_fisher_equals_per_sample_autograd(hidden, activation):
+    from safecrl.continual.ewc import per_sample_fisher
+
+    ppo, mb = learner(hidden, activation), batch(7)
+    with torch.no_grad():
+        ppo.actor.log_std.copy_(torch.tensor([-0.5, 0.0, 0.3]))
+    weights = torch.rand(N)
+    expected = per_sample_fisher(ppo.actor, mb["obs"], mb["act"], weights)  # torch.func reference
+    torch.testing.assert_close(ppo.nets.actor_fisher(mb["obs"], mb["act"], weights), expected,
+                               rtol=1e-4, atol=1e-7)

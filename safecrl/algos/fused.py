@@ -43,6 +43,7 @@ class FlatNetworks:
                  lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
                  activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
         self.act_dim = actor.log_std.numel()
+        self.actor_module = actor
         self.activation = activation
         layers = [_linears(net) for net in (actor, reward_critic, cost_critic)]
         # layer shapes of the actor; the critics match except their 1-row output layer
@@ -81,6 +82,7 @@ class FlatNetworks:
                     for (o, i), (w, b) in zip(shapes, offsets)]
 
         self.layers, self.layer_grads = stacked(self.params), stacked(self.grads)
+        self.shapes, self.offsets = shapes, offsets
         self.weights_t = [w.transpose(1, 2) for w, _ in self.layers]  # (3, in, out) views
         # the actor's segment is its parameters in actor.parameters() order, with no padding
         self.actor_params, self.actor_grads = self.params[:self.segment], self.grads[:self.segment]
@@ -199,6 +201,34 @@ class FlatNetworks:
         self._backward(grad_out, hidden, CRITICS)
         with torch.no_grad():
             return (err * err).mean(1)
+
+    @torch.no_grad()
+    def actor_fisher(self, obs: torch.Tensor, act: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """(1/N) sum_n w_n (d log pi(a_n|s_n) / d theta)^2, flat in the actor's segment order.
+
+        Closed form, no per-sample autograd: a linear layer's per-sample gradient is the outer
+        product g_n h_n^T of its output gradient and input, so the weighted sum of its squares
+        is (w * g^2)^T (h^2), one matrix product per layer."""
+        actor = slice(0, 1)
+        hidden = [h[0] for h in self._forward(obs, actor)]
+        mean = hidden.pop()
+        inv_std = torch.exp(-self.log_std)
+        z = (act - mean) * inv_std
+        fisher = torch.zeros(self.segment)
+        fisher[:self.act_dim] = weights @ (z * z - 1.0).pow(2)  # d log pi / d log_std = z^2 - 1
+        grad = z * inv_std  # d log pi / d mean, per sample
+        w = weights.unsqueeze(1)
+        for layer in range(len(self.layers) - 1, -1, -1):
+            (weight, _), (out_f, in_f) = self.layers[layer], self.shapes[layer]
+            w_off, b_off = self.offsets[layer]
+            g2 = w * grad * grad
+            fisher[w_off:b_off] = (g2.T @ (hidden[layer] * hidden[layer])).reshape(-1)
+            fisher[b_off:b_off + out_f] = g2.sum(0)
+            if layer:
+                h = hidden[layer]
+                grad = grad @ weight[0]
+                grad = grad * (1.0 - h * h) if self.activation == "tanh" else grad * (h > 0)
+        return fisher / len(obs)
 
     def _stat_scale(self, n: int) -> torch.Tensor:
         """(-1/n, 1/n, 1/n, 1/n): turns the sums above into loss_pi, loss_v, loss_c, clip fraction."""

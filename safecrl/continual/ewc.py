@@ -26,7 +26,8 @@ def flat_params(module: torch.nn.Module) -> torch.Tensor:
 def per_sample_fisher(actor: torch.nn.Module, obs: torch.Tensor, act: torch.Tensor,
                       weights: torch.Tensor, chunk: int = 1024) -> torch.Tensor:
     """(1/N) sum_n w_n (d log pi(a_n|s_n) / d theta)^2, flat over the actor's parameters;
-    per-sample gradients vectorised with torch.func."""
+    per-sample gradients vectorised with torch.func. The reference for the closed form that
+    EWC uses (``FlatNetworks.actor_fisher``), which works for any actor module."""
     params = {k: v.detach() for k, v in actor.named_parameters()}
 
     def log_prob(p, o, a):
@@ -74,15 +75,15 @@ class EWC(Mechanism):
 
     # --- hooks -----------------------------------------------------------------------------
     def on_task_end(self, task: TaskInfo) -> None:
-        actor = self.learner.actor
         if self.fisher_samples:
             samples = self.learner.policy_samples(int(self.fisher_samples))
         else:
             samples = self.learner.last_batch
         weights = self.sample_weights(samples["cost"])
-        fisher = per_sample_fisher(actor, samples["obs"], samples["act"], weights)
+        # closed form on the learner's flat networks; equal to per_sample_fisher (tested)
+        fisher = self.learner.nets.actor_fisher(samples["obs"], samples["act"], weights)
         self.last_fisher_mean = float(fisher.mean())
-        self.consolidate(task, flat_params(actor).detach().clone(), fisher)
+        self.consolidate(task, flat_params(self.learner.actor).detach().clone(), fisher)
         self.visits += 1
 
     def actor_penalty(self, theta):
