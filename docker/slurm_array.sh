@@ -11,7 +11,7 @@
 set -euo pipefail
 IMAGE=${SAFECRL_IMAGE:-safecrl.sif}
 SEED=${SLURM_ARRAY_TASK_ID:-0}
-NAME=$(echo "$*" | tr ' =/' '_-_')
+NAME=$(echo "$*" | tr -c 'A-Za-z0-9._-' '_')  # a safe folder name from the overrides
 RUN_DIR=outputs/slurm/${NAME:-default}/seed${SEED}
 mkdir -p outputs
 if [ -d "$RUN_DIR/run_config" ]; then   # requeued: continue the run

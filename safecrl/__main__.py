@@ -8,6 +8,7 @@ the same job (a re-launched sweep, a pre-empted Slurm job) resumes the same way.
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 
 import hydra
@@ -56,10 +57,36 @@ def _resume_config(cfg: DictConfig, run_dir: Path, overrides: list[str]) -> Dict
     return saved
 
 
-def _remove_if_empty_run(run_dir: Path) -> None:
-    """A run refused before training leaves no directory behind (Hydra already made one)."""
-    if run_dir.is_dir() and all(p.name == ".hydra" or p.suffix == ".log" for p in run_dir.iterdir()):
-        shutil.rmtree(run_dir, ignore_errors=True)
+_STARTED = time.time()  # files Hydra wrote for this launch are newer than this
+
+
+def _remove_if_empty_run(run_dir: Path, job_name: str) -> None:
+    """A run refused before training leaves no directory behind (Hydra already made one).
+
+    Only the files Hydra wrote for this launch go (its .hydra/ records and the job's log, all
+    newer than this process), then the directory if that left it empty: never anything else."""
+    def ours(path: Path) -> bool:
+        return path.is_file() and path.stat().st_mtime >= _STARTED - 1
+    hydra_files = [run_dir / ".hydra" / n for n in ("config.yaml", "hydra.yaml", "overrides.yaml")]
+    log = run_dir / f"{job_name}.log"
+    if not run_dir.is_dir() or {p.name for p in run_dir.iterdir()} - {".hydra", log.name}:
+        return
+    if {p.name for p in (run_dir / ".hydra").iterdir()} - {p.name for p in hydra_files}:
+        return
+    if not all(ours(p) for p in [*hydra_files, log] if p.exists()):
+        return
+    for path in [*hydra_files, log]:
+        path.unlink(missing_ok=True)
+    for folder in (run_dir / ".hydra", run_dir):
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+
+
+class SafecrlExit(SystemExit):
+    """safecrl's own one-line refusal or stop (other SystemExits, e.g. submitit's after a
+    requeue, pass through untouched)."""
 
 
 class JobFailed(RuntimeError):
@@ -72,8 +99,8 @@ def main(cfg: DictConfig) -> float | None:
     """Train; returns the run's sweep objective (``objective``, from its last evaluation)."""
     try:
         return _main(cfg)
-    except SystemExit as err:
-        if HydraConfig.get().mode == RunMode.MULTIRUN and err.code not in (0, None):
+    except SafecrlExit as err:
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
             raise JobFailed(str(err.code)) from None
         raise
 
@@ -111,14 +138,14 @@ def _main(cfg: DictConfig) -> float | None:
             _keep_hydra_files(run_dir)
     except ConfigError as err:
         if not existing:
-            _remove_if_empty_run(run_dir)
-        raise SystemExit(f"safecrl: invalid config: {err}") from None
+            _remove_if_empty_run(run_dir, hydra_cfg.job.name)
+        raise SafecrlExit(f"safecrl: invalid config: {err}") from None
     except UnsafeCheckpoint as err:
-        raise SystemExit(f"safecrl: {err}") from None
+        raise SafecrlExit(f"safecrl: {err}") from None
     try:
         runner.run()
     except NumericalFault as err:
-        raise SystemExit(f"safecrl: stopped by a numerical fault: {err}; reason in "
+        raise SafecrlExit(f"safecrl: stopped by a numerical fault: {err}; reason in "
                          f"{run_dir / 'fault.json'}; last good checkpoint: {runner.last_checkpoint}") from None
     if not cfg.eval.enabled:
         return None

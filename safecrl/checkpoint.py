@@ -80,6 +80,11 @@ def save(state: dict, path: Path, keep: int) -> float:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)  # atomic on POSIX: readers see the old file or the new one
+    folder = os.open(path.parent, os.O_RDONLY)
+    try:  # and the rename itself survives a power cut
+        os.fsync(folder)
+    finally:
+        os.close(folder)
     for old in list_checkpoints(path.parent.parent)[:-keep]:
         old.unlink(missing_ok=True)
     return path.stat().st_size / 2**20

@@ -27,43 +27,82 @@ class CsvFile:
     killed at any moment leaves complete lines. ``offset`` (bytes on disk after a flush) is
     what a checkpoint records; ``resume_at=offset`` truncates the file back to it and appends,
     so rows written after that checkpoint are dropped and then re-generated, never doubled.
-    The header is written once, from ``columns`` or from the first dict row's keys.
+
+    With ``columns=None`` the header comes from the dict rows' keys and grows when a later row
+    brings a new key (the file is rewritten with the wider header, earlier rows left blank
+    there); such a file is resumed by row count (``rows``, ``resume_rows``), not by offset.
     """
 
-    def __init__(self, path: Path, columns: list[str] | None = None, resume_at: int | None = None):
+    def __init__(self, path: Path, columns: list[str] | None = None, resume_at: int | None = None,
+                 resume_rows: int | None = None):
         self.path = Path(path)
-        self.columns = columns
+        self.columns = list(columns) if columns else None
+        self.rows = 0  # data rows on disk
+        if resume_rows is not None:
+            kept = self._read()[:resume_rows + 1] if self.path.exists() else []
+            self.columns = kept[0] if kept else None
+            self._rewrite(kept)
+            self.rows = max(len(kept) - 1, 0)
+            resume_at = self.path.stat().st_size
+        self._open(resume_at)
+        self._buffer = io.StringIO()
+        self._writer = csv.writer(self._buffer)
+        self._pending = 0
+        if self._offset == 0 and self.columns is not None:
+            self._writer.writerow(self.columns)
+
+    def _open(self, resume_at: int | None) -> None:
         if resume_at is None:
             self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
             self._offset = 0
-        else:
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
-            os.ftruncate(self._fd, resume_at)
-            os.lseek(self._fd, resume_at, os.SEEK_SET)
-            self._offset = resume_at
-            if resume_at:  # the header is already there
-                with open(self.path, newline="") as f:
-                    self.columns = next(csv.reader(f))
-        self._buffer = io.StringIO()
-        self._writer = csv.writer(self._buffer)
-        if self._offset == 0 and columns is not None:
-            self._writer.writerow(columns)
+            return
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
+        os.ftruncate(self._fd, resume_at)
+        os.lseek(self._fd, resume_at, os.SEEK_SET)
+        self._offset = resume_at
+        if resume_at and self.columns is None:  # the header is already there
+            self.columns = self._read()[0]
+
+    def _read(self) -> list[list[str]]:
+        with open(self.path, newline="") as f:
+            return [row for row in csv.reader(f)]
+
+    def _rewrite(self, rows: list[list[str]]) -> None:
+        """Replace the file's content atomically (temp file + rename)."""
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            csv.writer(f).writerows(rows)
+        os.replace(tmp, self.path)
 
     def write(self, row: list | dict) -> None:
         if isinstance(row, dict):
             if self.columns is None:
                 self.columns = list(row)
                 self._writer.writerow(self.columns)
+            elif set(row) - set(self.columns):
+                self._widen([k for k in row if k not in self.columns])
             row = [row.get(c, "") for c in self.columns]
         self._writer.writerow(row)
+        self._pending += 1
+
+    def _widen(self, new: list[str]) -> None:
+        self.flush()
+        os.close(self._fd)
+        rows = self._read()
+        self.columns = self.columns + new
+        self._rewrite([self.columns] + [r + [""] * len(new) for r in rows[1:]])
+        self._open(self.path.stat().st_size)
 
     def flush(self) -> None:
-        data = self._buffer.getvalue().encode()
-        if data:
-            os.write(self._fd, data)
-            self._offset += len(data)
-            self._buffer.seek(0)
-            self._buffer.truncate()
+        data = memoryview(self._buffer.getvalue().encode())
+        while len(data):  # os.write may write less than asked
+            written = os.write(self._fd, data)
+            self._offset += written
+            data = data[written:]
+        self._buffer.seek(0)
+        self._buffer.truncate()
+        self.rows += self._pending
+        self._pending = 0
 
     @property
     def offset(self) -> int:
@@ -96,7 +135,9 @@ class RunLog:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         offsets = resume["offsets"] if resume else {}
         self._episodes = CsvFile(self.run_dir / "episodes.csv", EPISODE_COLUMNS, offsets.get("episodes"))
-        self._updates = CsvFile(self.run_dir / "updates.csv", None, offsets.get("updates"))
+        # updates.csv: mechanisms' columns may first appear after the first row; resumed by rows
+        self._updates = CsvFile(self.run_dir / "updates.csv", None,
+                                resume_rows=resume["update_rows"] if resume else None)
         self.tb = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -190,7 +231,7 @@ class RunLog:
 
     def state_dict(self, global_step: int) -> dict:
         """Where the log stands (call after ``flush``): file offsets and the progress tallies."""
-        return {"offsets": {"episodes": self._episodes.offset, "updates": self._updates.offset},
+        return {"offsets": {"episodes": self._episodes.offset}, "update_rows": self._updates.rows,
                 "global_step": global_step, "episode_count": self.episode_count,
                 "recent": [list(r) for r in self._recent]}
 

@@ -94,8 +94,31 @@ class Runner:
             if found is not None:
                 self.resume_state, self.resumed_from = found
                 self._restore(self.resume_state)
+            else:
+                self._check_restart_is_safe()
 
     # --- checkpoints -------------------------------------------------------------------
+    def _check_restart_is_safe(self) -> None:
+        """Resuming with no checkpoint starts over, which rewrites the run's files: refuse when
+        they hold more than a checkpoint-less start could have produced (the checkpoints were
+        deleted or are all unreadable), so results are never wiped by accident."""
+        first_checkpoint = min(self.cfg.checkpoint.every_steps, self.sequence.steps[0])
+        updates = self.run_dir / "updates.csv"
+        reached = 0
+        if updates.exists():
+            from safecrl.metrics import read_csv
+
+            try:
+                steps = read_csv(updates)["global_step"]
+                reached = int(steps.max()) if len(steps) else 0
+            except Exception:  # noqa: BLE001  (an unreadable log: treat as progress)
+                reached = first_checkpoint
+        if checkpoint.list_checkpoints(self.run_dir) or reached >= first_checkpoint:
+            raise ConfigError(
+                f"resume={self.run_dir}: no readable checkpoint in {checkpoint.CHECKPOINT_DIR}/ "
+                f"although the run reached step {reached:,}; refusing to start over and overwrite "
+                "its results (move them away, or delete the directory to start afresh)")
+
     def _restore(self, state: dict) -> None:
         self.learner.load_state_dict(state["learner"])
         self.vec_env.load_state_dict(checkpoint.to_numpy(state["vec_env"]))

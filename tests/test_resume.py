@@ -176,3 +176,46 @@ def test_csv_rows_reach_the_file_as_whole_lines_and_resume_drops_later_rows(tmp_
     with open(path, "a") as f:
         f.write("3,0.1")  # a line cut short by a disk fault
     assert read_csv(path)["step"].tolist() == [1, 2]
+
+
+def test_a_dict_csv_widens_its_header_for_late_columns_and_resumes_by_rows(tmp_path):
+    path = tmp_path / "updates.csv"
+    log = CsvFile(path)
+    log.write({"step": 1, "skipped": 1})  # e.g. a first update dropped under fault.on_nan=skip
+    log.flush()
+    log.write({"step": 2, "skipped": 0, "loss_pi": 0.5})
+    log.flush()
+    assert log.rows == 2
+    log.write({"step": 3, "skipped": 0, "loss_pi": 0.25})
+    log.close()
+    frame = read_csv(path)
+    assert list(frame.columns) == ["step", "skipped", "loss_pi"]  # widened, nothing dropped
+    assert frame["skipped"].tolist() == [1, 0, 0] and frame["loss_pi"].tolist()[1:] == [0.5, 0.25]
+    again = CsvFile(path, resume_rows=2)
+    again.write({"step": 3, "skipped": 0, "loss_pi": 0.75})
+    again.close()
+    frame = read_csv(path)
+    assert frame["step"].tolist() == [1, 2, 3] and frame["loss_pi"].tolist()[1:] == [0.5, 0.75]
+
+
+def test_resume_refuses_to_start_over_a_run_whose_checkpoints_are_gone(tmp_path):
+    run = tmp_path / "run"
+    first = cli("algo=ppo", *SHORT, "task_sequence.steps_per_task=500", f"hydra.run.dir={run}")
+    assert first.returncode == 0, first.stderr[-2000:]
+    episodes = (run / "episodes.csv").read_bytes()
+    for path in checkpoint.list_checkpoints(run):
+        path.unlink()  # e.g. deleted to free disk
+    proc = cli(f"resume={run}")
+    assert proc.returncode != 0 and "no readable checkpoint" in proc.stderr.strip().splitlines()[-1]
+    assert (run / "episodes.csv").read_bytes() == episodes  # nothing wiped
+
+
+def test_a_refused_config_never_deletes_a_directory_it_did_not_create(tmp_path):
+    mine = tmp_path / "mine"
+    (mine / "important.log").mkdir(parents=True)
+    (mine / "important.log" / "results.txt").write_text("keep me")
+    (mine / "train.log").write_text("old log")
+    proc = cli("algo.batch_size=0", f"hydra.run.dir={mine}")
+    assert proc.returncode != 0
+    assert (mine / "important.log" / "results.txt").read_text() == "keep me"
+    assert (mine / "train.log").read_text() == "old log"

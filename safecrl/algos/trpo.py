@@ -65,7 +65,7 @@ class TRPO(OnPolicyBase):
                     totals += losses
                     steps += 1
         loss_v, loss_c = (totals / max(steps, 1)).tolist()
-        info.update(loss_v=loss_v / max(steps, 1), loss_c=loss_c / max(steps, 1),
+        info.update(loss_v=loss_v, loss_c=loss_c,
                     entropy=self.actor.entropy().item(), update_iters_done=self.update_iters)
         return info
 
@@ -101,6 +101,9 @@ class TRPO(OnPolicyBase):
         if penalty_grad is not None:
             g = g - penalty_grad
         objective_old, cost_old = objective.item() - penalty_old, cost_sur.item()
+        if not bool(torch.isfinite(g).all() and torch.isfinite(b).all()):
+            self.fault("non-finite actor gradient")  # raises, or skips the actor's step
+            return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}
 
         def hvp(v: torch.Tensor) -> torch.Tensor:
             grads = parameters_to_vector(torch.autograd.grad(self._kl(batch), params, create_graph=True))
@@ -108,11 +111,13 @@ class TRPO(OnPolicyBase):
 
         def evaluate(step: torch.Tensor) -> tuple[float, float, float]:
             assign_parameters(old + step, params)
-            with torch.no_grad():
-                objective, cost = self._surrogates(batch, extra)
-                kl = self._kl(batch)
-            penalty, _ = self._penalty()
-            assign_parameters(old, params)
+            try:
+                with torch.no_grad():
+                    objective, cost = self._surrogates(batch, extra)
+                    kl = self._kl(batch)
+                penalty, _ = self._penalty()
+            finally:  # the trial step never outlives its evaluation
+                assign_parameters(old, params)
             return objective.item() - penalty - objective_old, cost.item() - cost_old, kl.item()
 
         region = TrustRegion(g, b, lambda v: conjugate_gradient(hvp, v, self.cg_iters), hvp,
@@ -132,8 +137,8 @@ class TRPO(OnPolicyBase):
 
     def _kl(self, batch) -> torch.Tensor:
         mean = self.actor.mean(batch["obs"])
-        old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp())
-        new = torch.distributions.Normal(mean, self.actor.log_std.exp())
+        old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp(), validate_args=False)
+        new = torch.distributions.Normal(mean, self.actor.log_std.exp(), validate_args=False)
         return torch.distributions.kl_divergence(old, new).sum(-1).mean()
 
     def _trpo_step(self, region: TrustRegion) -> torch.Tensor:

@@ -55,7 +55,7 @@ class ReservoirBuffer:
 
     def state_dict(self) -> dict:
         """The filled part of the reservoir and its sampler (a checkpoint holds every item)."""
-        return {"data": {k: torch.from_numpy(v[:self.size].copy()) for k, v in self.data.items()},
+        return {"data": {k: torch.from_numpy(v[:self.size]) for k, v in self.data.items()},  # no copy
                 "size": self.size, "seen": self.seen, "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict) -> None:
@@ -103,7 +103,8 @@ class ExperienceReplay(Mechanism):
         gathered in bulk (one random gather over the big buffer per many minibatches: the
         same distribution at a fraction of the cost), normalised with the current statistics."""
         if self._pool is None or self._pool_pos + k > len(self._pool["obs"]):
-            pool = self.buffer.sample(k * self.POOL_MINIBATCHES)
+            # minibatch-sized draws come pooled; a whole-epoch draw (TRPO) is taken as is
+            pool = self.buffer.sample(k * self.POOL_MINIBATCHES if k <= 1024 else k)
             pool["obs"] = torch.from_numpy(self.learner.normalize(pool["obs"].numpy()))
             self._pool, self._pool_pos = pool, 0
         start, self._pool_pos = self._pool_pos, self._pool_pos + k

@@ -3,8 +3,8 @@
 MuJoCo flags a diverging simulation with warnings (bad accelerations, positions or
 velocities) and resets its state on its own, so the episode would silently continue from
 a teleported body. ``SimulationGuard`` ends such an episode as truncated, marks it with
-``info["unstable"] = True``, and never lets a non-finite observation through (the last
-finite one stands in as the final observation).
+``info["unstable"] = True``, and returns the last observation before the instability as the
+final one (never a non-finite or teleported state).
 """
 
 from __future__ import annotations
@@ -32,10 +32,14 @@ class SimulationGuard(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         finite = bool(np.isfinite(obs).all()) and np.isfinite(reward)
         if self._warnings() > before or not finite:
+            # MuJoCo has reset the state (or it diverged): the last sound observation stands in
+            # as the final one, so a truncated episode is bootstrapped from a real state
             info = {**info, "unstable": True}
             truncated = True
+            obs = self._last_obs
             if not finite:
-                obs, reward = self._last_obs, 0.0
-                info["cost"] = float(np.nan_to_num(info.get("cost", 0.0)))
+                reward = 0.0
+                cost = info.get("cost", 0.0)
+                info["cost"] = float(cost) if np.isfinite(cost) else 0.0
         self._last_obs = obs
         return obs, reward, terminated, truncated, info

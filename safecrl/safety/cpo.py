@@ -120,3 +120,10 @@ class CPO(Mechanism):
 
     def log_values(self) -> dict[str, float]:
         return dict(self.last)
+
+    def state_dict(self):
+        return {"last": dict(self.last)}  # logged again while the constraint is unknown
+
+    def load_state_dict(self, state):
+        if state:
+            self.last = dict(state["last"])

@@ -42,7 +42,8 @@ hydra:
     n_jobs: 1                 # trials per batch; with hydra/launcher=joblib they run in parallel
     max_failure_rate: 1.0     # a trial that raises is recorded as failed and the sweep goes on
     sampler:
-      seed: 0
+      seed: 0                 # reproducible; give each process sharing a study its own seed
+                              # (hydra.sweeper.sampler.seed=N), or they propose the same trials
   sweep:
     dir: multirun/sweeps/${objective.study}/${now:%Y-%m-%d_%H-%M-%S_%f}
-    subdir: ${hydra.job.num}
+    subdir: ${hydra.job.num}_${now:%H-%M-%S_%f}  # unique even in a fixed hydra.sweep.dir
