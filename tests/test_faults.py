@@ -25,15 +25,16 @@ ROOT = Path(__file__).resolve().parent.parent
 NAN = ["continual_mechanism._target_=helpers.NaNLoss", "trusted_targets=[safecrl.*,helpers.*]"]
 
 
-def test_a_nan_loss_stops_the_update_with_the_parameters_untouched(compose_cfg, tmp_path):
-    cfg = compose_cfg(TINY + NAN + ["task_sequence.tasks=[nominal]", "num_envs=2"])
+@pytest.mark.parametrize("algo", ["ppo", "trpo"])
+def test_a_nan_loss_stops_the_update_with_the_parameters_untouched(compose_cfg, tmp_path, algo):
+    cfg = compose_cfg(TINY + NAN + [f"algo={algo}", "task_sequence.tasks=[nominal]", "num_envs=2"])
     runner = Runner(cfg, tmp_path)
     learner, vec = runner.learner, runner.vec_env
     vec.set_task("nominal")
     learner.update(learner.collect(vec, 100)[0])  # epoch 0: a clean update
     before = learner.nets.params.clone()
     adam_before = learner.nets.exp_avg.clone()
-    with pytest.raises(NumericalFault, match="non-finite loss or gradient"):
+    with pytest.raises(NumericalFault, match="non-finite (loss or gradient|actor gradient)"):
         learner.update(learner.collect(vec, 100)[0])
     assert torch.equal(learner.nets.params, before)
     assert torch.equal(learner.nets.exp_avg, adam_before)
