@@ -75,10 +75,9 @@ class EWC(Mechanism):
 
     # --- hooks -----------------------------------------------------------------------------
     def on_task_end(self, task: TaskInfo) -> None:
-        if self.fisher_samples:
-            samples = self.learner.policy_samples(int(self.fisher_samples))
-        else:
-            samples = self.learner.last_batch
+        samples = None if self.fisher_samples else self.learner.last_batch
+        if samples is None:  # asked for fresh samples, or no update since a resume (all skipped)
+            samples = self.learner.policy_samples(int(self.fisher_samples or self.learner.steps_per_epoch))
         weights = self.sample_weights(samples["cost"])
         # closed form on the learner's flat networks; equal to per_sample_fisher (tested)
         fisher = self.learner.nets.actor_fisher(samples["obs"], samples["act"], weights)
