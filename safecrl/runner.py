@@ -23,7 +23,7 @@ from safecrl.envs.guard import SimulationGuard
 from safecrl.envs.task_sequence import TaskSequence
 from safecrl.envs.vector import TaskVectorEnv
 from safecrl.evaluation import Evaluator
-from safecrl.metrics import write_metrics
+from safecrl.metrics import read_csv, write_metrics
 from safecrl.run_log import RunLog
 
 # env config keys the runner consumes itself; every other key is passed to gymnasium.make
@@ -106,8 +106,6 @@ class Runner:
         updates = self.run_dir / "updates.csv"
         reached = 0
         if updates.exists():
-            from safecrl.metrics import read_csv
-
             try:
                 steps = read_csv(updates)["global_step"]
                 reached = int(steps.max()) if len(steps) else 0

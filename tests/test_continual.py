@@ -22,8 +22,8 @@ class FakeLearner:
 
     def __init__(self, n=64, costs=None, seed=0):
         torch.manual_seed(seed)
-        self.nets = PPO(3, 2, -np.ones(2), np.ones(2), hidden_sizes=[8, 8], seed=seed).nets
-        self.actor = self.nets.actor_module
+        learner = PPO(3, 2, -np.ones(2), np.ones(2), hidden_sizes=[8, 8], seed=seed)
+        self.nets, self.actor = learner.nets, learner.actor
         self.last_batch = {"obs": torch.randn(n, 3), "act": torch.randn(n, 2),
                            "cost": torch.zeros(n) if costs is None else costs}
 
@@ -178,12 +178,19 @@ def test_reservoir_keeps_a_uniform_sample_of_the_stream():
     assert np.all(np.abs(per_decile - expected) < 0.04 * expected), per_decile
 
 
-def test_replay_memory_per_transition_and_the_50_50_mix():
-    mech = ExperienceReplay(capacity=1000, replay_fraction=0.5)
+def toy_learner(mechanism, steps_per_epoch, update_iters):
+    """A small PPO with one mechanism on the 1-D Target task, and its two envs."""
     vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
     vec.set_task("A")
-    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mech], steps_per_epoch=200,
-                  update_iters=2, batch_size=50, hidden_sizes=[8, 8], seed=0)
+    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
+                  steps_per_epoch=steps_per_epoch, update_iters=update_iters, batch_size=50,
+                  hidden_sizes=[8, 8], seed=0)
+    return learner, vec
+
+
+def test_replay_memory_per_transition_and_the_50_50_mix():
+    mech = ExperienceReplay(capacity=1000, replay_fraction=0.5)
+    learner, vec = toy_learner(mech, steps_per_epoch=200, update_iters=2)
     assert mech.buffer.bytes_per_transition == 4 * (2 + 1 + 2)  # float32 obs, action, logp, adv
     assert sum(a.nbytes for a in mech.buffer.data.values()) == 1000 * 4 * 5
     buf, _ = learner.collect(vec, 200)
@@ -198,10 +205,7 @@ def test_replay_memory_per_transition_and_the_50_50_mix():
 
 def test_fresh_fisher_rollout_learns_nothing_and_counts_no_steps():
     ewc = EWC(lam=1.0, fisher_samples=120)
-    vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
-    vec.set_task("A")
-    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[ewc], steps_per_epoch=100,
-                  update_iters=1, batch_size=50, hidden_sizes=[8, 8], seed=0)
+    learner, vec = toy_learner(ewc, steps_per_epoch=100, update_iters=1)
     buf, _ = learner.collect(vec, 100)
     learner.update(buf)
     before = (learner.global_step, learner.normalizer.count, len(learner.recent_episodes))

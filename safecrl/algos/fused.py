@@ -27,8 +27,7 @@ import math
 import torch
 from torch import nn
 
-NETWORKS = ("actor", "reward_critic", "cost_critic")
-ACTOR, CRITICS = slice(0, 1), slice(1, 3)
+CRITICS = slice(1, 3)  # rows of the flat tensors: 0 actor, 1 reward critic, 2 cost critic
 LOG_2PI = math.log(2 * math.pi)
 
 
@@ -43,7 +42,6 @@ class FlatNetworks:
                  lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
                  activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
         self.act_dim = actor.log_std.numel()
-        self.actor_module = actor
         self.activation = activation
         layers = [_linears(net) for net in (actor, reward_critic, cost_critic)]
         # layer shapes of the actor; the critics match except their 1-row output layer
