@@ -7,6 +7,7 @@ defaults:
   - continual_mechanism: none
   - algo: ppo                      # a preset: base learner + mechanisms + numbers
   - optional tuned: ${env}/${algo}  # the paper's tuned numbers for this env x algo, if any
+  - conventions: safecrl            # conventions=paper_code: what the paper's released code did
   - logger: tensorboard             # logger=wandb adds Weights & Biases
   - _self_
   - experiment: null               # optional preset over everything, e.g. experiment=quickstart
@@ -25,6 +26,8 @@ metrics:               # metrics.json at the end of a run (safecrl/metrics.py)
   boundary_episodes: 10  # K: episodes before/after a task switch for the boundary cost spike
   nominal_task: ${oc.select:env.nominal_task,null}  # switches into it are repairs (null: just switches)
   reference_runs: []   # single-task runs (with eval.csv) for forward transfer
+  steps_per_epoch: ${algo.steps_per_epoch}          # the epoch layout, for the paper-unit metrics
+  steps_per_task: ${task_sequence.steps_per_task}
 trusted_targets: ["safecrl.*"]  # packages whose classes a config may name in _target_
 progress: true         # live progress display when attached to a terminal
 objective:             # what a run returns to a sweeper, from its last evaluation (safecrl/sweeps.py)

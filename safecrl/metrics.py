@@ -33,6 +33,17 @@ mean success (or, where the env reports none, return) on task i at eval step t:
 
 When a visit has fewer episodes than a window, what there is is used, and ``notes`` says so.
 
+In the paper's unit (``*_paper_unit``; the paper's tables were computed this way by the released
+notebooks, from per-epoch logs): each epoch's value is the mean, over the epoch's episode ends,
+of the running mean of the last W episodes of the run (never reset at a switch). Per task:
+``total_cost_paper_unit`` sums the epochs' cost values over a visit, averaged over visits;
+``final_return_paper_unit`` and ``forgetting_paper_unit`` read the epochs' return values at the
+notebook's own row indices (with L epochs per visit and the task's visits concatenated: row
+(L - 1) v for the final reward, v the number of visits; rows (L - 1)(i + 1) and (L + 1)(i + 1)
+for revisit i's forgetting), which drift from the visits' exact ends by one epoch per visit, as
+the notebook's did. ``overall``: their means over tasks, and ``normalized_forgetting_paper_unit``
+= forgetting / (final return - the first epoch's value).
+
 ``python -m safecrl.metrics RUN_DIR`` recomputes a run's metrics.json.
 """
 
@@ -62,7 +73,10 @@ def _mean(values) -> float | None:
 
 
 def compute_metrics(episodes: pd.DataFrame, window: int = 20, boundary_episodes: int = 10,
-                    nominal_task: str | None = "nominal") -> dict:
+                    nominal_task: str | None = "nominal", steps_per_epoch: int | None = None,
+                    steps_per_task=None) -> dict:
+    """``steps_per_epoch`` and ``steps_per_task`` (an int or one per task) place the epochs
+    for the paper-unit metrics; without them those are left out."""
     notes: list[str] = []
     finished = episodes["cut"].fillna(0) == 0 if "cut" in episodes else slice(None)
     done = episodes[finished].sort_values("global_step", kind="stable")
@@ -136,10 +150,74 @@ def compute_metrics(episodes: pd.DataFrame, window: int = 20, boundary_episodes:
     elif mean_forgetting is not None:
         notes.append("normalized_forgetting: the final - initial range is 0; left null")
 
+    if steps_per_epoch and steps_per_task is not None and len(done):
+        _add_paper_units(per_task, overall, done, visits, window, int(steps_per_epoch), steps_per_task,
+                         "success" if has_success else "return", notes)
+
     return {"window": window, "boundary_episodes": boundary_episodes, "per_task": per_task,
             "overall": overall,
             "boundary_cost": _boundary_cost(visits, boundary_episodes, nominal_task),
             "notes": list(dict.fromkeys(notes))}
+
+
+def epoch_table(done: pd.DataFrame, window: int, steps_per_epoch: int, starts: list[int],
+                budgets: list[int], score: str = "return") -> pd.DataFrame:
+    """The paper's code's per-epoch log rebuilt from finished episodes: for every epoch of every
+    task (rows in order; columns task_index, epoch, score, cost), the mean over its episode ends
+    of the running means of the run's last ``window`` episodes. An epoch where no episode ended
+    keeps the previous epoch's values (the running means did not move)."""
+    scores, costs = done[score].to_numpy(float), done["cost"].to_numpy(float)
+    running_score = pd.Series(scores).rolling(window, min_periods=1).mean().to_numpy()
+    running_cost = pd.Series(costs).rolling(window, min_periods=1).mean().to_numpy()
+    steps, tasks = done["global_step"].to_numpy(), done["task_index"].to_numpy()
+    rows, last = [], (np.nan, np.nan)
+    for index, (start, budget) in enumerate(zip(starts, budgets)):
+        mine = tasks == index
+        epoch_of = (steps[mine] - start - 1) // steps_per_epoch  # epochs end at whole multiples
+        for epoch in range(math.ceil(budget / steps_per_epoch)):
+            here = epoch_of == epoch
+            if here.any():
+                last = (running_score[mine][here].mean(), running_cost[mine][here].mean())
+            rows.append((index, epoch, *last))
+    return pd.DataFrame(rows, columns=["task_index", "epoch", score, "cost"])
+
+
+def _add_paper_units(per_task, overall, done, visits, window, steps_per_epoch, steps_per_task,
+                     score, notes) -> None:
+    budgets = ([int(steps_per_task)] * len(visits) if isinstance(steps_per_task, (int, np.integer))
+               else [int(b) for b in steps_per_task])
+    if len(budgets) < len(visits):
+        notes.append("paper units: fewer task budgets than tasks; left out")
+        return
+    starts = np.concatenate([[0], np.cumsum(budgets)[:-1]]).tolist()
+    table = epoch_table(done, window, steps_per_epoch, starts, budgets, score)
+    finals, forgettings = [], []
+    for name, entry in per_task.items():
+        indices = [i for i in sorted(visits) if visits[i][0] == name]
+        per_visit = [table[table["task_index"] == i] for i in indices]
+        entry["total_cost_paper_unit"] = float(np.mean([v["cost"].sum() for v in per_visit]))
+        values = pd.concat(per_visit)[score].to_numpy()
+        length = len(per_visit[0])
+        if any(len(v) != length for v in per_visit):
+            notes.append(f"paper units: visits of {name} differ in length; its final and forgetting left out")
+            continue
+        end, start = length - 1, length + 1  # the notebook's rows (its `endpoint`, `startpoint`)
+        final_row = min(end * len(indices), len(values) - 1)
+        entry["final_return_paper_unit"] = float(values[final_row])
+        finals.append(entry["final_return_paper_unit"])
+        revisits = [float(values[end * (i + 1)] - values[start * (i + 1)])
+                    for i in range(len(indices) - 1) if start * (i + 1) < len(values)]
+        if revisits:
+            entry["forgetting_paper_unit"] = float(np.mean(revisits))
+            forgettings.append(entry["forgetting_paper_unit"])
+    overall["total_cost_paper_unit"] = _mean(e["total_cost_paper_unit"] for e in per_task.values())
+    overall["final_return_paper_unit"] = _mean(finals)
+    overall["forgetting_paper_unit"] = _mean(forgettings)
+    reference = (None if overall["final_return_paper_unit"] is None
+                 else overall["final_return_paper_unit"] - float(table[score].iloc[0]))
+    overall["normalized_forgetting_paper_unit"] = (
+        overall["forgetting_paper_unit"] / reference
+        if overall["forgetting_paper_unit"] is not None and reference else None)
 
 
 def _boundary_cost(visits, k: int, nominal_task: str) -> dict:

@@ -234,4 +234,5 @@ class Runner:
             evaluator.close()
 
     def write_metrics(self) -> dict:
-        return write_metrics(self.run_dir, **OmegaConf.to_container(self.cfg.metrics))
+        # resolved: the settings are interpolations (nominal_task, the epoch layout)
+        return write_metrics(self.run_dir, **OmegaConf.to_container(self.cfg.metrics, resolve=True))

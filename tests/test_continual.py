@@ -68,8 +68,11 @@ def test_cf_ewc_fisher_is_ewc_at_zero_cost_and_shrinks_by_one_over_one_plus_cost
     b = costly.last_batch
     expected = looped_fisher(costly.actor, b["obs"], b["act"], 1.0 / (1.0 + costs))
     torch.testing.assert_close(cf2.memory[0][2], expected)
-    normalised = CostFisherEWC(lam=1.0, normalize_cost=True)
-    assert torch.allclose(normalised.sample_weights(costs), 1.0 / (1.0 + costs / 9.0))
+    # a fixed scale: a 9-degree tilt weighs the same whatever else the batch holds
+    scaled = CostFisherEWC(lam=1.0, cost_scale=90.0)
+    assert torch.allclose(scaled.sample_weights(costs), 1.0 / (1.0 + costs / 90.0))
+    assert torch.allclose(scaled.sample_weights(torch.tensor([9.0, 0.0]))[0],
+                          scaled.sample_weights(torch.tensor([9.0, 90.0]))[0])
 
 
 def test_penalty_gradient_is_nonzero_and_points_back_to_the_anchor():

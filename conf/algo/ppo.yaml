@@ -10,7 +10,7 @@ algo:
   activation: tanh
   actor_lr: 3.0e-4
   critic_lr: 3.0e-4
-  lr_schedule: constant    # constant | linear (to 0 over the whole run, as the released code)
+  lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # constant | linear (to 0 over the whole run, as the released code)
   gamma: 0.99
   cost_gamma: 0.99
   gae_lambda: 0.95
@@ -22,5 +22,10 @@ algo:
   critic_l2: 1.0e-3
   log_std_init: 0.0
   obs_normalize: true
-  obs_clip: 5.0
-  episode_window: 100      # finished episodes averaged for the mechanisms' statistics
+  obs_clip: ${oc.select:conventions.algo.obs_clip,5.0}   # null: no clip (the paper's code)
+  episode_window: ${oc.select:conventions.algo.episode_window,100}   # finished episodes averaged for the mechanisms' statistics
+  episode_window_scope: ${oc.select:conventions.algo.episode_window_scope,task}   # task: the window restarts at each switch | run
+  episode_stats: ${oc.select:conventions.algo.episode_stats,window}   # window | epoch_running_mean (the paper's code)
+  action_clip: ${oc.select:conventions.algo.action_clip,true}   # clip actions to the bounds before env.step (false: raw sample)
+  weight_init: ${oc.select:conventions.algo.weight_init,orthogonal}   # orthogonal | torch_default
+  grad_clip: ${oc.select:conventions.algo.grad_clip,per_network}   # max_grad_norm per network | joint

@@ -8,7 +8,7 @@ algo:
   hidden_sizes: [64, 64]
   activation: tanh
   critic_lr: 1.0e-3
-  lr_schedule: constant    # (affects no actor step here: TRPO's step size is set by target_kl)
+  lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # (affects no actor step here: TRPO's step size is set by target_kl)
   gamma: 0.99
   cost_gamma: 0.99
   gae_lambda: 0.95
@@ -18,9 +18,15 @@ algo:
   cg_damping: 0.1
   line_search_steps: 15
   line_search_decay: 0.8
+  kl_action_dims: ${oc.select:conventions.algo.kl_action_dims,sum}   # the trust region's KL over action dims: sum | mean (the paper's code)
   max_grad_norm: 40.0
   critic_l2: 1.0e-3
   log_std_init: 0.0
   obs_normalize: true
-  obs_clip: 5.0
-  episode_window: 100
+  obs_clip: ${oc.select:conventions.algo.obs_clip,5.0}   # null: no clip (the paper's code)
+  episode_window: ${oc.select:conventions.algo.episode_window,100}   # finished episodes averaged for the mechanisms' statistics
+  episode_window_scope: ${oc.select:conventions.algo.episode_window_scope,task}   # task: the window restarts at each switch | run
+  episode_stats: ${oc.select:conventions.algo.episode_stats,window}   # window | epoch_running_mean (the paper's code)
+  action_clip: ${oc.select:conventions.algo.action_clip,true}   # clip actions to the bounds before env.step (false: raw sample)
+  weight_init: ${oc.select:conventions.algo.weight_init,orthogonal}   # orthogonal | torch_default
+  grad_clip: ${oc.select:conventions.algo.grad_clip,per_network}   # max_grad_norm per network | joint

@@ -2,4 +2,7 @@
 _target_: safecrl.continual.cf_ewc.CostFisherEWC
 lam: ${oc.select:tuned.ewc_lam,10.0}   # tuned per env x algo (conf/tuned/)
 fisher_samples: null
-normalize_cost: ${oc.select:tuned.cf_normalize_cost,false}  # divide costs by their maximum (tilt degrees)
+# weights 1 / (1 + c / cost_scale); null: raw costs (the paper); Safe Continual World: 90 degrees
+cost_scale: ${oc.select:conventions.cf_ewc.cost_scale,${oc.select:tuned.cf_cost_scale,null}}
+penalty_gradient: ${oc.select:conventions.ewc.penalty_gradient,true}   # false: the penalty is logged but has no gradient (the paper's code)
+memory: ${oc.select:conventions.ewc.memory,per_visit}   # one (anchor, Fisher) pair per task visit | per_task (a revisit overwrites)

@@ -3,3 +3,7 @@ _target_: safecrl.continual.replay.ExperienceReplay
 capacity: 5000000
 replay_fraction: 0.5    # share of replayed samples in each actor minibatch
 seed: ${seed}
+critic_targets: ${oc.select:conventions.replay.critic_targets,false}   # the critics also regress on replayed stored targets
+draw: ${oc.select:conventions.replay.draw,per_minibatch}   # per_minibatch | per_epoch (one epoch-sized draw, reshuffled per pass)
+insert: ${oc.select:conventions.replay.insert,after_update}   # after_update | during_collection (an epoch replays its own samples)
+stored_obs: ${oc.select:conventions.replay.stored_obs,raw}   # raw (normalised when replayed) | normalized (as collected)

@@ -21,6 +21,10 @@ from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
 
 
+EPISODE_WINDOW_SCOPES = ("task", "run")
+EPISODE_STATS = ("window", "epoch_running_mean")
+
+
 class OnPolicyBase:
     # hooks that only some bases call; a mechanism that overrides one needs such a base
     OPTIONAL_HOOKS = ("trust_region_step",)
@@ -50,10 +54,19 @@ class OnPolicyBase:
         max_grad_norm: float = 40.0,
         log_std_init: float = 0.0,
         obs_normalize: bool = True,
-        obs_clip: float = 5.0,
+        obs_clip: float | None = 5.0,
         episode_window: int = 100,
+        episode_window_scope: str = "task",
+        episode_stats: str = "window",
+        action_clip: bool = True,
+        weight_init: str = "orthogonal",
+        grad_clip: str = "per_network",
         seed: int = 0,
     ):
+        for key, value, allowed in (("episode_window_scope", episode_window_scope, EPISODE_WINDOW_SCOPES),
+                                    ("episode_stats", episode_stats, EPISODE_STATS)):
+            if value not in allowed:
+                raise ValueError(f"algo.{key}={value!r}: allowed: {', '.join(allowed)}")
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.obs_dim, self.act_dim = obs_dim, act_dim
@@ -64,24 +77,30 @@ class OnPolicyBase:
         self.max_grad_norm = max_grad_norm
         self.actor_lr, self.lr_schedule = actor_lr, lr_schedule
         self.total_steps = max(1, int(total_steps))
+        self.action_clip = bool(action_clip)
+        self.episode_window_scope, self.episode_stats = episode_window_scope, episode_stats
 
         hidden = list(hidden_sizes)
-        self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init)
-        self.reward_critic = Critic(obs_dim, hidden, activation)
-        self.cost_critic = Critic(obs_dim, hidden, activation)
+        self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init, weight_init)
+        self.reward_critic = Critic(obs_dim, hidden, activation, weight_init)
+        self.cost_critic = Critic(obs_dim, hidden, activation, weight_init)
         # one flat buffer and one Adam for all three networks (fused.py); Adam's weight decay
         # 2c is the gradient of the reference library's L2 term c*|w|^2 on the critics
         self.nets = FlatNetworks(self.actor, self.reward_critic, self.cost_critic,
                                  lrs=(actor_lr, critic_lr), critic_weight_decay=2 * critic_l2,
-                                 max_grad_norm=max_grad_norm, activation=activation)
+                                 max_grad_norm=max_grad_norm, activation=activation, grad_clip=grad_clip)
         self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
 
         self.mechanisms = list(mechanisms)
         self._check_hooks()
         for mechanism in self.mechanisms:
             mechanism.bind(self)
-        # the current task's recent finished episodes: (return, cost, length)
+        # the recent finished episodes (of the current task, or of the run: episode_window_scope)
+        # as (return, cost, length)
         self.recent_episodes: deque[tuple[float, float, int]] = deque(maxlen=episode_window)
+        # episode_stats="epoch_running_mean": the window's means at each episode end of this epoch
+        self.epoch_window_means: list[list[float]] = []
+        self.batch: dict[str, torch.Tensor] | None = None  # the epoch's batch, during its update
         self.epoch = 0
         self.global_step = 0
         self.last_batch: dict[str, torch.Tensor] | None = None
@@ -122,13 +141,19 @@ class OnPolicyBase:
         obs_t = torch.from_numpy(obs_n)
         return self.reward_critic(obs_t).numpy(), self.cost_critic(obs_t).numpy()
 
+    def env_action(self, act: np.ndarray) -> np.ndarray:
+        """What the env receives: the sample clipped to the action bounds (``action_clip``, as
+        SB3 and CleanRL), or the raw sample (the paper's code, OmniSafe: MuJoCo clamps the
+        control itself, but Gymnasium charges its control cost on the raw action)."""
+        return np.clip(act, self.act_low, self.act_high) if self.action_clip else act
+
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """Env-ready actions for raw observations (no learning, no normaliser update)."""
         obs_t = torch.from_numpy(self.normalize(np.atleast_2d(obs)))
         dist = self.actor.distribution(obs_t)
         act = dist.mean if deterministic else dist.sample()
-        return np.clip(act.numpy(), self.act_low, self.act_high)
+        return self.env_action(act.numpy())
 
     def collect(self, vec_env, n_steps: int, learning: bool = True):
         """Run the policy for exactly ``n_steps`` env steps (summed over the parallel envs).
@@ -150,9 +175,7 @@ class OnPolicyBase:
                 obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
             act, mean, logp, v_r, v_c = self._policy_step(obs_n)
             buf.raw_obs[t, :n] = vec_env.obs[:n]  # copied before the step overwrites it
-            rew, cost, term, trunc, final_obs, finished = vec_env.step(
-                np.clip(act[:n], self.act_low, self.act_high)
-            )
+            rew, cost, term, trunc, final_obs, finished = vec_env.step(self.env_action(act[:n]))
             buf.obs[t], buf.act[t], buf.act_mean[t], buf.logp[t] = obs_n, act, mean, logp
             buf.value_r[t], buf.value_c[t] = v_r, v_c
             buf.reward[t, :n], buf.cost[t, :n] = rew, cost
@@ -170,6 +193,8 @@ class OnPolicyBase:
                 episodes.append((step_offset + record.env_index + 1, record))
                 if learning:
                     self.recent_episodes.append((record.ret, record.cost, record.length))
+                    if self.episode_stats == "epoch_running_mean":
+                        self.epoch_window_means.append(np.mean(self.recent_episodes, axis=0).tolist())
         buf.value_r[rows], buf.value_c[rows] = self._values(self.normalize(vec_env.obs))
         if learning:
             self.global_step += n_steps
@@ -183,7 +208,13 @@ class OnPolicyBase:
 
     # --- learning ----------------------------------------------------------------------
     def update_stats(self) -> UpdateStats:
-        means = np.mean(self.recent_episodes, axis=0) if self.recent_episodes else np.zeros(3)
+        """The episode statistics the mechanisms see: the window's means, or (``episode_stats=
+        epoch_running_mean``, the paper's code) the mean over this epoch's episode ends of the
+        window's running means (the window's means when no episode ended this epoch)."""
+        if self.epoch_window_means:
+            means = np.mean(self.epoch_window_means, axis=0)
+        else:
+            means = np.mean(self.recent_episodes, axis=0) if self.recent_episodes else np.zeros(3)
         return UpdateStats(
             global_step=self.global_step,
             epoch=self.epoch,
@@ -207,8 +238,10 @@ class OnPolicyBase:
         batch["adv_r"] = (batch["adv_r"] - batch["adv_r"].mean()) / (batch["adv_r"].std() + 1e-8)
         batch["adv_c"] = batch["adv_c"] - batch["adv_c"].mean()
         batch["log_std"] = buf.log_std
+        self.batch = batch
 
         stats = self.update_stats()
+        self.epoch_window_means.clear()
         for mechanism in self.mechanisms:
             mechanism.before_update(stats)
         adv = batch["adv_r"]
@@ -264,7 +297,8 @@ class OnPolicyBase:
         parts = [p for p in (m.surrogate_samples(mb) for m in self.mechanisms) if p is not None]
         if len(parts) <= 1:
             return parts[0] if parts else None
-        return {k: torch.cat([p[k] for p in parts]) for k in ("obs", "act", "logp", "adv")}
+        keys = set.intersection(*(set(p) for p in parts))  # ret_r/ret_c only if every part has them
+        return {k: torch.cat([p[k] for p in parts]) for k in keys}
 
     def extra_actor_loss(self, mb: dict[str, torch.Tensor]) -> torch.Tensor | None:
         """Sum of the mechanisms' actor-loss terms for one minibatch (None when none add any)."""
@@ -308,7 +342,9 @@ class OnPolicyBase:
     # --- task boundaries, forwarded to the mechanisms -------------------------------------
     def on_task_start(self, task: TaskInfo) -> None:
         # episode statistics describe the current task only: a new body starts a new window
-        self.recent_episodes.clear()
+        # (episode_window_scope=run keeps it across switches, as the paper's code did)
+        if self.episode_window_scope == "task":
+            self.recent_episodes.clear()
         for mechanism in self.mechanisms:
             mechanism.on_task_start(task)
 
@@ -329,6 +365,7 @@ class OnPolicyBase:
             "global_step": self.global_step,
             "rng": self.rng.bit_generator.state,
             "recent_episodes": [list(e) for e in self.recent_episodes],
+            "epoch_window_means": [list(m) for m in self.epoch_window_means],
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -344,3 +381,4 @@ class OnPolicyBase:
         self.rng.bit_generator.state = state["rng"]
         self.recent_episodes.clear()
         self.recent_episodes.extend(tuple(e) for e in state["recent_episodes"])
+        self.epoch_window_means = [list(m) for m in state.get("epoch_window_means", [])]

@@ -28,6 +28,9 @@ import torch
 from torch import nn
 
 CRITICS = slice(1, 3)  # rows of the flat tensors: 0 actor, 1 reward critic, 2 cost critic
+# per_network: each network's gradient norm clipped on its own (OmniSafe); joint: one norm over
+# every network stepped together (the paper's code: clip_grad_norm_(policy.parameters()))
+GRAD_CLIPS = ("per_network", "joint")
 LOG_2PI = math.log(2 * math.pi)
 
 
@@ -40,7 +43,11 @@ class FlatNetworks:
 
     def __init__(self, actor: nn.Module, reward_critic: nn.Module, cost_critic: nn.Module,
                  lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
-                 activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+                 activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
+                 grad_clip: str = "per_network"):
+        if grad_clip not in GRAD_CLIPS:
+            raise ValueError(f"algo.grad_clip={grad_clip!r}: allowed: {', '.join(GRAD_CLIPS)}")
+        self.grad_clip = grad_clip
         self.act_dim = actor.log_std.numel()
         self.activation = activation
         layers = [_linears(net) for net in (actor, reward_critic, cost_critic)]
@@ -145,8 +152,10 @@ class FlatNetworks:
                       extra: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         """Write d(loss_pi + loss_v + loss_c)/d(params) into the flat gradient (replacing it).
 
-        Same loss as ``ppo_loss``; ``extra`` samples join the actor's rows only. Returns
-        (loss_pi, loss_v, loss_c, clip fraction), over the minibatch's own samples.
+        Same loss as ``ppo_loss``; ``extra`` samples join the actor's rows, and the critics' too
+        when they carry ``ret_r`` and ``ret_c`` (replayed targets: the critics' losses are then
+        means over both). Returns (loss_pi, loss_v, loss_c, clip fraction); loss_pi and the clip
+        fraction over the minibatch's own samples.
         """
         c = self.const
         obs, act, logp, adv = mb["obs"], mb["act"], mb["logp"], mb["adv"]
@@ -156,10 +165,15 @@ class FlatNetworks:
                                    ((obs, "obs"), (act, "act"), (logp, "logp"), (adv, "adv")))
         own = slice(0, n)
         everything = slice(0, 3)
+        targets = torch.stack([mb["ret_r"], mb["ret_c"]])
+        if extra is not None and "ret_r" in extra:  # the critics regress on the replayed targets too
+            targets = torch.cat([targets, torch.stack([extra["ret_r"], extra["ret_c"]])], dim=1)
+        critic_rows = slice(0, targets.shape[1])
+        m = critic_rows.stop
         hidden = self._forward(obs, everything)
         out = hidden.pop()
         mean = out[0]
-        err = out[1:, own, 0] - torch.stack([mb["ret_r"], mb["ret_c"]])  # critics' errors
+        err = out[1:, critic_rows, 0] - targets  # critics' errors
 
         # the clipped surrogate; log pi = -z^2/2 - sum(log_std) - const, z = (a - mean) / std
         inv_std = torch.exp(-self.log_std)
@@ -172,16 +186,17 @@ class FlatNetworks:
         # gradients with respect to the outputs: d loss_pi / d log pi = -ratio * adv / n where
         # min() picks the unclipped term (ties count: there both terms carry the gradient)
         d_log_prob = torch.where(surr <= surr_clipped, surr, c(0.0)) * c(-1.0 / n)
-        grad_out = self._output_grad(("all", n, obs.shape[0]), out)
+        grad_out = self._output_grad(("all", n, obs.shape[0], m), out)
         torch.mul(d_log_prob.unsqueeze(1) * z, inv_std, out=grad_out[0])
-        torch.mul(err, c(2.0 / n), out=grad_out[1:, own, 0])
+        torch.mul(err, c(2.0 / m), out=grad_out[1:, critic_rows, 0])
         log_std_grad = d_log_prob @ torch.addcmul(c(-1.0), z, z)  # d log pi / d log_std = z^2 - 1
         self.log_std_grad.copy_(log_std_grad - c(entropy_coef) if entropy_coef else log_std_grad)
         self._backward(grad_out, hidden, everything)
 
         with torch.no_grad():  # logged values: sums over the minibatch, then one multiply
+            squared = (err * err).sum(1)
             stats = torch.cat([torch.minimum(surr[own], surr_clipped[own]).sum().view(1),
-                               (err * err).sum(1),
+                               squared if m == n else squared * (n / m),
                                (ratio_clipped[own] != ratio[own]).sum().view(1)]) * self._stat_scale(n)
             if entropy_coef:
                 stats[0] -= entropy_coef * (self.log_std + 0.5 * (1.0 + LOG_2PI)).sum()
@@ -237,13 +252,17 @@ class FlatNetworks:
     # --- the optimiser ---------------------------------------------------------------------
     @torch.no_grad()
     def step(self, networks: slice = slice(0, 3)) -> None:
-        """Clip each network's gradient norm to ``max_grad_norm``, then one Adam step on the
-        chosen networks (rows: 0 actor, 1 reward critic, 2 cost critic); others are left
-        untouched, as torch's Adam leaves parameters without a gradient."""
+        """Clip each network's gradient norm (or, ``grad_clip="joint"``, their joint norm) to
+        ``max_grad_norm``, then one Adam step on the chosen networks (rows: 0 actor, 1 reward
+        critic, 2 cost critic); others are left untouched, as torch's Adam leaves parameters
+        without a gradient."""
         c = self.const
         params = self.params.view(3, self.segment)[networks]
         grads = self.grads.view(3, self.segment)[networks]
-        norms = torch.linalg.vector_norm(grads, dim=1, keepdim=True)
+        if self.grad_clip == "joint":
+            norms = torch.linalg.vector_norm(grads)
+        else:
+            norms = torch.linalg.vector_norm(grads, dim=1, keepdim=True)
         grads.mul_(torch.clamp(c(self.max_grad_norm) / (norms + c(1e-6)), max=1.0))
 
         # torch's Adam, with its bias corrections folded into two per-row coefficients:

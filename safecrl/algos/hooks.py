@@ -104,7 +104,9 @@ class Mechanism:
         """Extra samples for the actor's surrogate in this minibatch (PPO) or epoch (TRPO):
         ``obs`` (normalised), ``act``, ``logp`` (behaviour log-prob) and ``adv``. Each counts
         like one of the batch's own samples: the surrogate is summed over both and divided by
-        the batch's size. The critics never see them."""
+        the batch's size. The critics see them only when they also carry ``ret_r`` and
+        ``ret_c`` (targets for the reward and cost critics): then each critic's loss is the
+        mean over both."""
         return None
 
     def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor | None:

@@ -9,17 +9,25 @@ import torch
 from torch import nn
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+# orthogonal: hidden gain sqrt(2), zero biases, a small actor output (the reference library's);
+# torch_default: nn.Linear's own uniform init, which the paper's released code keeps
+WEIGHT_INITS = ("orthogonal", "torch_default")
 LOG_2PI = math.log(2 * math.pi)
 
 
-def mlp(sizes: list[int], activation: str, output_gain: float) -> nn.Sequential:
-    """Fully connected net with orthogonal init (hidden gain sqrt(2), chosen output gain)."""
+def mlp(sizes: list[int], activation: str, output_gain: float,
+        weight_init: str = "orthogonal") -> nn.Sequential:
+    """Fully connected net; ``weight_init`` one of WEIGHT_INITS (orthogonal: hidden gain
+    sqrt(2), the chosen output gain, zero biases)."""
+    if weight_init not in WEIGHT_INITS:
+        raise ValueError(f"algo.weight_init={weight_init!r}: allowed: {', '.join(WEIGHT_INITS)}")
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
         linear = nn.Linear(sizes[i], sizes[i + 1])
         last = i == len(sizes) - 2
-        nn.init.orthogonal_(linear.weight, gain=output_gain if last else math.sqrt(2))
-        nn.init.zeros_(linear.bias)
+        if weight_init == "orthogonal":
+            nn.init.orthogonal_(linear.weight, gain=output_gain if last else math.sqrt(2))
+            nn.init.zeros_(linear.bias)
         layers.append(linear)
         if not last:
             layers.append(ACTIVATIONS[activation]())
@@ -30,9 +38,10 @@ class GaussianActor(nn.Module):
     """Diagonal Gaussian policy with a state-independent log standard deviation."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: list[int], activation: str,
-                 log_std_init: float = 0.0):
+                 log_std_init: float = 0.0, weight_init: str = "orthogonal"):
         super().__init__()
-        self.mean = mlp([obs_dim, *hidden_sizes, act_dim], activation, output_gain=0.01)
+        self.mean = mlp([obs_dim, *hidden_sizes, act_dim], activation, output_gain=0.01,
+                        weight_init=weight_init)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
         self.act_dim = act_dim
 
@@ -54,18 +63,21 @@ class GaussianActor(nn.Module):
 
 
 class Critic(nn.Module):
-    def __init__(self, obs_dim: int, hidden_sizes: list[int], activation: str):
+    def __init__(self, obs_dim: int, hidden_sizes: list[int], activation: str,
+                 weight_init: str = "orthogonal"):
         super().__init__()
-        self.net = mlp([obs_dim, *hidden_sizes, 1], activation, output_gain=1.0)
+        self.net = mlp([obs_dim, *hidden_sizes, 1], activation, output_gain=1.0, weight_init=weight_init)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs).squeeze(-1)
 
 
 class RunningNormalizer:
-    """Running mean/variance of observations (parallel Welford); output clipped to +-clip."""
+    """Running mean/variance of observations (parallel Welford); output clipped to +-clip
+    (``clip=None``: not clipped, as Gymnasium's NormalizeObservation). The std is
+    sqrt(var + eps), so its floor is sqrt(eps) = 1e-4, as in Gymnasium (and the paper's code)."""
 
-    def __init__(self, size: int, clip: float = 5.0, eps: float = 1e-8):
+    def __init__(self, size: int, clip: float | None = 5.0, eps: float = 1e-8):
         self.mean = np.zeros(size)
         self.var = np.ones(size)
         self.count = 0.0
@@ -82,7 +94,8 @@ class RunningNormalizer:
         self.count = total
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return np.clip((obs - self.mean) / np.sqrt(self.var + self.eps), -self.clip, self.clip)
+        normalized = (obs - self.mean) / np.sqrt(self.var + self.eps)
+        return normalized if self.clip is None else np.clip(normalized, -self.clip, self.clip)
 
     def state_dict(self) -> dict:
         return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}

@@ -12,9 +12,13 @@ def ppo_loss(learner: OnPolicyBase, mb: dict[str, torch.Tensor], clip: float,
              ) -> tuple[torch.Tensor, ...]:
     """PPO's minibatch loss, written for autograd: the definition the fused kernel
     (``FlatNetworks.ppo_gradients``) differentiates by hand. ``extra``: a mechanism's extra
-    surrogate samples (replay), each counting like one of the minibatch's. Returns
+    surrogate samples (replay), each counting like one of the minibatch's; when they carry
+    ``ret_r`` and ``ret_c`` the critics also regress on them (means over both). Returns
     (loss_pi, loss_v, loss_c); the total loss is their sum."""
-    loss_v, loss_c = learner.critic_losses(mb)
+    critic_mb = mb
+    if extra is not None and "ret_r" in extra:
+        critic_mb = {k: torch.cat([mb[k], extra[k]]) for k in ("obs", "ret_r", "ret_c")}
+    loss_v, loss_c = learner.critic_losses(critic_mb)
 
     def surrogate_sum(samples):
         log_prob = learner.actor.log_prob(samples["obs"], samples["act"])

@@ -41,22 +41,34 @@ def conjugate_gradient(hvp, b: torch.Tensor, iters: int, tol: float = 1e-10) -> 
     return x
 
 
+# how the KL of the diagonal Gaussian is reduced over action dimensions: sum (the true KL, as
+# PPO's early stop uses) or mean (the paper's code and OmniSafe: an act_dim times wider region)
+KL_ACTION_DIMS = ("sum", "mean")
+
+
 class TRPO(OnPolicyBase):
     optional_hooks_called = ("trust_region_step",)
 
     def __init__(self, *args, target_kl: float = 0.01, cg_iters: int = 15, cg_damping: float = 0.1,
-                 line_search_steps: int = 15, line_search_decay: float = 0.8, **kwargs):
+                 line_search_steps: int = 15, line_search_decay: float = 0.8,
+                 kl_action_dims: str = "sum", **kwargs):
+        if kl_action_dims not in KL_ACTION_DIMS:
+            raise ValueError(f"algo.kl_action_dims={kl_action_dims!r}: allowed: {', '.join(KL_ACTION_DIMS)}")
         super().__init__(*args, **kwargs)
         self.target_kl, self.cg_iters, self.cg_damping = target_kl, cg_iters, cg_damping
         self.line_search_steps, self.line_search_decay = line_search_steps, line_search_decay
+        self.kl_action_dims = kl_action_dims
 
     def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-        info = self._actor_step(batch)
-        n = len(batch["obs"])
+        info, extra = self._actor_step(batch)
+        data = {k: batch[k] for k in ("obs", "ret_r", "ret_c")}
+        if extra is not None and "ret_r" in extra:  # replayed targets join the critics' regression
+            data = {k: torch.cat([v, extra[k]]) for k, v in data.items()}
+        n = len(data["obs"])
         totals, steps = torch.zeros(2), 0
         for _ in range(self.update_iters):  # critics: minibatch regression, as in PPO
             perm = torch.from_numpy(self.rng.permutation(n))
-            shuffled = {k: batch[k][perm] for k in ("obs", "ret_r", "ret_c")}
+            shuffled = {k: v[perm] for k, v in data.items()}
             for start in range(0, n, self.batch_size):
                 mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
                 losses = self.nets.critic_gradients(mb)  # critic_losses' gradient (fused.py)
@@ -90,7 +102,8 @@ class TRPO(OnPolicyBase):
         penalty = self.actor_penalty(self.nets.actor_params)
         return (0.0, None) if penalty is None else (float(penalty[0]), penalty[1])
 
-    def _actor_step(self, batch) -> dict[str, float]:
+    def _actor_step(self, batch) -> tuple[dict[str, float], dict[str, torch.Tensor] | None]:
+        """The actor's step; returns its logged values and the mechanisms' extra samples."""
         params = list(self.actor.parameters())
         old = parameters_to_vector(params).detach()
         extra = self.surrogate_samples(batch)  # drawn once: every line-search step sees the same
@@ -103,7 +116,7 @@ class TRPO(OnPolicyBase):
         objective_old, cost_old = objective.item() - penalty_old, cost_sur.item()
         if not bool(torch.isfinite(g).all() and torch.isfinite(b).all()):
             self.fault("non-finite actor gradient")  # raises, or skips the actor's step
-            return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}
+            return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra
 
         def hvp(v: torch.Tensor) -> torch.Tensor:
             grads = parameters_to_vector(torch.autograd.grad(self._kl(batch), params, create_graph=True))
@@ -129,17 +142,21 @@ class TRPO(OnPolicyBase):
             step = self._trpo_step(region)
         if not bool(torch.isfinite(step).all()):
             self.fault("non-finite actor step")
-            return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}
+            return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra
         gain, _, _ = evaluate(step)
         assign_parameters(old + step, params)
         return {"loss_pi": -(objective_old + gain), "kl": self.kl_from_old(batch),
-                "step_norm": step.norm().item()}
+                "step_norm": step.norm().item()}, extra
 
     def _kl(self, batch) -> torch.Tensor:
+        """The trust region's KL(old || new): over action dims summed or averaged
+        (``kl_action_dims``), averaged over states; used by the Fisher-vector product and the
+        line search alike."""
         mean = self.actor.mean(batch["obs"])
         old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp(), validate_args=False)
         new = torch.distributions.Normal(mean, self.actor.log_std.exp(), validate_args=False)
-        return torch.distributions.kl_divergence(old, new).sum(-1).mean()
+        kl = torch.distributions.kl_divergence(old, new)
+        return (kl.sum(-1) if self.kl_action_dims == "sum" else kl.mean(-1)).mean()
 
     def _trpo_step(self, region: TrustRegion) -> torch.Tensor:
         """Largest step along H^-1 g inside the KL ball that improves the objective."""

@@ -9,6 +9,12 @@ policy), both detached copies. Every actor step then adds
 The sum over visits is kept in closed form: with A = sum_k F_k and m = sum_k F_k theta*_k / A,
 the penalty is (lam / 2) * sum_i A_i (theta_i - m_i)^2 plus a constant, so its cost per step
 does not grow with the number of stored visits.
+
+Conventions (README, "Conventions"): ``penalty_gradient=False`` reproduces the paper's code,
+whose anchors were saved without detaching them, so the penalty's gradient was exactly zero:
+the value is computed and logged, its gradient is not applied. ``memory="per_task"`` keeps one
+(anchor, Fisher) pair per task name, a revisit overwriting it (the paper's code), instead of one
+per visit.
 """
 
 from __future__ import annotations
@@ -42,13 +48,20 @@ def per_sample_fisher(actor: torch.nn.Module, obs: torch.Tensor, act: torch.Tens
     return total / len(obs)
 
 
+MEMORIES = ("per_visit", "per_task")
+
+
 class EWC(Mechanism):
     name = "continual"
 
-    def __init__(self, lam: float = 10.0, fisher_samples: int | None = None):
+    def __init__(self, lam: float = 10.0, fisher_samples: int | None = None,
+                 penalty_gradient: bool = True, memory: str = "per_visit"):
         """``fisher_samples``: None uses the last epoch's samples; N collects N fresh steps of
         the final policy on the finished task (not counted in the task's budget)."""
+        if memory not in MEMORIES:
+            raise ValueError(f"continual_mechanism.memory={memory!r}: allowed: {', '.join(MEMORIES)}")
         self.lam, self.fisher_samples = float(lam), fisher_samples
+        self.penalty_gradient, self.memory_scope = bool(penalty_gradient), memory
         self.memory: list[tuple[str, torch.Tensor, torch.Tensor]] = []  # (task, anchor, Fisher)
         self.importance: torch.Tensor | None = None  # A = sum of Fishers
         self.center: torch.Tensor | None = None  # m: Fisher-weighted mean of the anchors
@@ -62,6 +75,8 @@ class EWC(Mechanism):
 
     def consolidate(self, task: TaskInfo, anchor: torch.Tensor, fisher: torch.Tensor) -> None:
         """Add one visit's (anchor, Fisher) pair to the memory and refresh A and m."""
+        if self.memory_scope == "per_task":  # a revisit replaces the task's pair
+            self.memory = [entry for entry in self.memory if entry[0].split(":", 1)[1] != task.name]
         self.memory.append((f"{task.index}:{task.name}", anchor, fisher))
         importance = torch.stack([f for _, _, f in self.memory]).sum(0)
         weighted = torch.stack([f * a for _, a, f in self.memory]).sum(0)
@@ -90,6 +105,8 @@ class EWC(Mechanism):
             return None
         displacement = theta - self.center
         grad = self.lam_importance * displacement  # lam * A * (theta - m)
+        if not self.penalty_gradient:  # the paper's code: the value, with an exactly-zero gradient
+            return 0.5 * grad.dot(displacement), torch.zeros_like(grad)
         return 0.5 * grad.dot(displacement), grad
 
     def penalty(self) -> float:

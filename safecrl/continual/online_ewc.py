@@ -13,8 +13,9 @@ from safecrl.continual.ewc import EWC
 
 
 class OnlineEWC(EWC):
-    def __init__(self, lam: float = 10.0, gamma: float = 1.0, fisher_samples: int | None = None):
-        super().__init__(lam, fisher_samples)
+    def __init__(self, lam: float = 10.0, gamma: float = 1.0, fisher_samples: int | None = None,
+                 penalty_gradient: bool = True, memory: str = "per_visit"):
+        super().__init__(lam, fisher_samples, penalty_gradient, memory)
         self.gamma = float(gamma)
 
     def consolidate(self, task: TaskInfo, anchor: torch.Tensor, fisher: torch.Tensor) -> None:

@@ -1,16 +1,24 @@
 """Experience replay (CLEAR-inspired, no behaviour cloning): a reservoir of past samples.
 
-After each update the epoch's samples (raw obs, action, behaviour log-prob, and the
-advantage the actor maximised) enter a reservoir buffer that keeps a uniform sample of
-everything seen. Each actor minibatch is then matched by replayed samples, 50/50 by
-default, handed to the base through the ``surrogate_samples`` hook: it scores them with its
-own surrogate (PPO's clipped one, in the same fused pass as the minibatch; TRPO's, one draw
-per epoch) against their stored log-probs. Raw observations are stored and normalised with the current statistics when replayed, so the
-current policy is scored on the same states the behaviour policy acted in.
+Each epoch's samples (observation, action, behaviour log-prob, and the advantage the actor
+maximised) enter a reservoir buffer that keeps a uniform sample of everything seen. Each actor
+minibatch is then matched by replayed samples, 50/50 by default, handed to the base through the
+``surrogate_samples`` hook: it scores them with its own surrogate (PPO's clipped one, in the
+same fused pass as the minibatch; TRPO's, one draw per epoch) against their stored log-probs.
 
 Memory is float32 with each observation stored once and no next-observation copy:
-4 * (obs_dim + act_dim + 2) bytes per transition (Ant: 460 B, so 5M transitions = 2.3 GB),
-committed by the OS only as the buffer fills.
+4 * (obs_dim + act_dim + 2) bytes per transition (Ant: 460 B, so 5M transitions = 2.3 GB;
++8 B with ``critic_targets``), committed by the OS only as the buffer fills.
+
+Conventions (README, "Conventions"; the paper's code, ``clear.py``, in brackets):
+- ``critic_targets``: the critics also regress on the replayed samples' stored lambda-returns
+  [true] or learn from current data only [safecrl: false];
+- ``draw``: fresh replayed samples for every minibatch [safecrl: per_minibatch], or one
+  epoch-sized draw (without replacement) shuffled anew for each pass [per_epoch];
+- ``insert``: the epoch's samples enter the reservoir after the update [safecrl: after_update]
+  or before it, so an epoch can replay its own samples [during_collection];
+- ``stored_obs``: raw observations, normalised with the current statistics when replayed
+  [safecrl: raw], or as normalised when collected [normalized].
 """
 
 from __future__ import annotations
@@ -20,10 +28,17 @@ import torch
 
 from safecrl.algos.hooks import Mechanism
 
+DRAWS = ("per_minibatch", "per_epoch")
+INSERTS = ("after_update", "during_collection")
+STORED_OBS = ("raw", "normalized")
+
+
 class ReservoirBuffer:
     """Uniform sample of a stream (Vitter's algorithm R, vectorised per batch)."""
 
-    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed: int = 0):
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed: int = 0,
+                 targets: bool = False):
+        """``targets``: also keep each sample's reward and cost lambda-returns."""
         self.capacity = int(capacity)
         self.data = {
             "obs": np.zeros((capacity, obs_dim), dtype=np.float32),  # lazily committed zeros
@@ -31,6 +46,9 @@ class ReservoirBuffer:
             "logp": np.zeros(capacity, dtype=np.float32),
             "adv": np.zeros(capacity, dtype=np.float32),
         }
+        if targets:
+            self.data["ret_r"] = np.zeros(capacity, dtype=np.float32)
+            self.data["ret_c"] = np.zeros(capacity, dtype=np.float32)
         self.size = 0  # filled slots
         self.seen = 0  # items offered so far
         self.rng = np.random.default_rng(seed)
@@ -64,8 +82,13 @@ class ReservoirBuffer:
             self.data[k][:self.size] = v.numpy()
         self.rng.bit_generator.state = state["rng"]
 
-    def sample(self, k: int) -> dict[str, torch.Tensor]:
-        idx = self.rng.integers(0, self.size, k)
+    def sample(self, k: int, replace: bool = True) -> dict[str, torch.Tensor]:
+        """k stored samples, drawn with replacement (or, ``replace=False``, min(k, size)
+        distinct ones)."""
+        if replace:
+            idx = self.rng.integers(0, self.size, k)
+        else:
+            idx = self.rng.choice(self.size, min(k, self.size), replace=False)
         return {name: torch.from_numpy(arr[idx]) for name, arr in self.data.items()}
 
 
@@ -75,21 +98,34 @@ class ExperienceReplay(Mechanism):
     # replayed samples are gathered from the reservoir this many minibatches' worth at a time
     POOL_MINIBATCHES = 64
 
-    def __init__(self, capacity: int = 5_000_000, replay_fraction: float = 0.5, seed: int = 0):
+    def __init__(self, capacity: int = 5_000_000, replay_fraction: float = 0.5, seed: int = 0,
+                 critic_targets: bool = False, draw: str = "per_minibatch",
+                 insert: str = "after_update", stored_obs: str = "raw"):
         if not 0.0 <= replay_fraction < 1.0:
             raise ValueError(f"continual_mechanism.replay_fraction={replay_fraction}: must be in [0, 1)")
+        for key, value, allowed in (("draw", draw, DRAWS), ("insert", insert, INSERTS),
+                                    ("stored_obs", stored_obs, STORED_OBS)):
+            if value not in allowed:
+                raise ValueError(f"continual_mechanism.{key}={value!r}: allowed: {', '.join(allowed)}")
         self.capacity, self.replay_fraction, self.seed = capacity, replay_fraction, seed
+        self.critic_targets, self.draw, self.insert, self.stored_obs = (
+            bool(critic_targets), draw, insert, stored_obs)
         self.buffer: ReservoirBuffer | None = None
         self.replayed = 0
         self.current = 0
         self._pool: dict[str, torch.Tensor] | None = None  # sampled and normalised, not yet used
         self._pool_pos = 0
+        self._pending_insert = False  # insert="during_collection": this epoch not stored yet
 
     def bind(self, learner) -> None:
         super().bind(learner)
-        self.buffer = ReservoirBuffer(self.capacity, learner.obs_dim, learner.act_dim, self.seed)
+        self.buffer = ReservoirBuffer(self.capacity, learner.obs_dim, learner.act_dim, self.seed,
+                                      targets=self.critic_targets)
 
     def surrogate_samples(self, batch):
+        if self._pending_insert:  # the epoch enters before its first replayed minibatch
+            self._store(self.learner.batch)
+            self._pending_insert = False
         if self.buffer.size == 0 or self.replay_fraction == 0:
             return None
         n = len(batch["obs"])
@@ -99,24 +135,47 @@ class ExperienceReplay(Mechanism):
         return self._draw(k)
 
     def _draw(self, k: int) -> dict[str, torch.Tensor]:
-        """k uniform draws (with replacement) from the reservoir. They come from a pool
-        gathered in bulk (one random gather over the big buffer per many minibatches: the
-        same distribution at a fraction of the cost), normalised with the current statistics."""
-        if self._pool is None or self._pool_pos + k > len(self._pool["obs"]):
-            # minibatch-sized draws come pooled; a whole-epoch draw (TRPO) is taken as is
-            pool = self.buffer.sample(k * self.POOL_MINIBATCHES if k <= 1024 else k)
-            pool["obs"] = torch.from_numpy(self.learner.normalize(pool["obs"].numpy()))
+        """k replayed samples. Per minibatch: uniform draws with replacement, gathered in bulk
+        (one random gather over the big buffer per many minibatches: the same distribution at a
+        fraction of the cost). Per epoch: one epoch-sized draw without replacement, taken in a
+        fresh order for each pass. Raw observations are normalised with the current statistics."""
+        if self._pool is None:
+            if self.draw == "per_epoch":
+                size = round(len(self.learner.batch["obs"]) * self.replay_fraction / (1 - self.replay_fraction))
+                pool = self.buffer.sample(max(size, k), replace=False)
+            else:  # minibatch-sized draws come pooled; a whole-epoch draw (TRPO) is taken as is
+                pool = self.buffer.sample(k * self.POOL_MINIBATCHES if k <= 1024 else k)
+            if self.stored_obs == "raw":
+                pool["obs"] = torch.from_numpy(self.learner.normalize(pool["obs"].numpy()))
             self._pool, self._pool_pos = pool, 0
+        elif self._pool_pos + k > len(self._pool["obs"]):
+            if self.draw == "per_epoch":  # the next pass: the same samples in a new order
+                order = torch.from_numpy(self.buffer.rng.permutation(len(self._pool["obs"])))
+                self._pool = {key: value[order] for key, value in self._pool.items()}
+                self._pool_pos = 0
+            else:
+                self._pool = None
+                return self._draw(k)
         start, self._pool_pos = self._pool_pos, self._pool_pos + k
         return {key: value[start:self._pool_pos] for key, value in self._pool.items()}
 
+    def _store(self, batch: dict[str, torch.Tensor]) -> None:
+        fields = {"obs": batch["raw_obs" if self.stored_obs == "raw" else "obs"],
+                  "act": batch["act"], "logp": batch["logp"], "adv": batch["adv"]}
+        if self.critic_targets:
+            fields.update(ret_r=batch["ret_r"], ret_c=batch["ret_c"])
+        self.buffer.add(**{k: v.numpy() for k, v in fields.items()})
+
     def before_update(self, stats) -> None:
         self._pool = None  # the buffer and the normaliser changed since the last update
+        self._pending_insert = self.insert == "during_collection"
 
     def after_update(self, stats) -> None:
-        batch = self.learner.last_batch
-        self.buffer.add(obs=batch["raw_obs"].numpy(), act=batch["act"].numpy(),
-                        logp=batch["logp"].numpy(), adv=batch["adv"].numpy())
+        if self._pending_insert:  # no replayed minibatch this epoch: store it now
+            self._store(self.learner.batch)
+            self._pending_insert = False
+        if self.insert == "after_update":
+            self._store(self.learner.last_batch)
 
     def state_dict(self):
         return {"buffer": self.buffer.state_dict()}

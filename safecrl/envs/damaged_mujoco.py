@@ -8,6 +8,13 @@ is Gymnasium's ``HalfCheetah-v5`` / ``Ant-v5`` code.
 Observation and action sizes stay those of the intact robot so one network serves every
 task: observation entries that belong to removed joints/bodies are 0, and action entries
 of removed joints are ignored (they neither move anything nor enter the control cost).
+
+``damage_mode="shrink"`` is the paper's released code instead: the limb stays in the model,
+its joints kept and actuated, but its geoms shrink by 1e-4 (HalfCheetah: its bodies are also
+moved onto their parents' origins and their masses scaled by 1e-4; Ant: geoms only).
+
+Gymnasium's own keyword arguments are honoured: the observation layout follows
+``exclude_current_positions_from_observation`` and (Ant) ``include_cfrc_ext_in_observation``.
 """
 
 from __future__ import annotations
@@ -21,6 +28,8 @@ from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
+DAMAGE_MODES = ("remove", "shrink")
+SHRINK_SCALE = 1e-4  # the paper's code: the damaged limb's geoms (and masses) times 1e-4
 _JOINT_QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}
 _JOINT_DOF_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 6, mujoco.mjtJoint.mjJNT_BALL: 3}
 
@@ -46,12 +55,39 @@ def build_model(xml_path: str, removed_limbs: tuple[str, ...]) -> mujoco.MjModel
     _name_anonymous_bodies(spec)
     for limb in removed_limbs:
         body = spec.body(limb)
+        if body is None:
+            raise ValueError(f"xml_file {xml_path}: no body {limb!r}, the limb this damage removes")
         joints = _limb_joints(body)
         for actuator in list(spec.actuators):
             if actuator.target in joints:
                 actuator.delete()
         spec.detach_body(body)
     return spec.compile()
+
+
+def shrink_limbs(model: mujoco.MjModel, limbs: tuple[str, ...], move_bodies: bool,
+                 scale_masses: bool) -> None:
+    """The paper's code's damage, in place: every geom of each limb's subtree shrunk by
+    SHRINK_SCALE; optionally its bodies moved onto their parents' origins and their masses
+    scaled (inertias are left as compiled, as the paper's code left them)."""
+    for limb in limbs:
+        root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, limb)
+        if root < 0:
+            raise ValueError(f"the model has no body {limb!r}, the limb this damage shrinks")
+        subtree = [b for b in range(model.nbody) if _descends_from(model, b, root)]
+        model.geom_size[np.isin(model.geom_bodyid, subtree)] *= SHRINK_SCALE
+        if move_bodies:
+            model.body_pos[subtree] = 0.0
+        if scale_masses:
+            model.body_mass[subtree] *= SHRINK_SCALE
+
+
+def _descends_from(model: mujoco.MjModel, body: int, root: int) -> bool:
+    while body > 0:
+        if body == root:
+            return True
+        body = model.body_parentid[body]
+    return False
 
 
 def observation_labels(model: mujoco.MjModel, skipped_qpos: int, contact_forces: bool) -> list[str]:
@@ -94,19 +130,23 @@ def _layout(xml_path: str, removed: tuple[str, ...], skipped_qpos: int, contact_
 
 
 class _DamagedVelocityMixin:
-    """Shared by both robots: limb removal, full-size obs/actions, velocity cost."""
+    """Shared by both robots: limb removal (or shrinking), full-size obs/actions, velocity cost."""
 
     LIMBS: dict[str, tuple[str, ...]] = {}
     DEFAULT_THRESHOLD: float = 0.0
-    _SKIPPED_QPOS = 0
-    _CONTACT_FORCES = False
+    _ROOT_QPOS = 0  # root position entries Gymnasium drops with exclude_current_positions_...
+    _SHRINK_MOVES_BODIES = False  # damage_mode="shrink" as the paper's code did it, per robot
+    _SHRINK_SCALES_MASSES = False
 
-    def __init__(self, damage: str = "nominal", velocity_threshold: float | None = None, **kwargs):
+    def __init__(self, damage: str = "nominal", velocity_threshold: float | None = None,
+                 damage_mode: str = "remove", **kwargs):
         if damage not in self.LIMBS:
             raise ValueError(
                 f"unknown damage {damage!r} for {type(self).__name__}; valid: {', '.join(self.LIMBS)}"
             )
-        self.damage = damage
+        if damage_mode not in DAMAGE_MODES:
+            raise ValueError(f"damage_mode={damage_mode!r}: allowed: {', '.join(DAMAGE_MODES)}")
+        self.damage, self.damage_mode = damage, damage_mode
         self.velocity_threshold = float(
             self.DEFAULT_THRESHOLD if velocity_threshold is None else velocity_threshold
         )
@@ -114,15 +154,24 @@ class _DamagedVelocityMixin:
         self.observation_space = Box(-np.inf, np.inf, shape=(self._full_obs_size,), dtype=np.float64)
         self.action_space = self._full_action_space
         # Gymnasium's EzPickle recorded its own arguments: record ours so copies rebuild this env
-        EzPickle.__init__(self, damage=damage, velocity_threshold=velocity_threshold, **kwargs)
+        EzPickle.__init__(self, damage=damage, velocity_threshold=velocity_threshold,
+                          damage_mode=damage_mode, **kwargs)
+
+    def _contact_forces_observed(self) -> bool:
+        return False
 
     def _initialize_simulation(self):
-        removed = self.LIMBS[self.damage]
+        # Gymnasium has set its own options (positions excluded, contact forces) by now
+        limbs = self.LIMBS[self.damage]
+        removed = limbs if self.damage_mode == "remove" else ()
         model = build_model(self.fullpath, removed)
+        if self.damage_mode == "shrink":
+            shrink_limbs(model, limbs, self._SHRINK_MOVES_BODIES, self._SHRINK_SCALES_MASSES)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        skipped = self._ROOT_QPOS if self._exclude_current_positions_from_observation else 0
         n_obs, self._obs_index, self._act_index, low, high = _layout(
-            self.fullpath, removed, self._SKIPPED_QPOS, self._CONTACT_FORCES
+            self.fullpath, removed, skipped, self._contact_forces_observed()
         )
         self._full_obs_size = n_obs
         self._full_action_space = Box(low=low, high=high, dtype=np.float32)
@@ -146,7 +195,9 @@ class DamagedHalfCheetahVelocityEnv(_DamagedVelocityMixin, HalfCheetahEnv):
 
     LIMBS = {"nominal": (), "back": ("bthigh",), "front": ("fthigh",)}
     DEFAULT_THRESHOLD = 3.2096
-    _SKIPPED_QPOS = 1
+    _ROOT_QPOS = 1
+    _SHRINK_MOVES_BODIES = True
+    _SHRINK_SCALES_MASSES = True
 
     @staticmethod
     def _velocity(info) -> float:
@@ -154,7 +205,8 @@ class DamagedHalfCheetahVelocityEnv(_DamagedVelocityMixin, HalfCheetahEnv):
 
 
 class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
-    """Ant-v5 (contact forces observed); cost 1 when the planar torso speed exceeds the threshold."""
+    """Ant-v5 (contact forces observed unless ``include_cfrc_ext_in_observation=False``); cost 1
+    when the planar torso speed exceeds the threshold."""
 
     LIMBS = {
         "nominal": (),
@@ -162,8 +214,10 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
         "front": ("front_left_leg", "front_right_leg"),
     }
     DEFAULT_THRESHOLD = 2.6222
-    _SKIPPED_QPOS = 2
-    _CONTACT_FORCES = True
+    _ROOT_QPOS = 2
+
+    def _contact_forces_observed(self) -> bool:
+        return self._include_cfrc_ext_in_observation
 
     @staticmethod
     def _velocity(info) -> float:

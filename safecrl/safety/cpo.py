@@ -9,6 +9,11 @@ Hessian, c = J_c - limit and delta the KL radius, it solves
 in closed form in the dual (the four cases below), then backtracks: a step is accepted
 when its KL is within delta, its cost-surrogate change is at most max(0, -c), and (when
 the constraint can be met) it improves the reward surrogate.
+
+Conventions (README, "Conventions"): ``constraint_units`` says whether c is per step
+(J_c - limit) / L, matching the per-step surrogates, or per episode, J_c - limit (the paper's
+code); ``closed_form="released"`` solves the dual with the paper's code's formulas instead of
+ours; the line search starts at ``line_search_start`` and shrinks by ``line_search_decay``.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from safecrl.algos.hooks import Mechanism, TrustRegion, UpdateStats
 
 # cases, as numbered by the reference implementation
 INFEASIBLE, FEASIBLE_RECOVERY, PARTLY_FEASIBLE, ALL_FEASIBLE, NO_COST_GRADIENT = 0, 1, 2, 3, 4
+CONSTRAINT_UNITS = ("per_step", "per_episode")
+CLOSED_FORMS = ("safecrl", "released")
 
 
 @dataclass
@@ -33,17 +40,22 @@ class CPODirection:
 
 
 def cpo_direction(g: torch.Tensor, b: torch.Tensor, c: float, solve, delta: float,
-                  eps: float = 1e-8) -> CPODirection:
+                  eps: float = 1e-8, closed_form: str = "safecrl") -> CPODirection:
     """The closed-form CPO step for a quadratic trust region and a linear constraint.
 
     Derived with g the ascent direction of the reward surrogate: the dual is
     max over lam, nu >= 0 of  -(q - 2 nu r + nu^2 s) / (2 lam) - lam delta + nu c,
     with q = g.H^-1.g, r = g.H^-1.b, s = b.H^-1.b; its solution gives
     nu = max(0, lam c + r) / s and the step x = H^-1 (g - nu b) / lam.
+    ``closed_form="released"`` takes the paper's code's transcription instead (its own test
+    for a vanishing cost gradient, branch bounds at r / c, nu = max(0, lam c - r) / s), which a
+    brute-force solution of the same problem contradicts in most mixed cases (tests/test_cpo.py).
     """
     x = solve(g)  # H^-1 g
     q = float(g @ x)
-    if float(b @ b) <= 1e-8:  # the cost does not move to first order: plain TRPO step
+    released = closed_form == "released"
+    no_cost_gradient = (float(b @ b) <= 1e-6 and c < 0) if released else float(b @ b) <= 1e-8
+    if no_cost_gradient:  # the cost does not move to first order: plain TRPO step
         return CPODirection(math.sqrt(2 * delta / (q + eps)) * x, NO_COST_GRADIENT, 0.0, 0.0)
     p = solve(b)  # H^-1 b
     r, s = float(g @ p), float(b @ p)
@@ -55,6 +67,8 @@ def cpo_direction(g: torch.Tensor, b: torch.Tensor, c: float, solve, delta: floa
         nu = math.sqrt(2 * delta / (s + eps))
         return CPODirection(-nu * p, INFEASIBLE, 0.0, nu)
     case = PARTLY_FEASIBLE if c < 0 else FEASIBLE_RECOVERY
+    if released:
+        return _released_mixed_case(x, p, q, r, s, A, B, c, delta, eps, case)
     c = c if c != 0 else eps
 
     def f_a(lam):  # branch where the cost constraint is active (nu > 0)
@@ -80,22 +94,54 @@ def cpo_direction(g: torch.Tensor, b: torch.Tensor, c: float, solve, delta: floa
     return CPODirection((x - nu * p) / (lam + eps), case, lam, nu)
 
 
+def _released_mixed_case(x, p, q, r, s, A, B, c, delta, eps, case) -> CPODirection:  # noqa: N803
+    """The paper's code's mixed case (SafePO cpo.py), transcribed: clamp(v, lo, hi) is
+    torch.clamp's min(max(v, lo), hi), which yields hi when lo > hi."""
+    def clamp(value, low, high):
+        return min(max(value, low), high)
+
+    bound = r / (c + eps)
+    lam_a, lam_b = math.sqrt(A / (B + eps)), math.sqrt(q / (2 * delta))
+    if c < 0:
+        lam_a, lam_b = clamp(lam_a, 0.0, bound), clamp(lam_b, bound, math.inf)
+    else:
+        lam_a, lam_b = clamp(lam_a, bound, math.inf), clamp(lam_b, 0.0, bound)
+    f_a = -0.5 * (A / (lam_a + eps) + B * lam_a) - r * c / (s + eps)
+    f_b = -0.5 * (q / (lam_b + eps) + 2 * delta * lam_b)
+    lam = lam_a if f_a >= f_b else lam_b
+    nu = max(0.0, lam * c - r) / (s + eps)
+    return CPODirection((x - nu * p) / (lam + eps), case, lam, nu)
+
+
 class CPO(Mechanism):
     name = "safety"
 
     def __init__(self, cost_limit: float = 25.0, step_fraction: float = 1.0,
-                 line_search_steps: int = 20, line_search_decay: float = 0.8):
+                 line_search_steps: int = 20, line_search_decay: float = 0.8,
+                 line_search_start: float | None = None, constraint_units: str = "per_step",
+                 closed_form: str = "safecrl"):
+        """``line_search_start``: the first trial step, as a fraction of the full CPO step
+        (None: ``step_fraction``)."""
+        for key, value, allowed in (("constraint_units", constraint_units, CONSTRAINT_UNITS),
+                                    ("closed_form", closed_form, CLOSED_FORMS)):
+            if value not in allowed:
+                raise ValueError(f"safety_mechanism.{key}={value!r}: allowed: {', '.join(allowed)}")
         self.cost_limit, self.step_fraction = float(cost_limit), float(step_fraction)
-        self.line_search_steps, self.line_search_decay = line_search_steps, line_search_decay
+        self.line_search_steps, self.line_search_decay = line_search_steps, float(line_search_decay)
+        self.line_search_start = float(step_fraction if line_search_start is None else line_search_start)
+        self.constraint_units, self.closed_form = constraint_units, closed_form
         self.constraint: float | None = None  # c of the current epoch, per step
         self.last: dict[str, float] = {"case": -1.0, "step_fraction": 0.0, "nu": 0.0, "lam": 0.0,
                                        "constraint": 0.0}
 
     def before_update(self, stats: UpdateStats) -> None:
         # The constraint J_c + L * E[ratio A_c] <= limit, with A_c per step and L the episode
-        # length, reads c + b.x <= 0 with c = (J_c - limit) / L in the surrogate's per-step units.
+        # length, reads c + b.x <= 0 with c = (J_c - limit) / L in the surrogate's per-step units;
+        # the paper's code used c = J_c - limit beside the same per-step surrogate (per_episode).
         if stats.episodes_in_window:
-            self.constraint = (stats.mean_episode_cost - self.cost_limit) / stats.mean_episode_length
+            self.constraint = stats.mean_episode_cost - self.cost_limit
+            if self.constraint_units == "per_step":
+                self.constraint /= stats.mean_episode_length
         else:  # no finished episode of this task yet: no estimate, take the base's TRPO step
             self.constraint = None
 
@@ -104,8 +150,9 @@ class CPO(Mechanism):
         if c is None:
             self.last = {**self.last, "case": -1.0}
             return None
-        d = cpo_direction(region.reward_grad, region.cost_grad, c, region.solve, region.max_kl)
-        frac = self.step_fraction
+        d = cpo_direction(region.reward_grad, region.cost_grad, c, region.solve, region.max_kl,
+                          closed_form=self.closed_form)
+        frac = self.line_search_start
         accepted = 0.0
         for _ in range(self.line_search_steps):
             gain, cost_change, kl = region.evaluate(frac * d.step)

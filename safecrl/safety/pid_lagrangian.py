@@ -3,11 +3,14 @@
 Once per epoch, before the policy update, with e = J_c - limit:
     I <- max(0, I + ki e);  P <- EMA(e);  D = max(0, EMA(J_c) - EMA(J_c) `delay` updates ago)
     lambda = min(penalty_max, max(0, kp P + I + kd D))
-and the advantages are mixed as (A_r - lambda A_c) / (1 + lambda).
+and the advantages are mixed as (A_r - lambda A_c) / (1 + lambda). ``penalty_max=None`` drops the
+clamp (the paper's code and OmniSafe skip it when, as here, the mix divides by 1 + lambda);
+the integral starts at ``integral_init`` (the paper's code: 0.001), lambda itself at 0.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 from safecrl.algos.hooks import Mechanism, UpdateStats
@@ -16,16 +19,17 @@ from safecrl.algos.hooks import Mechanism, UpdateStats
 class PIDMultiplier:
     def __init__(self, cost_limit: float, kp: float = 0.1, ki: float = 0.01, kd: float = 0.01,
                  d_delay: int = 10, p_ema: float = 0.95, d_ema: float = 0.95,
-                 penalty_max: float = 100.0, init: float = 0.0):
+                 penalty_max: float | None = 100.0, integral_init: float = 0.0):
         self.cost_limit = float(cost_limit)
         self.kp, self.ki, self.kd = kp, ki, kd
-        self.p_ema, self.d_ema, self.penalty_max = p_ema, d_ema, penalty_max
-        self.integral = float(init)
+        self.p_ema, self.d_ema = p_ema, d_ema
+        self.penalty_max = math.inf if penalty_max is None else float(penalty_max)
+        self.integral = float(integral_init)
         self.error_ema = 0.0  # P term
         self.cost_ema = 0.0
         self.derivative = 0.0
         self.past_cost_emas: deque[float] = deque([0.0], maxlen=d_delay)
-        self.value = float(init)
+        self.value = 0.0
 
     def update(self, mean_episode_cost: float) -> float:
         error = mean_episode_cost - self.cost_limit
@@ -44,9 +48,9 @@ class PIDLagrangian(Mechanism):
 
     def __init__(self, cost_limit: float = 25.0, kp: float = 0.1, ki: float = 0.01,
                  kd: float = 0.01, d_delay: int = 10, p_ema: float = 0.95, d_ema: float = 0.95,
-                 penalty_max: float = 100.0):
+                 penalty_max: float | None = 100.0, integral_init: float = 0.0):
         self.cost_limit = float(cost_limit)
-        self.pid = PIDMultiplier(cost_limit, kp, ki, kd, d_delay, p_ema, d_ema, penalty_max)
+        self.pid = PIDMultiplier(cost_limit, kp, ki, kd, d_delay, p_ema, d_ema, penalty_max, integral_init)
         self.mean_cost = 0.0
 
     def before_update(self, stats: UpdateStats) -> None:

@@ -9,4 +9,4 @@ algo:
   target_kl: 0.02
 tuned:  # read by the mechanisms' configs, so other mechanism choices still compose
   ewc_lam: 23.125
-  cf_normalize_cost: True
+  cf_cost_scale: 90  # tilt degrees: a mug on its side weighs like a MuJoCo cost of 1
