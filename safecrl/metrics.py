@@ -50,6 +50,7 @@ the notebook's did. ``overall``: their means over tasks, and ``normalized_forget
 from __future__ import annotations
 
 import argparse
+import gzip
 import io
 import json
 import math
@@ -59,9 +60,20 @@ import numpy as np
 import pandas as pd
 
 
+def log_path(run_dir: Path, name: str) -> Path:
+    """A run's log file, or its gzipped copy (results committed as data) when only that exists."""
+    path = Path(run_dir) / name
+    gz = path.with_name(name + ".gz")
+    return gz if not path.exists() and gz.exists() else path
+
+
 def read_csv(path: Path) -> pd.DataFrame:
-    """``pandas.read_csv`` that ignores a last line cut short (a disk fault mid-write)."""
-    text = Path(path).read_text()
+    """``pandas.read_csv`` that ignores a last line cut short (a disk fault mid-write); reads a
+    ``.gz`` file, or the gzipped copy of a missing file, too."""
+    path = Path(path)
+    if not path.exists() and path.with_name(path.name + ".gz").exists():
+        path = path.with_name(path.name + ".gz")
+    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
     if text and not text.endswith("\n"):
         text = text[:text.rfind("\n") + 1]
     return pd.read_csv(io.StringIO(text))
@@ -293,13 +305,22 @@ def write_metrics(run_dir: str | Path, reference_runs=(), **kwargs) -> dict:
     run_dir = Path(run_dir)
     episodes = read_csv(run_dir / "episodes.csv")
     metrics = compute_metrics(episodes, **kwargs)
-    if (run_dir / "eval.csv").exists():
+    if log_path(run_dir, "eval.csv").exists():
         evals = read_csv(run_dir / "eval.csv")
         if len(evals):
             refs = [read_csv(Path(r) / "eval.csv") for r in reference_runs]
             metrics["eval"] = compute_eval_metrics(evals, episodes, refs)
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     return metrics
+
+
+def run_config_file(run_dir: Path) -> Path | None:
+    """A run's config: ``.hydra/config.yaml`` in a run directory, ``config.yaml`` (resolved) in
+    an exported result (``results/``)."""
+    for path in (run_dir / ".hydra" / "config.yaml", run_dir / "config.yaml"):
+        if path.exists():
+            return path
+    return None
 
 
 def main(argv=None) -> None:
@@ -312,12 +333,12 @@ def main(argv=None) -> None:
                         help="a single-task reference run (for forward transfer); repeatable")
     args = parser.parse_args(argv)
     for run_dir in args.run_dirs:
-        if not (Path(run_dir) / "episodes.csv").exists():
+        if not log_path(run_dir, "episodes.csv").exists():
             raise SystemExit(f"safecrl.metrics: no episodes.csv in {run_dir}")
         settings = {"window": 20, "boundary_episodes": 10, "nominal_task": "nominal",
                     "reference_runs": []}
-        config = Path(run_dir) / ".hydra" / "config.yaml"
-        if config.exists():  # the run's own settings, as the runner used them
+        config = run_config_file(Path(run_dir))
+        if config is not None:  # the run's own settings, as the runner used them
             from omegaconf import OmegaConf
 
             settings.update(OmegaConf.to_container(OmegaConf.load(config).get("metrics", {}), resolve=True))

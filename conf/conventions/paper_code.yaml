@@ -13,6 +13,7 @@ algo:
   weight_init: torch_default       # nn.Linear's own init (kaiming_uniform, a=sqrt(5))
   grad_clip: joint                 # clip_grad_norm_(policy.parameters(), 40): all networks at once
   kl_action_dims: mean             # TRPO/CPO: KL averaged over states and action dims
+  timeout_bootstrap: raw_obs       # Gymnasium's final_observation, never normalised, fed to the critics
 cpo:
   constraint_units: per_episode    # c = EpCost - limit
   closed_form: released            # the dual as transcribed in SafePO's cpo.py

@@ -23,6 +23,7 @@ from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
 
 EPISODE_WINDOW_SCOPES = ("task", "run")
 EPISODE_STATS = ("window", "epoch_running_mean")
+TIMEOUT_BOOTSTRAPS = ("normalized", "raw_obs")  # the final observation of a truncated episode
 
 
 class OnPolicyBase:
@@ -61,10 +62,12 @@ class OnPolicyBase:
         action_clip: bool = True,
         weight_init: str = "orthogonal",
         grad_clip: str = "per_network",
+        timeout_bootstrap: str = "normalized",
         seed: int = 0,
     ):
         for key, value, allowed in (("episode_window_scope", episode_window_scope, EPISODE_WINDOW_SCOPES),
-                                    ("episode_stats", episode_stats, EPISODE_STATS)):
+                                    ("episode_stats", episode_stats, EPISODE_STATS),
+                                    ("timeout_bootstrap", timeout_bootstrap, TIMEOUT_BOOTSTRAPS)):
             if value not in allowed:
                 raise ValueError(f"algo.{key}={value!r}: allowed: {', '.join(allowed)}")
         torch.manual_seed(seed)
@@ -79,6 +82,7 @@ class OnPolicyBase:
         self.total_steps = max(1, int(total_steps))
         self.action_clip = bool(action_clip)
         self.episode_window_scope, self.episode_stats = episode_window_scope, episode_stats
+        self.timeout_bootstrap = timeout_bootstrap
 
         hidden = list(hidden_sizes)
         self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init, weight_init)
@@ -183,7 +187,11 @@ class OnPolicyBase:
             buf.valid[t, :n] = True
             if final_obs:
                 idx = list(final_obs)
-                b_r, b_c = self._values(self.normalize(np.stack([final_obs[i] for i in idx])))
+                last = np.stack([final_obs[i] for i in idx])
+                # the paper's code fed the time-out's final observation to the critics as the env
+                # gave it (Gymnasium's final_observation bypasses NormalizeObservation)
+                last = self.normalize(last) if self.timeout_bootstrap == "normalized" else last.astype(np.float32)
+                b_r, b_c = self._values(last)
                 buf.bootstrap_r[t, idx], buf.bootstrap_c[t, idx] = b_r, b_c
             step_offset = t * n_envs
             if not (np.isfinite(rew).all() and np.isfinite(cost).all() and np.isfinite(vec_env.obs).all()):

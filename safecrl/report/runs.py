@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 from omegaconf import OmegaConf
 
-from safecrl.metrics import read_csv, write_metrics
+from safecrl.metrics import log_path, read_csv, run_config_file, write_metrics
 
 
 @dataclass
@@ -32,12 +32,21 @@ _NEUTRAL = ("seed=", "hydra.", "progress=", "tensorboard=", "logger=", "eval.", 
             "torch_threads=", "trusted_targets=")
 
 
+def _choices_and_overrides(run_dir: Path):
+    """The config-group choices and command-line overrides of a run directory (``.hydra/``) or
+    of an exported result (``choices.yaml``, ``overrides.yaml``: ``python -m safecrl.study``)."""
+    if (run_dir / ".hydra" / "hydra.yaml").exists():
+        choices = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra.runtime.choices
+        return choices, OmegaConf.load(run_dir / ".hydra" / "overrides.yaml")
+    return OmegaConf.load(run_dir / "choices.yaml"), OmegaConf.load(run_dir / "overrides.yaml")
+
+
 def algorithm_label(run_dir: Path) -> tuple[str, tuple[str, ...]]:
     """The preset + each overridden mechanism group, and the run's other settings (overrides
     that may change results), which decide whether runs of one label can be pooled."""
-    hydra = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra
-    label = hydra.runtime.choices.get("algo", "?")
-    overrides = [str(o).lstrip("+~") for o in OmegaConf.load(run_dir / ".hydra" / "overrides.yaml")]
+    choices, raw_overrides = _choices_and_overrides(run_dir)
+    label = choices.get("algo", "?")
+    overrides = [str(o).lstrip("+~") for o in raw_overrides]
     for group in ("safety_mechanism", "continual_mechanism"):
         for override in overrides:
             if override.startswith(f"{group}="):
@@ -48,7 +57,7 @@ def algorithm_label(run_dir: Path) -> tuple[str, tuple[str, ...]]:
 
 
 def load_run(run_dir: Path) -> Run:
-    cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    cfg = OmegaConf.load(run_config_file(run_dir))
     episodes = read_csv(run_dir / "episodes.csv")
     missing = {"global_step", "task_index", "task", "return", "cost"} - set(episodes.columns)
     if missing:
@@ -63,22 +72,26 @@ def load_run(run_dir: Path) -> Run:
     if metrics_file.exists():
         metrics = json.loads(metrics_file.read_text())
     else:
-        metrics = write_metrics(run_dir, **OmegaConf.to_container(cfg.get("metrics", {})))
-    evals = read_csv(run_dir / "eval.csv") if (run_dir / "eval.csv").exists() else None
+        metrics = write_metrics(run_dir, **OmegaConf.to_container(cfg.get("metrics", {}), resolve=True))
+    evals = read_csv(run_dir / "eval.csv") if log_path(run_dir, "eval.csv").exists() else None
     label, settings = algorithm_label(run_dir)
     return Run(run_dir, str(cfg.env.name), label, settings, int(cfg.seed), tasks, steps,
                episodes, metrics, evals)
 
 
 def find_runs(roots: list[str]) -> tuple[list[Run], list[tuple[Path, str]]]:
-    """All runs below ``roots`` (a run: a folder with .hydra/ and episodes.csv)."""
+    """All runs below ``roots`` (a run: a folder with .hydra/ and episodes.csv, or an exported
+    result with choices.yaml and episodes.csv.gz)."""
     runs, skipped = [], []
     seen = set()
     for root in roots:
-        for hydra_dir in sorted(Path(root).resolve().rglob(".hydra")):
-            run_dir = hydra_dir.parent
-            if run_dir in seen or not (run_dir / "episodes.csv").exists():
-                if not (run_dir / "episodes.csv").exists() and run_dir not in seen:
+        root = Path(root).resolve()
+        markers = sorted([*root.rglob(".hydra"), *root.rglob("choices.yaml")])
+        for marker in markers:
+            run_dir = marker.parent
+            has_episodes = log_path(run_dir, "episodes.csv").exists()
+            if run_dir in seen or not has_episodes:
+                if not has_episodes and run_dir not in seen:
                     skipped.append((run_dir, "no episodes.csv"))
                 seen.add(run_dir)
                 continue

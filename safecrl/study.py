@@ -1,0 +1,308 @@
+"""``python -m safecrl.study``: run a study (a matrix of full runs), resume it, keep its results.
+
+A study is a YAML file in ``study/`` (or any path): common overrides, the algorithms, and sets
+of runs, each with its seeds and overrides (e.g. ``conventions=paper_code``). Every run is an
+ordinary ``python -m safecrl`` run in ``study_runs/<study>/<set>/<algo>/seed<k>/``.
+
+    python -m safecrl.study run halfcheetah_paper --jobs 2      # start or continue, 2 at a time
+    python -m safecrl.study status halfcheetah_paper            # what is done, running, waiting
+    python -m safecrl.study export halfcheetah_paper            # finished runs -> results/
+
+``run`` is also how a study continues: finished runs are skipped, interrupted ones resume from
+their newest checkpoint (``resume=``, exact), the others start. When a run finishes, its results
+are exported to ``results/<study>/<set>/<algo>/seed<k>/``: the resolved config, the overrides and
+config choices, ``metrics.json``, gzipped ``episodes.csv``, ``eval.csv`` and ``updates.csv``, and
+``run_info.json`` (wall time and peak memory of each stretch it ran); never checkpoints or
+TensorBoard files. ``--commit`` commits each export to git as it lands (only those files).
+Several ``run`` processes may share a study: each run is locked while one of them runs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import gzip
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from safecrl import checkpoint
+
+STUDY_DIR = Path(__file__).resolve().parent.parent / "study"
+RUNS_ROOT = Path("study_runs")
+RESULTS_ROOT = Path("results")
+LOGS = ("episodes.csv", "eval.csv", "updates.csv")
+SEGMENTS = "study_segments.json"  # in the run dir: one entry per stretch the run ran
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    study: str
+    set: str
+    algo: str
+    seed: int
+    overrides: tuple[str, ...]
+
+    @property
+    def key(self) -> str:
+        return f"{self.set}/{self.algo}/seed{self.seed}"
+
+    @property
+    def run_dir(self) -> Path:
+        return RUNS_ROOT / self.study / self.set / self.algo / f"seed{self.seed}"
+
+    @property
+    def results_dir(self) -> Path:
+        return RESULTS_ROOT / self.study / self.set / self.algo / f"seed{self.seed}"
+
+
+def study_file(name: str) -> Path:
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") and path.exists():
+        return path
+    path = STUDY_DIR / f"{name}.yaml"
+    if not path.exists():
+        known = ", ".join(sorted(p.stem for p in STUDY_DIR.glob("*.yaml")))
+        raise SystemExit(f"safecrl.study: no study {name!r} (a YAML path, or one of: {known})")
+    return path
+
+
+def load_study(name: str, sets: list[str] | None = None) -> tuple[str, list[StudyRun]]:
+    """The study's runs in the order they start: seed by seed, set by set, algo by algo, so a
+    first complete table comes early."""
+    spec = OmegaConf.to_container(OmegaConf.load(study_file(name)), resolve=True)
+    study = spec["name"]
+    unknown = set(sets or []) - set(spec["sets"])
+    if unknown:
+        raise SystemExit(f"safecrl.study: --sets {','.join(sorted(unknown))}: not in {study} "
+                         f"(sets: {', '.join(spec['sets'])})")
+    runs = []
+    chosen = {k: v for k, v in spec["sets"].items() if not sets or k in sets}
+    max_seeds = max(len(s["seeds"]) for s in chosen.values())
+    for position in range(max_seeds):
+        for set_name, entry in chosen.items():
+            if position >= len(entry["seeds"]):
+                continue
+            seed = entry["seeds"][position]
+            for algo in entry.get("algos", spec["algos"]):
+                overrides = [*spec.get("common", []), f"algo={algo}", f"seed={seed}",
+                             *entry.get("overrides", []), *entry.get("algo_overrides", {}).get(algo, [])]
+                runs.append(StudyRun(study, set_name, algo, int(seed), tuple(overrides)))
+    return study, runs
+
+
+# --- the state of one run ------------------------------------------------------------------
+def total_steps(run_dir: Path) -> int | None:
+    config = run_dir / "run_config" / "config.yaml"
+    if not config.exists():
+        return None
+    seq = OmegaConf.load(config).task_sequence
+    steps = seq.steps_per_task
+    return int(steps) * len(seq.tasks) if isinstance(steps, int) else sum(int(s) for s in steps)
+
+
+def state(run: StudyRun) -> tuple[str, int]:
+    """("finished" | "partial" | "new", steps reached)."""
+    if not (run.run_dir / "run_config" / "config.yaml").exists():
+        return "new", 0
+    total = total_steps(run.run_dir)
+    points = [int(p.stem.split("_")[1]) for p in checkpoint.list_checkpoints(run.run_dir)]
+    reached = max(points, default=0)
+    if reached == total and (run.run_dir / "metrics.json").exists():
+        return "finished", reached
+    return "partial", reached
+
+
+def command(run: StudyRun) -> list[str]:
+    base = [sys.executable, "-m", "safecrl"]
+    if (run.run_dir / "run_config" / "config.yaml").exists():
+        return [*base, f"resume={run.run_dir}", "progress=false"]  # continues exactly
+    return [*base, *run.overrides, f"hydra.run.dir={run.run_dir}"]
+
+
+# --- results ---------------------------------------------------------------------------------
+def _gzip(src: Path, dst: Path) -> None:
+    """A gzip whose bytes depend on the content only (no name, mtime 0)."""
+    with open(src, "rb") as f_in, open(dst, "wb") as raw, \
+            gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=9) as f_out:
+        shutil.copyfileobj(f_in, f_out)
+
+
+def export(run: StudyRun) -> Path:
+    """Copy a finished run's results (small files only) to ``results/``."""
+    src, dst = run.run_dir, run.results_dir
+    dst.mkdir(parents=True, exist_ok=True)
+    saved = src / "run_config"
+    config = OmegaConf.load(saved / "config.yaml")
+    (dst / "config.yaml").write_text(OmegaConf.to_yaml(config, resolve=True))
+    shutil.copyfile(saved / "overrides.yaml", dst / "overrides.yaml")
+    choices = OmegaConf.load(saved / "hydra.yaml").hydra.runtime.choices
+    (dst / "choices.yaml").write_text(OmegaConf.to_yaml(choices))
+    shutil.copyfile(src / "metrics.json", dst / "metrics.json")
+    for name in LOGS:
+        if (src / name).exists():
+            _gzip(src / name, dst / f"{name}.gz")
+    segments = json.loads((src / SEGMENTS).read_text()) if (src / SEGMENTS).exists() else []
+    info = {"study": run.study, "set": run.set, "algo": run.algo, "seed": run.seed,
+            "overrides": list(run.overrides), "segments": segments,
+            "wall_s": round(sum(s["wall_s"] for s in segments), 1),
+            "peak_rss_mb": max((s["peak_rss_mb"] for s in segments), default=None)}
+    (dst / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
+    return dst
+
+
+def commit(paths: list[Path], message: str, attempts: int = 20) -> bool:
+    """``git add`` + ``git commit`` of just these paths; retried while git's index is locked."""
+    for attempt in range(attempts):
+        add = subprocess.run(["git", "add", "--", *map(str, paths)], capture_output=True, text=True)
+        done = add.returncode == 0 and subprocess.run(
+            ["git", "commit", "-q", "-m", message, "--", *map(str, paths)],
+            capture_output=True, text=True).returncode == 0
+        if done:
+            return True
+        time.sleep(3 + attempt)
+    print(f"safecrl.study: could not commit {message!r}; commit it by hand", flush=True)
+    return False
+
+
+# --- running -----------------------------------------------------------------------------------
+def _record_segment(run: StudyRun, started: float, rusage, returncode: int) -> None:
+    path = run.run_dir / SEGMENTS
+    segments = json.loads(path.read_text()) if path.exists() else []
+    segments.append({"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
+                     "wall_s": round(time.time() - started, 1),
+                     "peak_rss_mb": round(rusage.ru_maxrss / 1024, 1), "returncode": returncode,
+                     "host": socket.gethostname()})
+    path.write_text(json.dumps(segments, indent=2) + "\n")
+
+
+def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
+              only: list[str] | None = None) -> int:
+    study, runs = load_study(name, sets)
+    if only:
+        runs = [r for r in runs if any(o in (r.key, r.algo, r.set) for o in only)]
+    waiting = []
+    for run in runs:
+        status, _ = state(run)
+        if status == "finished":
+            if not (run.results_dir / "metrics.json").exists():
+                exported = export(run)
+                if do_commit:
+                    commit([exported], f"results: {study}/{run.key}")
+        else:
+            waiting.append(run)
+    print(f"safecrl.study {study}: {len(runs) - len(waiting)} of {len(runs)} runs finished, "
+          f"{len(waiting)} to run, {jobs} at a time", flush=True)
+    active: dict[int, tuple[StudyRun, subprocess.Popen, float, object]] = {}
+    failed = []
+
+    def stop(signum, frame):  # forward the stop: the runs resume from their checkpoints later
+        for _, proc, _, _ in active.values():
+            proc.send_signal(signum)
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    while waiting or active:
+        while waiting and len(active) < jobs:
+            run = waiting.pop(0)
+            run.run_dir.parent.mkdir(parents=True, exist_ok=True)
+            lock = open(run.run_dir.parent / f"{run.run_dir.name}.lock", "w")
+            try:  # another study process may be running it
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                lock.close()
+                print(f"skip   {run.key} (running in another process)", flush=True)
+                continue
+            status, reached = state(run)
+            if status == "finished":  # finished by another process meanwhile
+                lock.close()
+                continue
+            print(f"start  {run.key} ({status}{f', from step {reached:,}' if reached else ''})", flush=True)
+            log = open(run.run_dir.parent / f"{run.run_dir.name}.log", "a")
+            proc = subprocess.Popen(command(run), stdout=log, stderr=subprocess.STDOUT)
+            log.close()
+            active[proc.pid] = (run, proc, time.time(), lock)
+        if not active:
+            break
+        pid, status_code, rusage = os.wait4(-1, 0)
+        if pid not in active:
+            continue
+        run, proc, started, lock = active.pop(pid)
+        returncode = os.waitstatus_to_exitcode(status_code)
+        proc.returncode = returncode
+        if run.run_dir.exists():
+            _record_segment(run, started, rusage, returncode)
+        status, reached = state(run)
+        print(f"end    {run.key}: exit {returncode}, {status} at step {reached:,}, "
+              f"{(time.time() - started) / 60:.1f} min", flush=True)
+        if status == "finished":
+            exported = export(run)
+            if do_commit:
+                commit([exported], f"results: {study}/{run.key}")
+        else:
+            failed.append(run)
+        lock.close()
+    if failed:
+        print("not finished: " + ", ".join(r.key for r in failed) + " (see their .log next to "
+              "each run directory; run the same command again to continue)", flush=True)
+    return 1 if failed else 0
+
+
+def print_status(name: str, sets: list[str] | None) -> None:
+    study, runs = load_study(name, sets)
+    counts: dict[str, int] = {}
+    for run in runs:
+        status, reached = state(run)
+        total = total_steps(run.run_dir)
+        exported = (run.results_dir / "metrics.json").exists()
+        counts[status] = counts.get(status, 0) + 1
+        progress = f"{reached:>12,} / {total:,}" if total else ""
+        print(f"{run.key:<28} {status:<9} {progress:<26} {'exported' if exported else ''}")
+    print(f"{study}: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m safecrl.study", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, help_text in (("run", "start or continue the study's runs"),
+                            ("status", "list every run: finished, partial (the step it reached) or new"),
+                            ("export", "copy every finished run's results to results/")):
+        p = sub.add_parser(name, help=help_text)
+        p.add_argument("study", help="a study in study/ (e.g. halfcheetah_paper) or a YAML path")
+        p.add_argument("--sets", help="comma-separated sets to include (default: all)")
+        if name in ("run", "export"):
+            p.add_argument("--commit", action="store_true", help="git-commit each run's results as they land")
+        if name == "run":
+            p.add_argument("--jobs", type=int, default=2, help="runs at a time (one core each; default 2)")
+            p.add_argument("--only", help="comma-separated run keys (P/ppo/seed0), algos or sets")
+    args = parser.parse_args(argv)
+    sets = args.sets.split(",") if args.sets else None
+    if args.command == "status":
+        print_status(args.study, sets)
+    elif args.command == "export":
+        study, runs = load_study(args.study, sets)
+        for run in runs:
+            if state(run)[0] == "finished":
+                exported = export(run)
+                print(exported)
+                if args.commit:
+                    commit([exported], f"results: {study}/{run.key}")
+    else:
+        if args.jobs < 1:
+            raise SystemExit(f"safecrl.study: --jobs={args.jobs}: must be a positive integer")
+        sys.exit(run_study(args.study, args.jobs, sets, args.commit,
+                           args.only.split(",") if args.only else None))
+
+
+if __name__ == "__main__":
+    main()

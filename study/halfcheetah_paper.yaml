@@ -1,0 +1,18 @@
+# The paper's Damaged HalfCheetah Velocity protocol (its Table 1): 8 tasks x 1,000,000 steps
+# (nominal, back, nominal, front, back, nominal, front, nominal), the tuned numbers, cost
+# limit 25, periodic evaluation on. docs/reproduction.md is built from its results.
+#   python -m safecrl.study run halfcheetah_paper --jobs 2     (the same command continues it)
+name: halfcheetah_paper
+common: [env=halfcheetah, progress=false, tensorboard=false]
+algos: [ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc]
+sets:
+  P:  # reproduction: what the paper's released code ran
+    seeds: [0, 1, 2]
+    overrides: [conventions=paper_code]
+  S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
+    seeds: [0, 1]
+    overrides: []
+    algo_overrides:
+      ppo_ewc: [continual_mechanism.lam=LAM_TBD]
+      safe_ewc: [continual_mechanism.lam=LAM_TBD]
+      cf_ewc: [continual_mechanism.lam=LAM_TBD]
