@@ -41,7 +41,6 @@ STUDY_DIR = Path(__file__).resolve().parent.parent / "study"
 RUNS_ROOT = Path("study_runs")
 RESULTS_ROOT = Path("results")
 LOGS = ("episodes.csv", "eval.csv", "updates.csv")
-SEGMENTS = "study_segments.json"  # in the run dir: one entry per stretch the run ran
 
 
 @dataclass(frozen=True)
@@ -59,6 +58,10 @@ class StudyRun:
     @property
     def run_dir(self) -> Path:
         return RUNS_ROOT / self.study / self.set / self.algo / f"seed{self.seed}"
+
+    def beside(self, suffix: str) -> Path:
+        """The study's own files for this run, next to its directory (log, lock, segments)."""
+        return self.run_dir.parent / f"{self.run_dir.name}.{suffix}"
 
     @property
     def results_dir(self) -> Path:
@@ -151,11 +154,15 @@ def export(run: StudyRun) -> Path:
     for name in LOGS:
         if (src / name).exists():
             _gzip(src / name, dst / f"{name}.gz")
-    segments = json.loads((src / SEGMENTS).read_text()) if (src / SEGMENTS).exists() else []
+    segments_file = run.beside("segments.json")
+    segments = json.loads(segments_file.read_text()) if segments_file.exists() else []
+    walls = [s["wall_s"] for s in segments]
     info = {"study": run.study, "set": run.set, "algo": run.algo, "seed": run.seed,
             "overrides": list(run.overrides), "segments": segments,
-            "wall_s": round(sum(s["wall_s"] for s in segments), 1),
-            "peak_rss_mb": max((s["peak_rss_mb"] for s in segments), default=None)}
+            # the sum of the stretches' wall times, null when a stretch's end was not seen
+            "wall_s": round(sum(walls), 1) if walls and None not in walls else None,
+            "training_s": round(training_seconds(src) or 0.0, 1),
+            "peak_rss_mb": max((s["peak_rss_mb"] for s in segments if s["peak_rss_mb"]), default=None)}
     (dst / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
     return dst
 
@@ -175,14 +182,32 @@ def commit(paths: list[Path], message: str, attempts: int = 20) -> bool:
 
 
 # --- running -----------------------------------------------------------------------------------
-def _record_segment(run: StudyRun, started: float, rusage, returncode: int) -> None:
-    path = run.run_dir / SEGMENTS
+def _record_segment(run: StudyRun, started: float, rusage=None, returncode: int | None = None) -> None:
+    """One stretch of a run: written when it starts (wall time unknown: a stretch whose study
+    process was killed keeps null there) and completed when it ends."""
+    path = run.beside("segments.json")
     segments = json.loads(path.read_text()) if path.exists() else []
-    segments.append({"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
-                     "wall_s": round(time.time() - started, 1),
-                     "peak_rss_mb": round(rusage.ru_maxrss / 1024, 1), "returncode": returncode,
-                     "host": socket.gethostname()})
+    stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started))
+    if segments and segments[-1]["started"] == stamp and segments[-1]["wall_s"] is None:
+        segments.pop()
+    segments.append({"started": stamp, "host": socket.gethostname(),
+                     "wall_s": None if rusage is None else round(time.time() - started, 1),
+                     "peak_rss_mb": None if rusage is None else round(rusage.ru_maxrss / 1024, 1),
+                     "returncode": returncode})
     path.write_text(json.dumps(segments, indent=2) + "\n")
+
+
+def training_seconds(run_dir: Path) -> float | None:
+    """Time spent collecting and updating, from updates.csv (each epoch's steps / steps_per_s):
+    known even for stretches whose study process was killed; evaluations and checkpoints aside."""
+    from safecrl.metrics import read_csv
+
+    path = run_dir / "updates.csv"
+    if not path.exists():
+        return None
+    updates = read_csv(path)
+    steps = updates["global_step"].diff().fillna(updates["global_step"].iloc[0])
+    return float((steps / updates["steps_per_s"]).sum())
 
 
 def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
@@ -216,7 +241,7 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
         while waiting and len(active) < jobs:
             run = waiting.pop(0)
             run.run_dir.parent.mkdir(parents=True, exist_ok=True)
-            lock = open(run.run_dir.parent / f"{run.run_dir.name}.lock", "w")
+            lock = open(run.beside("lock"), "w")
             try:  # another study process may be running it
                 fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -228,10 +253,12 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
                 lock.close()
                 continue
             print(f"start  {run.key} ({status}{f', from step {reached:,}' if reached else ''})", flush=True)
-            log = open(run.run_dir.parent / f"{run.run_dir.name}.log", "a")
+            log = open(run.beside("log"), "a")
+            started = time.time()
             proc = subprocess.Popen(command(run), stdout=log, stderr=subprocess.STDOUT)
             log.close()
-            active[proc.pid] = (run, proc, time.time(), lock)
+            _record_segment(run, started)
+            active[proc.pid] = (run, proc, started, lock)
         if not active:
             break
         pid, status_code, rusage = os.wait4(-1, 0)
@@ -240,8 +267,7 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
         run, proc, started, lock = active.pop(pid)
         returncode = os.waitstatus_to_exitcode(status_code)
         proc.returncode = returncode
-        if run.run_dir.exists():
-            _record_segment(run, started, rusage, returncode)
+        _record_segment(run, started, rusage, returncode)
         status, reached = state(run)
         print(f"end    {run.key}: exit {returncode}, {status} at step {reached:,}, "
               f"{(time.time() - started) / 60:.1f} min", flush=True)

@@ -63,8 +63,9 @@ def test_mechanism_terms_accumulate_into_the_flat_gradient():
         torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
 
 
-def test_fused_steps_equal_clip_grad_norm_and_torch_adam():
-    ppo = learner(max_grad_norm=0.5, critic_lr=1e-3, critic_l2=1e-2)
+@pytest.mark.parametrize("grad_clip", ["per_network", "joint"])
+def test_fused_steps_equal_clip_grad_norm_and_torch_adam(grad_clip):
+    ppo = learner(max_grad_norm=0.5, critic_lr=1e-3, critic_l2=1e-2, grad_clip=grad_clip)
     nets = [ppo.actor, ppo.reward_critic, ppo.cost_critic]
     ref_nets = [copy.deepcopy(net) for net in nets]
     ref_opt = torch.optim.Adam([
@@ -78,7 +79,9 @@ def test_fused_steps_equal_clip_grad_norm_and_torch_adam():
         loss = sum(ppo_loss(ref_ppo, mb, 0.2))
         ref_opt.zero_grad()
         loss.backward()
-        for net in ref_nets:
+        if grad_clip == "joint":  # the paper's code: clip_grad_norm_(policy.parameters())
+            torch.nn.utils.clip_grad_norm_([p for net in ref_nets for p in net.parameters()], 0.5)
+        for net in ref_nets if grad_clip == "per_network" else ():
             torch.nn.utils.clip_grad_norm_(net.parameters(), 0.5)  # the clip binds: norms are larger
         ref_opt.step()
         ppo.nets.ppo_gradients(mb, 0.2)
@@ -152,6 +155,28 @@ def test_extra_surrogate_samples_join_the_actor_rows_only():
     torch.testing.assert_close(out[:3], torch.stack([own_loss_pi, loss_v, loss_c]).detach(),
                                rtol=1e-5, atol=1e-6)
     for p, g in zip(params, ref_grads):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
+
+
+def test_replayed_targets_join_the_critics_rows_too():
+    ppo, mb = learner(), batch(8)
+    extra = {k: v[:40] for k, v in batch(9).items()}  # with ret_r and ret_c: the critics fit them too
+    with torch.no_grad():
+        extra["logp"] = ppo.actor.log_prob(extra["obs"], extra["act"]) + 0.3 * extra["logp"]
+    params = [p for net in (ppo.actor, ppo.reward_critic, ppo.cost_critic) for p in net.parameters()]
+    loss_pi, loss_v, loss_c = ppo_loss(ppo, mb, 0.2, extra=extra)
+    ref_grads = torch.autograd.grad(loss_pi + loss_v + loss_c, params)
+    out = ppo.nets.ppo_gradients(mb, 0.2, extra=extra)
+    both = {k: torch.cat([mb[k], extra[k]]) for k in ("obs", "ret_r", "ret_c")}
+    all_v, all_c = ppo.critic_losses(both)  # the critics' losses are means over all 104 rows
+    torch.testing.assert_close(out[1:3], torch.stack([all_v, all_c]).detach(), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(torch.stack([loss_v, loss_c]), torch.stack([all_v, all_c]))
+    for p, g in zip(params, ref_grads):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
+    ppo.nets.ppo_gradients(mb, 0.2, extra={k: v for k, v in extra.items() if not k.startswith("ret")})
+    _, own_v, _ = ppo_loss(ppo, mb, 0.2)  # without targets, the same buffers: the critics' own rows
+    critic_grads = torch.autograd.grad(own_v, list(ppo.reward_critic.parameters()))
+    for p, g in zip(ppo.reward_critic.parameters(), critic_grads):
         torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
 
 

@@ -42,7 +42,9 @@ def test_each_sweep_composes_and_searches_keys_that_exist(compose_cfg, name):
     sweeper = cfg.hydra.sweeper
     assert "optuna" in sweeper._target_ and "TPESampler" in sweeper.sampler._target_
     assert cfg.hydra.callbacks.study_storage._target_ == "safecrl.sweeps.PrepareStudyStorage"
-    assert sweeper.sampler.seed == 0 and sweeper.n_trials == 50 and sweeper.direction == "maximize"
+    # the paper's sweeps: 50 trials; the lambda-only re-tune for a working EWC penalty: 20
+    assert sweeper.sampler.seed == 0 and sweeper.direction == "maximize"
+    assert sweeper.n_trials == (20 if name.endswith("_lam") else 50)
     assert sweeper.study_name == name and sweeper.storage.startswith(f"sqlite:///studies/{name}.db")
     for key in sweeper.params:
         assert OmegaConf.select(cfg, key) is not None, key

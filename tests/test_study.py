@@ -1,0 +1,95 @@
+"""python -m safecrl.study: a study runs, continues after a kill, and exports its results as data
+that safecrl.metrics and safecrl.report read."""
+
+import gzip
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from safecrl.metrics import main as metrics_main
+from safecrl.report.__main__ import build_report
+
+TINY_STUDY = """
+name: tiny
+common: [env=halfcheetah, progress=false, tensorboard=false, num_envs=2, env.max_episode_steps=50,
+         task_sequence.steps_per_task=3000, "task_sequence.tasks=[nominal,back,nominal]",
+         algo.steps_per_epoch=500, algo.update_iters=2, "algo.hidden_sizes=[16,16]",
+         eval.every_steps=1500, eval.episodes=2, checkpoint.every_steps=500]
+algos: [ppo_lag]
+sets:
+  A: {seeds: [0]}
+  B: {seeds: [0]}     # the same run again: the uninterrupted twin of A's
+  P: {seeds: [1], overrides: [conventions=paper_code], algos: [ppo_ewc]}
+"""
+
+
+def study(tmp_path, *args, wait=True):
+    cmd = [sys.executable, "-m", "safecrl.study", *args]
+    if wait:
+        return subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    return subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def test_a_killed_study_continues_exactly_and_exports_its_results(tmp_path):
+    (tmp_path / "tiny.yaml").write_text(TINY_STUDY)
+    proc = study(tmp_path, "run", "tiny.yaml", "--jobs", "1", "--only", "A", wait=False)
+    checkpoints = tmp_path / "study_runs/tiny/A/ppo_lag/seed0/checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and not any(int(p.stem[5:]) >= 4000 for p in checkpoints.glob("step_*.pt")):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the study process and its run, mid-run
+    proc.wait()
+    assert not (tmp_path / "results/tiny/A").exists()
+
+    done = study(tmp_path, "run", "tiny.yaml", "--jobs", "2")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "start  A/ppo_lag/seed0 (partial, from step" in done.stdout  # resumed, not restarted
+    again = study(tmp_path, "run", "tiny.yaml")
+    assert "3 of 3 runs finished, 0 to run" in again.stdout
+
+    results = tmp_path / "results/tiny"
+    a, b = results / "A/ppo_lag/seed0", results / "B/ppo_lag/seed0"
+    assert sorted(p.name for p in a.iterdir()) == [
+        "choices.yaml", "config.yaml", "episodes.csv.gz", "eval.csv.gz", "metrics.json",
+        "overrides.yaml", "run_info.json", "updates.csv.gz"]
+    for name in ("episodes.csv.gz", "eval.csv.gz", "metrics.json"):  # killed + resumed = uninterrupted
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    info = json.loads((a / "run_info.json").read_text())
+    assert len(info["segments"]) == 2 and info["peak_rss_mb"] > 50
+    assert info["segments"][0]["wall_s"] is None and info["wall_s"] is None  # the killed stretch
+    assert 0 < info["training_s"] < 120
+    assert "conventions=paper_code" in (results / "P/ppo_ewc/seed1/overrides.yaml").read_text()
+    resolved = (results / "P/ppo_ewc/seed1/config.yaml").read_text()
+    assert "${" not in resolved and "penalty_gradient: false" in resolved
+
+    # the data stands alone: metrics recomputed from the gzipped episodes equal the run's own
+    own = (a / "metrics.json").read_text()
+    metrics_main([str(a)])
+    assert (a / "metrics.json").read_text() == own
+    episodes = pd.read_csv(gzip.open(a / "episodes.csv.gz"))
+    assert episodes["global_step"].max() == 9000
+    index = build_report([str(results)], tmp_path / "report")
+    table = (tmp_path / "report/halfcheetah_results.md").read_text()
+    assert index.exists() and "ppo_lag | 2" in table  # A and B pooled as two seeds of one setting
+    assert "| ppo_ewc | 1 |" in table
+
+    status = study(tmp_path, "status", "tiny.yaml")
+    assert status.stdout.count(" finished ") == 3 and status.stdout.count("exported") == 3
+    assert "tiny: 3 finished" in status.stdout
+
+
+def test_unknown_study_and_set_are_one_line_errors(tmp_path):
+    (tmp_path / "tiny.yaml").write_text(TINY_STUDY)
+    missing = study(tmp_path, "status", "nope")
+    assert missing.returncode != 0 and "no study 'nope'" in missing.stderr
+    assert "halfcheetah_paper" in missing.stderr
+    bad_set = study(tmp_path, "status", "tiny.yaml", "--sets", "Z")
+    assert bad_set.returncode != 0 and "--sets Z: not in tiny" in bad_set.stderr
+    assert Path(tmp_path).joinpath("study_runs").exists() is False
