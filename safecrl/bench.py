@@ -35,7 +35,7 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_safecrl(env: str, preset: str, steps: int, num_envs: int) -> dict:
+def run_safecrl(env: str, preset: str, steps: int, num_envs: int, compile: str = "auto") -> dict:
     """One safecrl run in this process; times the phases of every epoch."""
     import tempfile
 
@@ -50,7 +50,7 @@ def run_safecrl(env: str, preset: str, steps: int, num_envs: int) -> dict:
                  f"algo.update_iters={SETTINGS['update_iters']}", f"algo.batch_size={SETTINGS['batch_size']}",
                  f"algo.hidden_sizes=[{SETTINGS['hidden']},{SETTINGS['hidden']}]",
                  f"task_sequence.tasks=[{','.join(tasks)}]", f"task_sequence.steps_per_task={steps // 2}",
-                 "eval.enabled=false", "progress=false"]
+                 "eval.enabled=false", "progress=false", f"algo.compile={compile}"]
     if preset != "cpo":  # equal work: all 40 passes, as SB3 (no KL early stop by default)
         overrides.append("algo.target_kl=1e9")
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):

@@ -54,6 +54,8 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     (["algo=ppo_lag", "continual_mechanism=ewc"], "step_000000003000.pt"),
     # a replay reservoir, killed mid-task
     (["algo=exp_replay"], "step_000000004000.pt"),
+    # the eager update step (the compiled one, algo.compile=auto, is the default above)
+    (["algo=ppo_lag", "algo.compile=false"], "step_000000004000.pt"),
 ])
 def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, preset, after):
     args = preset + SHORT

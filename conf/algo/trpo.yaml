@@ -31,3 +31,4 @@ algo:
   weight_init: ${oc.select:conventions.algo.weight_init,orthogonal}   # orthogonal | torch_default
   grad_clip: ${oc.select:conventions.algo.grad_clip,per_network}   # max_grad_norm per network | joint
   timeout_bootstrap: ${oc.select:conventions.algo.timeout_bootstrap,normalized}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
+  compile: auto           # compiled rollout inference and critic steps (C++, built once per machine) where available | true | false

@@ -63,6 +63,7 @@ class OnPolicyBase:
         weight_init: str = "orthogonal",
         grad_clip: str = "per_network",
         timeout_bootstrap: str = "normalized",
+        compile: bool | str = False,
         seed: int = 0,
     ):
         for key, value, allowed in (("episode_window_scope", episode_window_scope, EPISODE_WINDOW_SCOPES),
@@ -92,7 +93,8 @@ class OnPolicyBase:
         # 2c is the gradient of the reference library's L2 term c*|w|^2 on the critics
         self.nets = FlatNetworks(self.actor, self.reward_critic, self.cost_critic,
                                  lrs=(actor_lr, critic_lr), critic_weight_decay=2 * critic_l2,
-                                 max_grad_norm=max_grad_norm, activation=activation, grad_clip=grad_clip)
+                                 max_grad_norm=max_grad_norm, activation=activation, grad_clip=grad_clip,
+                                 compile=compile)
         self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
 
         self.mechanisms = list(mechanisms)
@@ -134,6 +136,8 @@ class OnPolicyBase:
     @torch.no_grad()
     def _policy_step(self, obs_n: np.ndarray):
         obs_t = torch.from_numpy(obs_n)
+        if self.nets.compiled:  # the three networks in one batched pass (fused.py)
+            return tuple(x.numpy() for x in self.nets.policy_step(obs_t))
         mean = self.actor.mean(obs_t)
         act = mean + self.actor.log_std.exp() * torch.randn_like(mean)
         logp = self.actor.log_prob(obs_t, act)
@@ -143,6 +147,8 @@ class OnPolicyBase:
     @torch.no_grad()
     def _values(self, obs_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         obs_t = torch.from_numpy(obs_n)
+        if self.nets.compiled:
+            return tuple(x.numpy() for x in self.nets.values(obs_t))
         return self.reward_critic(obs_t).numpy(), self.cost_critic(obs_t).numpy()
 
     def env_action(self, act: np.ndarray) -> np.ndarray:

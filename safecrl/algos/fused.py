@@ -15,6 +15,11 @@ operation, not per multiply-add, so the minibatch step is written to use few ope
   for autograd; a test checks the two agree on losses and gradients.
 * ``step`` clips each network's gradient norm and applies Adam (torch's formula, L2
   weight decay for the critics) on the flat tensors: a handful of operations in all.
+* ``train_step`` is the whole minibatch step (the two above, plus a closed-form actor penalty
+  and the finite check) in one call: compiled C++ (``fused_step.cpp``, built once per machine
+  into torch's extension cache, for every shape) when ``compile`` allows and a C++ compiler is
+  there, else the eager path. At these sizes eager pays ~60 dispatched torch operations per
+  step; the compiled step pays a few BLAS calls and plain loops.
 
 Gradients from any other loss (a mechanism's extra actor term, TRPO's critic regression)
 reach the flat gradient through ordinary ``backward()``, which accumulates into the views.
@@ -22,15 +27,54 @@ reach the flat gradient through ordinary ``backward()``, which accumulates into 
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import shutil
+import time
+from pathlib import Path
 
 import torch
 from torch import nn
+
+log = logging.getLogger("safecrl")
 
 CRITICS = slice(1, 3)  # rows of the flat tensors: 0 actor, 1 reward critic, 2 cost critic
 # per_network: each network's gradient norm clipped on its own (OmniSafe); joint: one norm over
 # every network stepped together (the paper's code: clip_grad_norm_(policy.parameters()))
 GRAD_CLIPS = ("per_network", "joint")
+COMPILE_MODES = ("auto", True, False)
+_SOURCE = Path(__file__).with_name("fused_step.cpp")
+_extension = None  # the built extension; False once building failed in this process
+
+
+def compiled_step_kernel(mode="auto"):
+    """The compiled minibatch step (``fused_step.cpp``), or None for the eager one.
+
+    ``mode``: False never compiles; "auto" and True build it at first use (a C++ compiler and
+    ninja needed; ~1 min once per machine, then loaded from torch's extension cache in about a
+    second) and fall back to eager with one warning line when that fails."""
+    global _extension
+    if mode not in COMPILE_MODES:
+        raise ValueError(f"algo.compile={mode!r}: allowed: auto, true, false")
+    if mode is False:
+        return None
+    if _extension is None:
+        t0 = time.perf_counter()
+        try:
+            compiler = os.environ.get("CXX", "c++")
+            if shutil.which(compiler) is None:
+                raise RuntimeError(f"no C++ compiler ({compiler}) on PATH")
+            from torch.utils.cpp_extension import load
+
+            _extension = load("safecrl_fused_step", [str(_SOURCE)], extra_cflags=["-O3"], verbose=False)
+            log.debug("compiled update step ready in %.1f s", time.perf_counter() - t0)
+        except Exception as err:  # noqa: BLE001  (any build failure: eager still works)
+            reason = " ".join(str(err).split())[:200]
+            log.warning("algo.compile=%s: the compiled update step is unavailable (%s); using the "
+                        "eager step", str(mode).lower(), reason)
+            _extension = False
+    return _extension or None
 LOG_2PI = math.log(2 * math.pi)
 
 
@@ -44,7 +88,7 @@ class FlatNetworks:
     def __init__(self, actor: nn.Module, reward_critic: nn.Module, cost_critic: nn.Module,
                  lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
                  activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
-                 grad_clip: str = "per_network"):
+                 grad_clip: str = "per_network", compile: bool | str = False):
         if grad_clip not in GRAD_CLIPS:
             raise ValueError(f"algo.grad_clip={grad_clip!r}: allowed: {', '.join(GRAD_CLIPS)}")
         self.grad_clip = grad_clip
@@ -102,6 +146,12 @@ class FlatNetworks:
         self.exp_avg_sq = torch.zeros(3, self.segment)
         self.steps = [0, 0, 0]
         self._consts: dict[float, torch.Tensor] = {}
+        self.compiled = compiled_step_kernel(compile) is not None  # (a module: not kept, it won't copy)
+        # the compiled step's per-layer views: weights, biases, and the gradient's
+        self._views = ([w for w, _ in self.layers], [b for _, b in self.layers],
+                       [w for w, _ in self.layer_grads], [b for _, b in self.layer_grads])
+        self._weight_decay = self.weight_decay.view(-1).tolist()
+        self._no_penalty = torch.empty(0)
         self._stat_scales: dict[int, torch.Tensor] = {}
         self._grad_out: dict[int, torch.Tensor] = {}  # per minibatch size; critics' padding stays 0
 
@@ -201,6 +251,85 @@ class FlatNetworks:
             if entropy_coef:
                 stats[0] -= entropy_coef * (self.log_std + 0.5 * (1.0 + LOG_2PI)).sum()
             return stats
+
+    @property
+    def kernel(self):
+        """The compiled step's extension, or None: the eager step."""
+        return _extension if self.compiled else None
+
+    def train_step(self, mb: dict[str, torch.Tensor], clip: float, entropy_coef: float = 0.0,
+                   extra: dict[str, torch.Tensor] | None = None,
+                   penalty_grad: torch.Tensor | None = None) -> tuple[torch.Tensor, bool]:
+        """One whole minibatch step: PPO's gradient (as ``ppo_gradients``), plus the actor's
+        closed-form ``penalty_grad``, then (if every value is finite) clipping and Adam on all
+        three networks (as ``step``). Returns (loss_pi, loss_v, loss_c, clip fraction) and
+        whether the step was taken; a non-finite step leaves every parameter untouched."""
+        if self.kernel is None:
+            losses = self.ppo_gradients(mb, clip, entropy_coef, extra)
+            if penalty_grad is not None:
+                self.actor_grads.add_(penalty_grad)
+            ok = bool(torch.isfinite(self.grads.sum() + losses.sum()))
+            if ok:
+                self.step()
+            return losses, ok
+        n = mb["obs"].shape[0]
+        samples = {k: mb[k] for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")}
+        if extra is not None:  # actor rows; critic rows too when they carry targets
+            samples.update({k: torch.cat([samples[k], extra[k]]) for k in extra if k in samples})
+        return self._compiled_step(samples, n, penalty_grad, clip, entropy_coef, critics_only=False)
+
+    def critic_step(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, bool]:
+        """The critics' regression step of a trust-region base: ``critic_gradients``, then (if
+        finite) ``step(CRITICS)``; the actor is left alone. Returns (loss_v, loss_c) and whether
+        the step was taken."""
+        if self.kernel is None:
+            losses = self.critic_gradients(mb)
+            ok = bool(torch.isfinite(self.grads.sum() + losses.sum()))
+            if ok:
+                self.step(CRITICS)
+            return losses, ok
+        obs = mb["obs"]
+        unused = torch.empty(obs.shape[0])
+        samples = {"obs": obs, "act": torch.empty(obs.shape[0], self.act_dim), "logp": unused,
+                   "adv": unused, "ret_r": mb["ret_r"], "ret_c": mb["ret_c"]}
+        losses, ok = self._compiled_step(samples, obs.shape[0], None, 0.0, 0.0, critics_only=True)
+        return losses[1:3], ok
+
+    def _compiled_step(self, samples, n, penalty_grad, clip, entropy_coef, critics_only):
+        result = self.kernel.ppo_step(
+            self.params, self.grads, self.exp_avg, self.exp_avg_sq, *self._views, self.segment,
+            self.act_dim, self.activation == "tanh",
+            *(samples[k].contiguous() for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")), n,
+            self._no_penalty if penalty_grad is None else penalty_grad.contiguous(),
+            clip, entropy_coef, self.max_grad_norm, self.grad_clip == "joint", self.lr,
+            self._weight_decay, *self.betas, self.eps, self.steps, critics_only)
+        ok = result[4] == 1.0
+        if ok:
+            self.steps = [s + int(row >= 1 or not critics_only) for row, s in enumerate(self.steps)]
+        return torch.tensor(result[:4]), ok
+
+    @torch.no_grad()
+    def policy_step(self, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(action, mean, log-prob, reward value, cost value) for a batch of normalised
+        observations, actions sampled as mean + std * noise with torch's generator. Compiled:
+        one call; eager: the batched forward and a closed-form log-prob (z is the noise)."""
+        noise = torch.randn(obs.shape[0], self.act_dim)
+        if self.kernel is not None:
+            return tuple(self.kernel.policy_step(self._views[0], self._views[1], self.log_std, obs,
+                                                 noise, self.activation == "tanh"))
+        out = self._forward(obs, slice(0, 3))[-1]
+        mean = out[0]
+        logp = -0.5 * noise.pow(2).sum(-1) - self.log_std.sum() - 0.5 * LOG_2PI * self.act_dim
+        return mean + self.log_std.exp() * noise, mean, logp, out[1, :, 0], out[2, :, 0]
+
+    @torch.no_grad()
+    def values(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both critics' values for a batch of normalised observations."""
+        if self.kernel is not None:
+            out = self.kernel.forward(self._views[0], self._views[1], obs, self.activation == "tanh")
+        else:
+            out = self._forward(obs, slice(0, 3))[-1]
+        return out[1, :, 0], out[2, :, 0]
 
     def critic_gradients(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
         """Write d(loss_v + loss_c)/d(critic params) into the flat gradient (the critics' rows;

@@ -49,18 +49,23 @@ class PPO(OnPolicyBase):
             shuffled = {k: v[perm] for k, v in data.items()}  # one gather per pass, then views
             for start in range(0, n, self.batch_size):
                 mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
-                # gradient of ppo_loss (actor and both critics) into the flat gradient ...
                 extra = self.surrogate_samples(mb)
-                losses = self.nets.ppo_gradients(mb, self.clip, self.entropy_coef, extra)
-                # ... plus the mechanisms' extra actor terms: by autograd, or in closed form
-                extra_loss = self.extra_actor_loss(mb)
-                if extra_loss is not None:
+                extra_loss = self.extra_actor_loss(mb)  # a mechanism's autograd term, if any
+                penalty = self.actor_penalty(self.nets.actor_params)  # a closed-form one
+                if extra_loss is None:  # the whole step in one call (compiled where available)
+                    losses, ok = self.nets.train_step(mb, self.clip, self.entropy_coef, extra,
+                                                      None if penalty is None else penalty[1])
+                    if not ok:
+                        self.fault("non-finite loss or gradient")  # raises, or the step is dropped
+                else:  # gradient of ppo_loss into the flat gradient, then the extra terms
+                    losses = self.nets.ppo_gradients(mb, self.clip, self.entropy_coef, extra)
                     extra_loss.backward()
-                penalty = self.actor_penalty(self.nets.actor_params)
-                if penalty is not None:
-                    self.nets.actor_grads.add_(penalty[1])
-                if self.gradients_finite(losses):  # else the step is dropped (or the run stops)
-                    self.nets.step()
+                    if penalty is not None:
+                        self.nets.actor_grads.add_(penalty[1])
+                    ok = self.gradients_finite(losses)  # else the step is dropped (or the run stops)
+                    if ok:
+                        self.nets.step()
+                if ok:
                     totals += losses
                     steps += 1
             passes += 1

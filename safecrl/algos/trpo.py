@@ -10,7 +10,6 @@ import torch
 from torch.nn.utils import parameters_to_vector
 
 from safecrl.algos.base import OnPolicyBase
-from safecrl.algos.fused import CRITICS
 from safecrl.algos.hooks import TrustRegion
 
 
@@ -71,11 +70,12 @@ class TRPO(OnPolicyBase):
             shuffled = {k: v[perm] for k, v in data.items()}
             for start in range(0, n, self.batch_size):
                 mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
-                losses = self.nets.critic_gradients(mb)  # critic_losses' gradient (fused.py)
-                if self.gradients_finite(losses):
-                    self.nets.step(CRITICS)
+                losses, ok = self.nets.critic_step(mb)  # critic_losses' gradient and Adam (fused.py)
+                if ok:
                     totals += losses
                     steps += 1
+                else:
+                    self.fault("non-finite loss or gradient")  # raises, or the step is dropped
         loss_v, loss_c = (totals / max(steps, 1)).tolist()
         info.update(loss_v=loss_v, loss_c=loss_c,
                     entropy=self.actor.entropy().item(), update_iters_done=self.update_iters)

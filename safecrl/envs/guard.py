@@ -18,9 +18,16 @@ _INSTABILITY = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjW
 
 
 class SimulationGuard(gym.Wrapper):
+    _counts_of: object = None  # the mjData whose warning counters _counts views
+
     def _warnings(self) -> int:
         data = getattr(self.env.unwrapped, "data", None)
-        return 0 if data is None else sum(int(data.warning[i].number) for i in _INSTABILITY)
+        if data is None:
+            return 0
+        if self._counts_of is not data:  # a NumPy view of mjData's counters: read in place
+            self._counts, self._counts_of = data.warning.number, data
+        counts = self._counts
+        return int(counts[_INSTABILITY[0]]) + int(counts[_INSTABILITY[1]]) + int(counts[_INSTABILITY[2]])
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -29,9 +36,12 @@ class SimulationGuard(gym.Wrapper):
 
     def step(self, action):
         before = self._warnings()
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self.check(before, *self.env.step(action))
+
+    def check(self, warnings_before: int, obs, reward, terminated, truncated, info):
+        """The guard's verdict on one step's result, given MuJoCo's warning count before it."""
         finite = bool(np.isfinite(obs).all()) and np.isfinite(reward)
-        if self._warnings() > before or not finite:
+        if self._warnings() > warnings_before or not finite:
             # MuJoCo has reset the state (or it diverged): the last sound observation stands in
             # as the final one, so a truncated episode is bootstrapped from a real state
             info = {**info, "unstable": True}

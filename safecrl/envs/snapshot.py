@@ -29,7 +29,7 @@ _MODEL_FIELDS = ("body_pos", "body_quat", "body_mass", "site_pos", "site_quat", 
 _PLAIN = (bool, int, float, str, type(None), np.ndarray, np.generic)
 # attributes that are configuration or caches, not state
 _SKIP = {"_saved_kwargs", "_ezpickle_args", "_ezpickle_kwargs", "_cached_spec", "_metadata",
-         "metadata", "spec", "_np_random", "_previous_data"}
+         "metadata", "spec", "_np_random", "_previous_data", "_counts"}
 
 
 def _is_plain(value: Any) -> bool:

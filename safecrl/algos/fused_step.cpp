@@ -1,0 +1,232 @@
+// The compiled PPO minibatch step of safecrl/algos/fused.py (FlatNetworks.train_step).
+//
+// The same computation as the eager path (ppo_gradients, then FlatNetworks.step): the actor and
+// both critics as one batched MLP over one flat parameter buffer, the hand-written backward of
+// PPO's clipped surrogate and the critics' squared errors, a closed-form actor penalty, the
+// finite check, per-network (or joint) gradient clipping and Adam. Written against ATen for the
+// matrix products and as plain loops for everything elementwise, so a step costs a handful of
+// BLAS calls instead of ~60 dispatched torch operations. Shapes are runtime arguments: one build
+// serves every network size and minibatch, the last partial one included.
+#include <torch/extension.h>
+
+#include <cmath>
+#include <vector>
+
+// Returns {loss_pi, loss_v, loss_c, clip_fraction, ok}; when ok is 0 nothing was changed.
+// With critics_only, the actor is left alone (its rows of act/logp/adv are not read): the
+// critics' regression step of a trust-region base (FlatNetworks.critic_gradients + step).
+std::vector<double> ppo_step(
+    at::Tensor params, at::Tensor grads, at::Tensor exp_avg, at::Tensor exp_avg_sq,
+    // per layer, views of the flat tensors: weights (3, out, in), biases (3, 1, out), and the
+    // same views of the flat gradient
+    std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
+    std::vector<at::Tensor> weight_grads, std::vector<at::Tensor> bias_grads,
+    int64_t segment, int64_t act_dim, bool tanh_activation, at::Tensor obs, at::Tensor act,
+    at::Tensor logp, at::Tensor adv, at::Tensor ret_r, at::Tensor ret_c, int64_t n_own,
+    at::Tensor penalty, double clip, double entropy_coef,
+    double max_grad_norm, bool joint_clip, std::vector<double> lr, std::vector<double> weight_decay,
+    double beta1, double beta2, double eps, std::vector<int64_t> steps, bool critics_only) {
+  at::NoGradGuard no_grad;
+  const int64_t n_layers = static_cast<int64_t>(weights.size());
+  const int64_t rows = obs.size(0);      // own samples and the mechanisms' extra ones
+  const int64_t critic_rows = ret_r.size(0);  // own samples, or also the extra ones' targets
+  const int64_t A = act_dim;
+  const int64_t S = segment;
+
+  // forward: every layer's input (hidden[l]) and the output
+  std::vector<at::Tensor> hidden;
+  hidden.push_back(obs.unsqueeze(0).expand({3, rows, obs.size(1)}));
+  for (int64_t l = 0; l < n_layers; ++l) {
+    at::Tensor pre = at::baddbmm(biases[l], hidden.back(), weights[l].transpose(1, 2));
+    if (l + 1 < n_layers) {
+      if (tanh_activation) pre.tanh_(); else pre.relu_();
+    }
+    hidden.push_back(pre);
+  }
+  at::Tensor out = hidden.back().contiguous();  // (3, rows, A)
+  hidden.pop_back();
+
+  // the outputs' gradient (3, rows, A): the actor's mean in row 0, the critics' values in
+  // column 0 of rows 1 and 2 (their other columns are padding and stay 0)
+  at::Tensor grad_out = at::zeros({3, rows, A}, out.options());
+  const float* o_ptr = out.data_ptr<float>();
+  float* g_ptr = grad_out.data_ptr<float>();
+  const float* act_ptr = act.data_ptr<float>();
+  const float* logp_ptr = logp.data_ptr<float>();
+  const float* adv_ptr = adv.data_ptr<float>();
+  const float* ret_r_ptr = ret_r.data_ptr<float>();
+  const float* ret_c_ptr = ret_c.data_ptr<float>();
+  float* log_std = params.data_ptr<float>();  // the actor's segment starts with log_std
+  std::vector<double> inv_std(A);
+  double normalizer = 0.5 * std::log(2.0 * M_PI) * A;
+  for (int64_t a = 0; a < A; ++a) {
+    inv_std[a] = std::exp(-static_cast<double>(log_std[a]));
+    normalizer += log_std[a];
+  }
+  std::vector<double> z(A), g_logstd(A, 0.0);
+  double surrogate = 0.0, clipped = 0.0;
+  for (int64_t r = 0; r < (critics_only ? 0 : rows); ++r) {
+    double sq = 0.0;
+    for (int64_t a = 0; a < A; ++a) {
+      z[a] = (act_ptr[r * A + a] - o_ptr[r * A + a]) * inv_std[a];
+      sq += z[a] * z[a];
+    }
+    const double ratio = std::exp(-(logp_ptr[r] + normalizer + 0.5 * sq));
+    const double ratio_c = std::min(std::max(ratio, 1.0 - clip), 1.0 + clip);
+    const double surr = ratio * adv_ptr[r], surr_c = ratio_c * adv_ptr[r];
+    // min() picks the unclipped term (ties count: both terms carry the gradient there)
+    const double d_logp = (surr <= surr_c ? surr : 0.0) * (-1.0 / n_own);
+    if (r < n_own) {
+      surrogate += std::min(surr, surr_c);
+      clipped += (ratio_c != ratio);
+    }
+    for (int64_t a = 0; a < A; ++a) {
+      g_ptr[r * A + a] = static_cast<float>(d_logp * z[a] * inv_std[a]);
+      g_logstd[a] += d_logp * (z[a] * z[a] - 1.0);
+    }
+  }
+  double loss_v = 0.0, loss_c = 0.0;
+  for (int64_t r = 0; r < critic_rows; ++r) {
+    const double err_v = o_ptr[(rows + r) * A] - ret_r_ptr[r];
+    const double err_c = o_ptr[(2 * rows + r) * A] - ret_c_ptr[r];
+    loss_v += err_v * err_v;
+    loss_c += err_c * err_c;
+    g_ptr[(rows + r) * A] = static_cast<float>(2.0 * err_v / critic_rows);
+    g_ptr[(2 * rows + r) * A] = static_cast<float>(2.0 * err_c / critic_rows);
+  }
+
+  // backward through the layers into the flat gradient
+  at::Tensor go = grad_out;
+  for (int64_t l = n_layers - 1; l >= 0; --l) {
+    weight_grads[l].copy_(at::bmm(go.transpose(1, 2), hidden[l]));
+    at::sum_out(bias_grads[l], go, {1}, true);
+    if (l > 0) {
+      go = at::bmm(go, weights[l]);
+      const float* h = hidden[l].data_ptr<float>();  // contiguous: made by baddbmm
+      float* gp = go.data_ptr<float>();
+      const int64_t count = go.numel();
+      if (tanh_activation) {
+        for (int64_t k = 0; k < count; ++k) gp[k] *= 1.0f - h[k] * h[k];
+      } else {
+        for (int64_t k = 0; k < count; ++k) if (h[k] <= 0.0f) gp[k] = 0.0f;
+      }
+    }
+  }
+  float* grad = grads.data_ptr<float>();
+  if (!critics_only) {
+    for (int64_t a = 0; a < A; ++a) grad[a] = static_cast<float>(g_logstd[a] - entropy_coef);
+  }
+  if (!critics_only && penalty.defined() && penalty.numel() == S) {  // a closed-form actor term
+    const float* pen = penalty.data_ptr<float>();
+    for (int64_t j = 0; j < S; ++j) grad[j] += pen[j];
+  }
+
+  double loss_pi = critics_only ? 0.0 : -surrogate / n_own;
+  if (entropy_coef != 0.0 && !critics_only) {
+    double entropy = 0.0;
+    for (int64_t a = 0; a < A; ++a) entropy += log_std[a] + 0.5 * (1.0 + std::log(2.0 * M_PI));
+    loss_pi -= entropy_coef * entropy;
+  }
+  std::vector<double> result = {loss_pi, loss_v / critic_rows, loss_c / critic_rows,
+                                clipped / n_own, 1.0};
+
+  // the finite check, then clipping and Adam (torch's formula, L2 weight decay per row)
+  const int64_t first = critics_only ? 1 : 0;  // the rows stepped: 0 actor, 1-2 critics
+  double norms[3] = {0.0, 0.0, 0.0};
+  bool finite = std::isfinite(loss_pi) && std::isfinite(loss_v) && std::isfinite(loss_c);
+  for (int64_t row = first; row < 3; ++row) {
+    double total = 0.0;
+    const float* g = grad + row * S;
+    for (int64_t j = 0; j < S; ++j) total += static_cast<double>(g[j]) * g[j];
+    finite = finite && std::isfinite(total);
+    norms[row] = total;
+  }
+  if (!finite) {
+    result[4] = 0.0;
+    return result;
+  }
+  double scale[3];
+  const double joint = std::sqrt(norms[0] + norms[1] + norms[2]);
+  for (int64_t row = first; row < 3; ++row) {
+    const double norm = joint_clip ? joint : std::sqrt(norms[row]);
+    scale[row] = std::min(max_grad_norm / (norm + 1e-6), 1.0);
+  }
+  float* p = params.data_ptr<float>();
+  float* m = exp_avg.data_ptr<float>();
+  float* v = exp_avg_sq.data_ptr<float>();
+  for (int64_t row = first; row < 3; ++row) {
+    const double t = static_cast<double>(steps[row] + 1);
+    const double bc1 = 1.0 - std::pow(beta1, t);
+    const double bc2_sqrt = std::sqrt(1.0 - std::pow(beta2, t));
+    const float step_size = static_cast<float>(lr[row] * bc2_sqrt / bc1);
+    const float eps_hat = static_cast<float>(eps * bc2_sqrt);
+    const float s = static_cast<float>(scale[row]), wd = static_cast<float>(weight_decay[row]);
+    const float w1 = static_cast<float>(1.0 - beta1), w2 = static_cast<float>(1.0 - beta2);
+    float* pr = p + row * S;
+    float* mr = m + row * S;
+    float* vr = v + row * S;
+    const float* gr = grad + row * S;
+    for (int64_t j = 0; j < S; ++j) {
+      const float g = gr[j] * s + wd * pr[j];
+      mr[j] += w1 * (g - mr[j]);  // torch.lerp for a weight below 0.5
+      vr[j] += w2 * (g * g - vr[j]);
+      pr[j] -= step_size * mr[j] / (std::sqrt(vr[j]) + eps_hat);
+    }
+  }
+  return result;
+}
+
+// The three networks' outputs (3, rows, A) for a batch of observations: actor means in row 0,
+// the critics' values in column 0 of rows 1 and 2.
+at::Tensor forward(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases, at::Tensor obs,
+                   bool tanh_activation) {
+  at::NoGradGuard no_grad;
+  const int64_t n_layers = static_cast<int64_t>(weights.size());
+  at::Tensor h = obs.unsqueeze(0).expand({3, obs.size(0), obs.size(1)});
+  for (int64_t l = 0; l < n_layers; ++l) {
+    h = at::baddbmm(biases[l], h, weights[l].transpose(1, 2));
+    if (l + 1 < n_layers) {
+      if (tanh_activation) h.tanh_(); else h.relu_();
+    }
+  }
+  return h;
+}
+
+// One rollout step's policy work: actions mean + std * noise, their log-probabilities (z is
+// the noise itself), and both critics' values. Returns {act, mean, logp, value_r, value_c}.
+std::vector<at::Tensor> policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
+                                    at::Tensor log_std, at::Tensor obs, at::Tensor noise,
+                                    bool tanh_activation) {
+  at::Tensor out = forward(weights, biases, obs, tanh_activation);
+  const int64_t rows = obs.size(0), A = noise.size(1);
+  at::Tensor mean = out[0].contiguous();
+  at::Tensor act = at::empty_like(mean);
+  at::Tensor logp = at::empty({rows}, mean.options());
+  const float* ls = log_std.data_ptr<float>();
+  const float* nz = noise.data_ptr<float>();
+  const float* mu = mean.data_ptr<float>();
+  float* a_ptr = act.data_ptr<float>();
+  float* lp = logp.data_ptr<float>();
+  double normalizer = 0.5 * std::log(2.0 * M_PI) * A;
+  std::vector<float> std_dev(A);
+  for (int64_t a = 0; a < A; ++a) {
+    std_dev[a] = std::exp(ls[a]);
+    normalizer += ls[a];
+  }
+  for (int64_t r = 0; r < rows; ++r) {
+    double sq = 0.0;
+    for (int64_t a = 0; a < A; ++a) {
+      const float e = nz[r * A + a];
+      a_ptr[r * A + a] = mu[r * A + a] + std_dev[a] * e;
+      sq += static_cast<double>(e) * e;
+    }
+    lp[r] = static_cast<float>(-0.5 * sq - normalizer);
+  }
+  return {act, mean, logp, out[1].select(1, 0).contiguous(), out[2].select(1, 0).contiguous()};
+}
+
+PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
+  m.def("ppo_step", &ppo_step, "safecrl's fused PPO minibatch step (see fused.py)");
+  m.def("forward", &forward, "the three networks' outputs for a batch of observations");
+  m.def("policy_step", &policy_step, "a rollout step's actions, log-probs and values");
+}

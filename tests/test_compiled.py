@@ -1,0 +1,134 @@
+"""The compiled minibatch step (safecrl/algos/fused_step.cpp) against the eager one, which
+tests/test_fused.py holds against autograd: the same losses and, step after step, the same
+parameters and Adam state (float tolerance); the same rollout outputs; eager with one warning
+line where it cannot be built."""
+
+import copy
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from safecrl.algos.fused import compiled_step_kernel
+from safecrl.algos.ppo import PPO
+
+OBS, ACT = 11, 3
+pytestmark = pytest.mark.skipif(compiled_step_kernel("auto") is None,
+                                reason="the compiled step cannot be built here (no C++ compiler?)")
+
+
+def pair(**kw):
+    compiled = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True, **kw)
+    eager = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=False, **kw)
+    assert compiled.nets.compiled and not eager.nets.compiled
+    return compiled, eager
+
+
+def batch(seed, n, learner, targets=True):
+    g = torch.Generator().manual_seed(seed)
+    mb = {"obs": torch.randn(n, OBS, generator=g), "act": torch.randn(n, ACT, generator=g),
+          "adv": torch.randn(n, generator=g)}
+    if targets:
+        mb.update(ret_r=torch.randn(n, generator=g), ret_c=torch.randn(n, generator=g))
+    with torch.no_grad():  # ratios on both sides of the clip range
+        mb["logp"] = learner.actor.log_prob(mb["obs"], mb["act"]) + 0.3 * torch.randn(n, generator=g)
+    return mb
+
+
+def assert_same_state(a, b):
+    for name in ("params", "exp_avg", "exp_avg_sq"):
+        torch.testing.assert_close(getattr(a.nets, name), getattr(b.nets, name), rtol=1e-4, atol=2e-6)
+    assert a.nets.steps == b.nets.steps
+
+
+@pytest.mark.parametrize("kw,case", [
+    ({"hidden_sizes": [64, 64]}, "plain"),
+    ({"hidden_sizes": [32], "activation": "relu"}, "plain"),
+    ({"hidden_sizes": [16, 8, 8], "entropy_coef": 0.01}, "plain"),
+    ({"hidden_sizes": [32, 32], "grad_clip": "joint", "max_grad_norm": 0.3}, "plain"),
+    ({"hidden_sizes": [32, 32], "max_grad_norm": 0.3}, "partial"),   # a last, partial minibatch
+    ({"hidden_sizes": [32, 32]}, "replay"),                          # extra actor samples
+    ({"hidden_sizes": [32, 32]}, "replay_targets"),                  # ... the critics fit them too
+    ({"hidden_sizes": [32, 32]}, "penalty"),                         # EWC's closed-form term
+])
+def test_compiled_steps_equal_eager_steps(kw, case):
+    entropy = kw.pop("entropy_coef", 0.0)
+    compiled, eager = pair(critic_lr=1e-3, critic_l2=1e-2, **kw)
+    for i in range(12):
+        n = 37 if case == "partial" and i % 3 == 2 else 64
+        mb = batch(i, n, eager)
+        extra = None
+        if case.startswith("replay"):
+            extra = batch(100 + i, 48, eager, targets=case == "replay_targets")
+        penalty = 0.1 * torch.randn(eager.nets.segment) if case == "penalty" else None
+        out_c, ok_c = compiled.nets.train_step(mb, 0.2, entropy, extra, penalty)
+        out_e, ok_e = eager.nets.train_step(mb, 0.2, entropy, extra, penalty)
+        assert ok_c and ok_e
+        torch.testing.assert_close(out_c, out_e, rtol=1e-4, atol=1e-5)
+        assert_same_state(compiled, eager)
+
+
+def test_compiled_critic_steps_equal_eager_and_leave_the_actor_alone():
+    compiled, eager = pair(hidden_sizes=[32, 32], critic_lr=1e-3)
+    actor = compiled.nets.actor_params.clone()
+    for i in range(10):
+        mb = {k: v for k, v in batch(i, 128, eager).items() if k in ("obs", "ret_r", "ret_c")}
+        out_c, _ = compiled.nets.critic_step(mb)
+        out_e, _ = eager.nets.critic_step(mb)
+        torch.testing.assert_close(out_c, out_e, rtol=1e-4, atol=1e-5)
+    assert_same_state(compiled, eager)
+    assert torch.equal(compiled.nets.actor_params, actor) and compiled.nets.steps[0] == 0
+
+
+def test_a_non_finite_compiled_step_touches_nothing():
+    compiled, _ = pair(hidden_sizes=[16])
+    before = [compiled.nets.params.clone(), compiled.nets.exp_avg.clone(), list(compiled.nets.steps)]
+    penalty = torch.zeros(compiled.nets.segment)
+    penalty[3] = float("nan")
+    _, ok = compiled.nets.train_step(batch(0, 64, compiled), 0.2, 0.0, None, penalty)
+    assert not ok
+    assert torch.equal(compiled.nets.params, before[0]) and torch.equal(compiled.nets.exp_avg, before[1])
+    assert compiled.nets.steps == before[2]
+
+
+def test_compiled_rollout_outputs_equal_the_modules():
+    compiled, eager = pair(hidden_sizes=[32, 32])
+    obs = np.random.default_rng(0).normal(size=(8, OBS)).astype(np.float32)
+    torch.manual_seed(5)
+    fast = compiled._policy_step(obs)
+    torch.manual_seed(5)
+    slow = eager._policy_step(obs)  # the modules: actor.mean, randn_like, log_prob, both critics
+    for a, b in zip(fast, slow):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+    for a, b in zip(compiled._values(obs), eager._values(obs)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_without_a_compiler_the_eager_step_runs_after_one_warning_line(tmp_path):
+    code = ("import logging; logging.basicConfig(); import numpy as np; "
+            "from safecrl.algos.ppo import PPO; "
+            "a = PPO(3, 2, -np.ones(2), np.ones(2), compile='auto'); "
+            "b = PPO(3, 2, -np.ones(2), np.ones(2), compile=True); "
+            "print('compiled', a.nets.compiled, b.nets.compiled)")
+    env = {**os.environ, "CXX": str(tmp_path / "no-such-c++")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "compiled False False" in out.stdout
+    warnings = [line for line in out.stderr.splitlines() if "compiled update step is unavailable" in line]
+    assert len(warnings) == 1 and "no C++ compiler" in warnings[0]
+
+
+def test_bad_compile_values_are_refused():
+    with pytest.raises(ValueError, match="algo.compile='fast': allowed: auto, true, false"):
+        PPO(3, 2, -np.ones(2), np.ones(2), compile="fast")
+
+
+def test_a_compiled_learner_copies_and_round_trips_its_state():
+    compiled, _ = pair(hidden_sizes=[16])
+    compiled.nets.train_step(batch(0, 64, compiled), 0.2)
+    clone = copy.deepcopy(compiled)  # nothing unpicklable hangs off the learner
+    assert clone.nets.compiled
+    torch.testing.assert_close(clone.nets.params, compiled.nets.params)
