@@ -203,33 +203,43 @@ def _add_paper_units(per_task, overall, done, visits, window, steps_per_epoch, s
         return
     starts = np.concatenate([[0], np.cumsum(budgets)[:-1]]).tolist()
     table = epoch_table(done, window, steps_per_epoch, starts, budgets, score)
-    finals, forgettings = [], []
-    for name, entry in per_task.items():
-        indices = [i for i in sorted(visits) if visits[i][0] == name]
-        per_visit = [table[table["task_index"] == i] for i in indices]
-        entry["total_cost_paper_unit"] = float(np.mean([v["cost"].sum() for v in per_visit]))
+    tasks = {index: name for index, (name, _) in visits.items()}
+    paper_tasks, paper_overall = notebook_metrics(table, tasks, score, notes)
+    for name, values in paper_tasks.items():
+        per_task[name].update(values)
+    overall.update(paper_overall)
+
+
+def notebook_metrics(table: pd.DataFrame, tasks: dict[int, str], score: str = "return",
+                     notes: list | None = None) -> tuple[dict, dict]:
+    """The released notebooks' metrics from a per-epoch log (rows in order; columns
+    ``task_index``, ``score``, ``cost``; ``tasks`` names each task index): per task, and overall."""
+    per_task, finals, forgettings = {}, [], []
+    for name in dict.fromkeys(tasks.values()):
+        per_visit = [table[table["task_index"] == i] for i in sorted(tasks) if tasks[i] == name]
+        entry = per_task[name] = {"total_cost_paper_unit": float(np.mean([v["cost"].sum() for v in per_visit]))}
         values = pd.concat(per_visit)[score].to_numpy()
         length = len(per_visit[0])
         if any(len(v) != length for v in per_visit):
-            notes.append(f"paper units: visits of {name} differ in length; its final and forgetting left out")
+            if notes is not None:
+                notes.append(f"paper units: visits of {name} differ in length; its final and forgetting left out")
             continue
         end, start = length - 1, length + 1  # the notebook's rows (its `endpoint`, `startpoint`)
-        final_row = min(end * len(indices), len(values) - 1)
-        entry["final_return_paper_unit"] = float(values[final_row])
+        entry["final_return_paper_unit"] = float(values[min(end * len(per_visit), len(values) - 1)])
         finals.append(entry["final_return_paper_unit"])
         revisits = [float(values[end * (i + 1)] - values[start * (i + 1)])
-                    for i in range(len(indices) - 1) if start * (i + 1) < len(values)]
+                    for i in range(len(per_visit) - 1) if start * (i + 1) < len(values)]
         if revisits:
             entry["forgetting_paper_unit"] = float(np.mean(revisits))
             forgettings.append(entry["forgetting_paper_unit"])
-    overall["total_cost_paper_unit"] = _mean(e["total_cost_paper_unit"] for e in per_task.values())
-    overall["final_return_paper_unit"] = _mean(finals)
-    overall["forgetting_paper_unit"] = _mean(forgettings)
+    overall = {"total_cost_paper_unit": _mean(e["total_cost_paper_unit"] for e in per_task.values()),
+               "final_return_paper_unit": _mean(finals), "forgetting_paper_unit": _mean(forgettings)}
     reference = (None if overall["final_return_paper_unit"] is None
                  else overall["final_return_paper_unit"] - float(table[score].iloc[0]))
     overall["normalized_forgetting_paper_unit"] = (
         overall["forgetting_paper_unit"] / reference
         if overall["forgetting_paper_unit"] is not None and reference else None)
+    return per_task, overall
 
 
 def _boundary_cost(visits, k: int, nominal_task: str) -> dict:

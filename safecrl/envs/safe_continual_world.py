@@ -92,9 +92,14 @@ class _MugMixin:
         return Box(np.hstack([frame_low, frame_low, np.full(3, -np.inf)]),
                    np.hstack([frame_high, frame_high, np.full(3, np.inf)]), dtype=np.float64)
 
+    @cached_property
+    def _mug_body(self) -> int:  # its id: a named lookup costs a few microseconds every step
+        return self.model.body(MUG).id
+
     def _get_curr_obs_combined_no_goal(self) -> np.ndarray:
-        mug = self.data.body(MUG)
-        return np.hstack([super()._get_curr_obs_combined_no_goal(), mug.xpos, mug.xquat])
+        mug = self._mug_body
+        return np.concatenate([super()._get_curr_obs_combined_no_goal(), self.data.xpos[mug],
+                               self.data.xquat[mug]])
 
     @property
     def mug_qpos_address(self) -> int:
@@ -124,7 +129,7 @@ class _MugMixin:
         return np.hstack([frame, frame, self._get_pos_goal()]), info
 
     def mug_tilt(self) -> float:
-        return tilt_degrees(self.data.body(MUG).xquat)
+        return tilt_degrees(self.data.xquat[self._mug_body])
 
     def step(self, action):
         obs, reward, terminated, truncated, info = super().step(action)

@@ -1,0 +1,107 @@
+"""The paper's reported results (its Tables 1-3 and the appendix's per-task tables) as data.
+
+``safecrl/data/paper_results.json`` was transcribed once from the paper's LaTeX by
+
+    python -m safecrl.paper transcribe PAPER.tex --out safecrl/data/paper_results.json
+
+(``tests/test_paper.py`` re-reads the tables' LaTeX and checks them against the file). Values
+are in the paper's unit (its released notebooks: per-epoch running means, see README,
+Metrics), and each ``std`` is what the paper prints: the mean over the three tasks of the
+population std over 5 seeds, not the std of the overall value.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from functools import lru_cache
+from pathlib import Path
+
+DATA = Path(__file__).with_name("data") / "paper_results.json"
+
+# the paper's algorithm names -> safecrl's presets
+ALGOS = {"PPO": "ppo", "CPO": "cpo", "PPO-Lag": "ppo_lag", "CPPO-PID": "cppo_pid", "CPPO-PPID": "cppo_pid",
+         "PPO+EWC": "ppo_ewc", "Exp. Replay": "exp_replay", "Safe EWC": "safe_ewc", "CF-EWC": "cf_ewc"}
+DISPLAY = {"ppo": "PPO", "cpo": "CPO", "ppo_lag": "PPO-Lag", "cppo_pid": "CPPO-PID", "ppo_ewc": "PPO+EWC",
+           "exp_replay": "Exp. Replay", "safe_ewc": "Safe EWC", "cf_ewc": "CF-EWC", "trpo": "TRPO"}
+MAIN_TABLES = {"halfcheetah": "tab:halfcheetah", "ant": "tab:ant", "continual_world": "tab:cw"}
+TASK_TABLES = {"halfcheetah": "tab:cheetah_task", "ant": "tab:ant_task", "continual_world": "tab:cw_task"}
+TASK_NAMES = {"Nominal": "nominal", "Front": "front", "Back": "back", "Faucet": "faucet-close",
+              "Button": "button-press", "Drawer": "drawer-close"}
+SECTIONS = {"Rewards": "final", "Success": "final", "Reward Forgetting": "forgetting",
+            "Success Forgetting": "forgetting", "Total Costs": "total_cost"}
+MAIN_COLUMNS = ("final", "normalized_forgetting", "total_cost")
+_NUMBER = r"(-?[0-9.]+)"
+
+
+def _table(tex: str, label: str) -> str:
+    """The tabular body of the table with ``\\label{label}``."""
+    start = tex.index(f"\\label{{{label}}}")
+    body = tex[tex.index("\\begin{tabular}", start):tex.index("\\end{tabular}", start)]
+    return body
+
+
+def _cells(line: str) -> list[str]:
+    return [cell.strip() for cell in line.split("\\\\")[0].split("&")]
+
+
+def _value(cell: str) -> list[float] | float:
+    """'$1631.3 \\pm 240.6$' (bold or not) -> [1631.3, 240.6]; '$0.180$' -> 0.18."""
+    cell = cell.replace("\\mathbf{", "").replace("}", "").replace("$", "")
+    found = re.fullmatch(rf"\s*{_NUMBER}\s*(?:\\pm\s*{_NUMBER})?\s*", cell)
+    if not found:
+        raise ValueError(f"not a number: {cell!r}")
+    mean, std = found.groups()
+    return float(mean) if std is None else [float(mean), float(std)]
+
+
+def _algo(cell: str) -> str:
+    name = re.sub(r"\\textbf\{([^}]*)\}", r"\1", cell).replace("(Ours)", "").strip()
+    return ALGOS[name]
+
+
+def transcribe(tex: str) -> dict:
+    """Every env's main table and per-task table, from the paper's LaTeX."""
+    out: dict = {"main": {}, "per_task": {}}
+    for env, label in MAIN_TABLES.items():
+        rows = {}
+        for line in _table(tex, label).splitlines():
+            cells = _cells(line)
+            if len(cells) == 4 and "\\pm" in line:
+                rows[_algo(cells[0])] = dict(zip(MAIN_COLUMNS, map(_value, cells[1:])))
+        out["main"][env] = rows
+    for env, label in TASK_TABLES.items():
+        tasks, section, tables = [], None, {}
+        for line in _table(tex, label).splitlines():
+            if line.startswith("Algorithm"):
+                tasks = [TASK_NAMES[c] for c in _cells(line)[1:]]
+            elif "\\multicolumn" in line:
+                section = SECTIONS[re.search(r"\}\{([^{}]*)\}\s*\\\\", line).group(1)]
+            elif "\\pm" in line:
+                cells = _cells(line)
+                tables.setdefault(section, {})[_algo(cells[0])] = dict(zip(tasks, map(_value, cells[1:])))
+        out["per_task"][env] = tables
+    return out
+
+
+@lru_cache(maxsize=None)
+def paper_results() -> dict:
+    return json.loads(DATA.read_text())
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m safecrl.paper", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("transcribe", help="read the tables from the paper's LaTeX into JSON")
+    t.add_argument("tex")
+    t.add_argument("--out", default=str(DATA))
+    args = parser.parse_args(argv)
+    data = transcribe(Path(args.tex).read_text())
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(data, indent=1) + "\n")
+    print(args.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""Check safecrl's paper-unit metrics against the paper: the released notebooks' formulas
+(safecrl.metrics.notebook_metrics) applied to the released per-epoch logs must give Table 1.
+
+    python study/released_logs.py PATH_TO_A_CLONE_OF_MACS-Research-Lab/safe-crl
+
+(the released repository's code/results/cheetah/*.csv; nothing of it is copied here). Prints,
+per method, the values computed from the released logs beside the paper's Table 1.
+"""
+import io
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+from safecrl.metrics import notebook_metrics
+from safecrl.paper import paper_results
+SEQ = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]
+files = {"ppo": "ppo", "cpo": "cpo", "ppo_lag": "ppo_lag", "cppo_pid": "cppo", "ppo_ewc": "ppo_ewc",
+         "exp_replay": "clear", "safe_ewc": "ppo_ewc_cost", "cf_ewc": "cf_ewc"}
+paper = paper_results()["main"]["halfcheetah"]
+for algo, stem in files.items():
+    per_seed = []
+    for seed in range(5):
+        csv = subprocess.run(["git", "-C", sys.argv[1], "show", f"HEAD:code/results/cheetah/{stem}_{seed}.csv"],
+                             capture_output=True, text=True, check=True).stdout
+        r = pd.read_csv(io.StringIO(csv))
+        ret = r["Metrics/EpRet"] + (5 * r["Metrics/EpCost"] if algo == "safe_ewc" else 0)  # the notebook's convert_reward
+        table = pd.DataFrame({"task_index": np.arange(len(r)) // 50, "return": ret, "cost": r["Metrics/EpCost"]})
+        per_seed.append(notebook_metrics(table, dict(enumerate(SEQ)), "return"))
+    tasks = ["nominal", "back", "front"]
+    def agg(key):
+        means = [np.mean([p[0][t][key] for p in per_seed]) for t in tasks]
+        stds = [np.std([p[0][t][key] for p in per_seed]) for t in tasks]
+        return round(float(np.mean(means)), 1), round(float(np.mean(stds)), 1)
+    final, cost = agg("final_return_paper_unit"), agg("total_cost_paper_unit")
+    forget = np.mean([np.mean([p[0][t]["forgetting_paper_unit"] for p in per_seed]) for t in tasks])
+    initial = np.mean([p[1]["final_return_paper_unit"] - p[1]["forgetting_paper_unit"] / p[1]["normalized_forgetting_paper_unit"] for p in per_seed])
+    nf = forget / (np.mean([np.mean([p[0][t]["final_return_paper_unit"] for p in per_seed]) for t in tasks]) - initial)
+    print(algo, "ours from their logs:", final, round(nf, 3), cost, "| paper:", paper[algo]["final"], paper[algo]["normalized_forgetting"], paper[algo]["total_cost"])
