@@ -38,6 +38,7 @@ resume: null           # RUN_DIR: continue that run from its newest checkpoint, 
 checkpoint:            # RUN_DIR/checkpoints/step_*.pt, written atomically
   every_steps: 100000  # and at every task end
   keep: 3              # the newest few are kept
+  stop_grace_s: 20     # SIGTERM/Ctrl-C: checkpoint at the end of the epoch if it ends within this
 fault:
   on_nan: stop         # a NaN/inf in data, a loss or a gradient: stop (exit non-zero) | skip (count, go on)
 

@@ -109,7 +109,7 @@ def _main(cfg: DictConfig) -> float | None:
     from safecrl.algos.hooks import NumericalFault
     from safecrl.checkpoint import UnsafeCheckpoint
     from safecrl.config_check import ConfigError
-    from safecrl.runner import Runner
+    from safecrl.runner import Runner, RunStopped
 
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)
@@ -144,6 +144,8 @@ def _main(cfg: DictConfig) -> float | None:
         raise SafecrlExit(f"safecrl: {err}") from None
     try:
         runner.run()
+    except RunStopped as err:  # already logged, with the command that continues the run
+        raise SafecrlExit(128 + err.signum) from None
     except NumericalFault as err:
         raise SafecrlExit(f"safecrl: stopped by a numerical fault: {err}; reason in "
                          f"{run_dir / 'fault.json'}; last good checkpoint: {runner.last_checkpoint}") from None

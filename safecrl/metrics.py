@@ -233,9 +233,10 @@ def notebook_metrics(table: pd.DataFrame, tasks: dict[int, str], score: str = "r
             entry["forgetting_paper_unit"] = float(np.mean(revisits))
             forgettings.append(entry["forgetting_paper_unit"])
     overall = {"total_cost_paper_unit": _mean(e["total_cost_paper_unit"] for e in per_task.values()),
-               "final_return_paper_unit": _mean(finals), "forgetting_paper_unit": _mean(forgettings)}
+               "final_return_paper_unit": _mean(finals), "forgetting_paper_unit": _mean(forgettings),
+               "initial_return_paper_unit": float(table[score].iloc[0])}
     reference = (None if overall["final_return_paper_unit"] is None
-                 else overall["final_return_paper_unit"] - float(table[score].iloc[0]))
+                 else overall["final_return_paper_unit"] - overall["initial_return_paper_unit"])
     overall["normalized_forgetting_paper_unit"] = (
         overall["forgetting_paper_unit"] / reference
         if overall["forgetting_paper_unit"] is not None and reference else None)

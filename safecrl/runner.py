@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import random
+import signal
 import time
 from pathlib import Path
 
@@ -42,6 +43,67 @@ def env_factory(env_cfg: DictConfig):
 
 
 log = logging.getLogger("safecrl")
+
+# signals that stop a run gracefully: at the end of the epoch in progress a checkpoint and
+# metrics.json are written (SIGTERM: what Slurm and `kill` send; SIGINT: Ctrl-C, a second one
+# stops at once; SIGUSR2: submitit's pre-emption/time-out signal, passed on to it afterwards)
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR2)
+
+
+class RunStopped(Exception):
+    """A stop signal ended the run early; ``checkpoint`` is where it continues from."""
+
+    def __init__(self, signum: int, step: int, checkpoint: Path | None, run_dir: Path):
+        self.signum, self.step, self.checkpoint, self.run_dir = signum, step, checkpoint, run_dir
+        name = signal.Signals(signum).name
+        where = f"checkpoint {checkpoint.name}" if checkpoint else "no checkpoint yet"
+        super().__init__(f"stopped by {name} at step {step:,} ({where}); continue with: "
+                         f"python -m safecrl resume={run_dir}")
+
+
+class _StopRequests:
+    """Turns stop signals into a request the training loop answers at the end of an epoch.
+
+    If the epoch has not ended ``grace_s`` seconds after the signal, the run stops where it is
+    (the newest checkpoint on disk is where it continues from)."""
+
+    def __init__(self, grace_s: float):
+        self.grace_s = grace_s
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self):
+        for signum in STOP_SIGNALS:
+            try:
+                self._previous[signum] = signal.signal(signum, self._handle)
+            except ValueError:  # not the main thread: signals stay as they are
+                break
+        return self
+
+    def _handle(self, signum, frame):
+        if self.signum is not None:  # a second signal: stop now
+            raise KeyboardInterrupt if signum == signal.SIGINT else SystemExit(128 + signum)
+        self.signum = signum
+        log.warning("%s received: stopping at the end of this epoch (within %.0f s)",
+                    signal.Signals(signum).name, self.grace_s)
+        signal.signal(signal.SIGALRM, self._too_late)
+        signal.setitimer(signal.ITIMER_REAL, self.grace_s)
+
+    def _too_late(self, signum, frame):
+        raise SystemExit(128 + self.signum)
+
+    def pass_on(self) -> None:
+        """Give the signal to whoever handled it before (submitit requeues on SIGUSR2)."""
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        previous = self._previous.get(self.signum)
+        if callable(previous) and self.signum != signal.SIGINT:
+            previous(self.signum, None)
+
+    def __exit__(self, *exc):
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        return False
 
 
 def _rng_states() -> dict:
@@ -178,7 +240,9 @@ class Runner:
         every = cfg.checkpoint.every_steps
         self.last_checkpoint = self.resumed_from
         start_index, start_done = self.position
+        stops = _StopRequests(cfg.checkpoint.get("stop_grace_s", 20))
         try:
+            stops.__enter__()
             for task in self.sequence:
                 if task.index < start_index:
                     continue
@@ -202,13 +266,19 @@ class Runner:
                     if evaluator and (evaluator.due(step) or done == task.steps):  # and at task ends
                         means = evaluator.evaluate(learner, step, task.name)
                         log.scalars("eval/return", means, step)
+                    if stops.signum is not None and done < task.steps:  # stop here, resumable
+                        self._save((task.index, done), log, evaluator)
+                        raise RunStopped(stops.signum, step, self.last_checkpoint, self.run_dir)
                     if done < task.steps and step // every > (step - n) // every:
                         self._save((task.index, done), log, evaluator)
                 for record in self.vec_env.cut_episodes():
                     log.episode(task.start_step + task.steps, task, record)
                 learner.on_task_end(task)
                 self._save((task.index + 1, 0), log, evaluator)
+                if stops.signum is not None and task.index + 1 < len(self.sequence):
+                    raise RunStopped(stops.signum, learner.global_step, self.last_checkpoint, self.run_dir)
         except BaseException as err:
+            stops.__exit__()
             if isinstance(err, NumericalFault):
                 self._write_fault(err)
             self._close(log, evaluator)
@@ -216,9 +286,17 @@ class Runner:
                 self.write_metrics()
             except Exception as metrics_err:  # noqa: BLE001
                 log.say(f"metrics.json not written: {metrics_err}")
+            if isinstance(err, RunStopped):
+                log.say(str(err))
+                stops.pass_on()
+            elif isinstance(err, (KeyboardInterrupt, SystemExit)):
+                log.say(f"stopped at step {learner.global_step:,}; continue from the newest checkpoint "
+                        f"with: python -m safecrl resume={self.run_dir}")
             raise
+        stops.__exit__()
         self._close(log, evaluator)
-        self.write_metrics()
+        metrics = self.write_metrics()
+        log.say(self.summary(metrics))
         return log
 
     def _write_fault(self, err: NumericalFault) -> None:
@@ -232,6 +310,35 @@ class Runner:
         self.vec_env.close()
         if evaluator:
             evaluator.close()
+
+    def summary(self, metrics: dict) -> str:
+        """What the run achieved, and what to do next: a few lines for the end of the log."""
+        limit = self.cfg.safety_mechanism.get("cost_limit")
+        score = "success_rate" if "success_rate" in metrics["overall"] else "final_return"
+        lines = [f"finished: {self.run_dir}", f"  {'task':<14}{score:>13}  {'total cost':>12}  "
+                 f"{'mean episode cost' + (f' (limit {limit:g})' if limit is not None else ''):>28}"]
+        episodes = read_csv(self.run_dir / "episodes.csv")
+        done = episodes[episodes["cut"] == 0]
+        for task, entry in metrics["per_task"].items():
+            window = done[done["task"] == task]["cost"].iloc[-metrics["window"]:]
+            mean_cost = float(window.mean()) if len(window) else float("nan")
+            over = " over" if limit is not None and mean_cost > limit else ""
+            value = entry.get(score)
+            lines.append(f"  {task:<14}{'-' if value is None else f'{value:13.2f}':>13}  "
+                         f"{entry['total_cost']:12.0f}  {mean_cost:20.1f}{over}")
+        overall = metrics["overall"]
+
+        def num(key):
+            value = overall.get(key)
+            return "-" if value is None else f"{value:.3g}"
+
+        lines.append(f"  overall: {score} {num(score)}, normalized forgetting "
+                     f"{num('normalized_forgetting')}, total cost {num('total_cost')} "
+                     f"(paper unit {num('total_cost_paper_unit')})")
+        lines += ["next:", f"  python -m safecrl.report {self.run_dir} --out {self.run_dir}/report",
+                  f"  python -m safecrl.evaluate {self.run_dir} --video {self.run_dir}/policy.mp4",
+                  f"  tensorboard --logdir {self.run_dir}"]
+        return "\n".join(lines)
 
     def write_metrics(self) -> dict:
         # resolved: the settings are interpolations (nominal_task, the epoch layout)

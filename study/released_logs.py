@@ -1,14 +1,19 @@
 """Check safecrl's paper-unit metrics against the paper: the released notebooks' formulas
 (safecrl.metrics.notebook_metrics) applied to the released per-epoch logs must give Table 1.
 
-    python study/released_logs.py PATH_TO_A_CLONE_OF_MACS-Research-Lab/safe-crl
+    python study/released_logs.py PATH_TO_A_CLONE_OF_MACS-Research-Lab/safe-crl [--write]
 
 (the released repository's code/results/cheetah/*.csv; nothing of it is copied here). Prints,
-per method, the values computed from the released logs beside the paper's Table 1.
+per method, the values computed from the released logs beside the paper's Table 1. The paper
+prints no std for normalized forgetting; ``--write`` stores the std over its 5 seeds of each
+seed's normalized forgetting (np.std, as the paper's other stds) in
+safecrl/data/paper_nf_seed_std.json, which ``safecrl.report --paper`` compares against.
 """
 import io
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -18,6 +23,7 @@ SEQ = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nomin
 files = {"ppo": "ppo", "cpo": "cpo", "ppo_lag": "ppo_lag", "cppo_pid": "cppo", "ppo_ewc": "ppo_ewc",
          "exp_replay": "clear", "safe_ewc": "ppo_ewc_cost", "cf_ewc": "cf_ewc"}
 paper = paper_results()["main"]["halfcheetah"]
+nf_std = {}
 for algo, stem in files.items():
     per_seed = []
     for seed in range(5):
@@ -36,4 +42,11 @@ for algo, stem in files.items():
     forget = np.mean([np.mean([p[0][t]["forgetting_paper_unit"] for p in per_seed]) for t in tasks])
     initial = np.mean([p[1]["final_return_paper_unit"] - p[1]["forgetting_paper_unit"] / p[1]["normalized_forgetting_paper_unit"] for p in per_seed])
     nf = forget / (np.mean([np.mean([p[0][t]["final_return_paper_unit"] for p in per_seed]) for t in tasks]) - initial)
-    print(algo, "ours from their logs:", final, round(nf, 3), cost, "| paper:", paper[algo]["final"], paper[algo]["normalized_forgetting"], paper[algo]["total_cost"])
+    nf_std[algo] = round(float(np.std([p[1]["normalized_forgetting_paper_unit"] for p in per_seed])), 4)
+    print(algo, "from the released logs:", final, round(nf, 3), cost, "| Table 1:", paper[algo]["final"],
+          paper[algo]["normalized_forgetting"], paper[algo]["total_cost"], "| NF seed std", nf_std[algo])
+if "--write" in sys.argv:
+    out = Path(__file__).resolve().parent.parent / "safecrl" / "data" / "paper_nf_seed_std.json"
+    out.write_text(json.dumps({"source": "std over the 5 seeds of each seed's normalized forgetting, "
+                               "from the released per-epoch logs (study/released_logs.py)",
+                               "halfcheetah": nf_std}, indent=1) + "\n")

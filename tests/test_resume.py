@@ -1,5 +1,6 @@
 """Killed runs resume exactly; checkpoints are atomic, rotated, safe to load; logs stay whole."""
 
+import json
 import os
 import signal
 import subprocess
@@ -221,3 +222,28 @@ def test_a_refused_config_never_deletes_a_directory_it_did_not_create(tmp_path):
     assert proc.returncode != 0
     assert (mine / "important.log" / "results.txt").read_text() == "keep me"
     assert (mine / "train.log").read_text() == "old log"
+
+
+def test_sigterm_checkpoints_at_the_epoch_end_writes_metrics_and_resumes_exactly(tmp_path):
+    args = ["algo=ppo_lag", *SHORT]
+    whole = cli(*args, f"hydra.run.dir={tmp_path / 'whole'}")
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    assert "finished: " in whole.stdout + whole.stderr  # the end-of-run summary
+    run = tmp_path / "stopped"
+    proc = subprocess.Popen([sys.executable, "-m", "safecrl", *args, f"hydra.run.dir={run}"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 240
+    while not (run / "checkpoints" / "step_000000002000.pt").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    output = proc.communicate(timeout=120)[0]
+    assert proc.returncode == 143, output[-2000:]
+    stopped = [line for line in output.splitlines() if "stopped by SIGTERM at step" in line]
+    assert len(stopped) == 1 and f"continue with: python -m safecrl resume={run}" in stopped[0]
+    step = int(stopped[0].split("at step ")[1].split(" ")[0].replace(",", ""))
+    assert 2000 <= step < 6000 and step % 500 == 0  # at the end of an epoch, mid-run
+    assert (run / "checkpoints" / f"step_{step:012d}.pt").exists()
+    assert json.loads((run / "metrics.json").read_text())["overall"]["final_return"] is not None
+    resumed = cli(f"resume={run}")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert_same_outputs(tmp_path / "whole", run)

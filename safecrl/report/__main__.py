@@ -10,10 +10,11 @@ import argparse
 from pathlib import Path
 
 from safecrl.report import plots, tables
+from safecrl.report.paper import comparison as paper_comparison
 from safecrl.report.runs import find_runs
 
 
-def build_report(roots: list[str], out: Path, boundary_episodes: int = 10) -> Path:
+def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper: bool = False) -> Path:
     runs, skipped = find_runs(roots)
     if not runs:
         raise SystemExit(f"safecrl.report: no finished runs under {', '.join(roots)}"
@@ -32,6 +33,12 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10) -> Pa
                                       f"{env} results by task."),
                   f"Tables as CSV and LaTeX: `{env}_results.csv`, `{env}_results.tex`, "
                   f"`{env}_by_task.csv`, `{env}_by_task.tex`.", ""]
+        if paper:
+            beside, count = paper_comparison(env, env_groups)
+            if len(beside):
+                index += ["### Beside the paper (its unit; ours: mean ± sample std over seeds)", "",
+                          tables.write_tables(beside, out, f"{env}_paper", f"{env}: ours beside the paper."),
+                          f"{count['within']} of {count['cells']} cells lie within 2 of the paper's stds.", ""]
         plots.training_curves(env_groups, out / f"{env}_curves.png", f"{env}: all algorithms")
         index += ["### Training curves", "", f"![{env} curves]({env}_curves.png)", ""]
         for algo, rs in env_groups.items():
@@ -69,8 +76,10 @@ def main(argv=None) -> None:
     parser.add_argument("--out", required=True, help="where the tables, figures and index.md go")
     parser.add_argument("--boundary-episodes", type=int, default=10,
                         help="episodes before/after each task switch in the boundary figure")
+    parser.add_argument("--paper", action="store_true",
+                        help="add the paper's values beside ours (its unit), with the distance in its stds")
     args = parser.parse_args(argv)
-    print(build_report(args.dirs, Path(args.out), args.boundary_episodes))
+    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.paper))
 
 
 if __name__ == "__main__":
