@@ -38,13 +38,52 @@ resume: null           # RUN_DIR: continue that run from its newest checkpoint, 
 checkpoint:            # RUN_DIR/checkpoints/step_*.pt, written atomically
   every_steps: 100000  # and at every task end
   keep: 3              # the newest few are kept
+  keep_task_ends: true # and the one at every task end besides them (the policy per task end: 1-3 MB each)
   stop_grace_s: 20     # SIGTERM/Ctrl-C: checkpoint at the end of the epoch if it ends within this
 fault:
   on_nan: stop         # a NaN/inf in data, a loss or a gradient: stop (exit non-zero) | skip (count, go on)
 
 hydra:
+  help:  # python -m safecrl --help (the groups a user picks; internal ones such as tuned/* are left out)
+    app_name: safecrl
+    template: |-
+      safecrl: safe continual reinforcement learning (benchmarks, methods and metrics of Coursey et
+      al., "Safe Continual Reinforcement Learning in Non-stationary Environments").
+
+      python -m safecrl [group=option ...] [key=value ...]     train through a task sequence
+      python -m safecrl --multirun key=a,b ...                  several runs (or a sweep=...)
+
+      Examples:
+        python -m safecrl                                       PPO, Damaged HalfCheetah, the paper's 8 tasks
+        python -m safecrl experiment=quickstart                 the same cycle with tiny budgets (a minute)
+        python -m safecrl algo=cf_ewc env=ant seed=1
+        python -m safecrl algo=cpo conventions=paper_code       what the paper's released code ran
+        python -m safecrl --multirun hydra/launcher=joblib hydra.launcher.n_jobs=2 seed=0,1
+        python -m safecrl resume=RUN_DIR                        continue an interrupted run exactly
+        python -m safecrl --cfg job                             print the composed config
+
+      Groups (group=option):
+        env                  halfcheetah, ant, continual_world
+        algo                 ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc, trpo
+        safety_mechanism     none, reward_shaping, lagrangian, pid_lagrangian, cpo
+        continual_mechanism  none, ewc, cf_ewc, online_ewc, replay
+        conventions          safecrl, paper_code
+        experiment           quickstart
+        logger               tensorboard, wandb
+        sweep                a file of sweeps/ (with --multirun), e.g. ppo_halfcheetah
+        hydra/launcher       joblib, slurm, submitit_local (with --multirun)
+
+      Other commands:
+        python -m safecrl.report DIRS --out DIR [--paper]      tables and figures of many runs
+        python -m safecrl.metrics RUN_DIR                      recompute a run's metrics.json
+        python -m safecrl.evaluate RUN_DIR [--video out.mp4]   evaluate and film a trained policy
+        python -m safecrl.study run NAME                       run or continue a study (study/)
+        python -m safecrl.sweeps best NAME                     a sweep's best trial as tuned numbers
+        python -m safecrl.bench                                throughput against Stable-Baselines3
+
+      Every key with its current value: python -m safecrl --cfg job. README.md and docs/ say more.
   run:
-    dir: ${oc.select:resume,outputs/${env.name}/${hydra:runtime.choices.algo}/${now:%Y-%m-%d_%H-%M-%S}_seed${seed}}
+    dir: ${safecrl.or:${resume},outputs/${env.name}/${hydra:runtime.choices.algo}/${now:%Y-%m-%d_%H-%M-%S}_seed${seed}}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra:runtime.choices.algo}_seed${seed}

@@ -17,6 +17,10 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+# ${safecrl.or:a,b}: a unless it is null (oc.select returns a null that exists, since OmegaConf 2.4)
+if not OmegaConf.has_resolver("safecrl.or"):
+    _register = getattr(OmegaConf, "register_resolver", None) or OmegaConf.register_new_resolver  # 2.4 | 2.3
+    _register("safecrl.or", lambda value, default: default if value is None else value)
 SAVED_CONFIG = "run_config"  # the run's own copy of .hydra/, which a later launch overwrites
 # overrides a resume may carry: they cannot change what the run computes
 RESUME_OVERRIDES = {"resume", "progress", "tensorboard"}

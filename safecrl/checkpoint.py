@@ -68,8 +68,9 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if _NAME.match(p.name))
 
 
-def save(state: dict, path: Path, keep: int) -> float:
-    """Write ``state`` atomically to ``path``; keep the newest ``keep`` checkpoints.
+def save(state: dict, path: Path, keep: int, protect=()) -> float:
+    """Write ``state`` atomically to ``path``; keep the newest ``keep`` checkpoints, and those at
+    the global steps in ``protect`` (task ends) besides them.
 
     Returns the file's size in MB."""
     path = Path(path)
@@ -85,8 +86,10 @@ def save(state: dict, path: Path, keep: int) -> float:
         os.fsync(folder)
     finally:
         os.close(folder)
+    protected = {f"step_{step:012d}.pt" for step in protect}
     for old in list_checkpoints(path.parent.parent)[:-keep]:
-        old.unlink(missing_ok=True)
+        if old.name not in protected:
+            old.unlink(missing_ok=True)
     return path.stat().st_size / 2**20
 
 

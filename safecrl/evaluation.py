@@ -13,36 +13,50 @@ from safecrl.run_log import CsvFile
 EVAL_COLUMNS = ["global_step", "current_task", "eval_task", "return", "cost", "success"]
 
 
+# evaluation env copies are seeded apart from training's
+EVAL_SEED_OFFSET = 10_000
+
+
 class Evaluator:
     def __init__(self, make_env, tasks: list[str], episodes: int, every_steps: int, seed: int,
-                 path: Path, deterministic: bool = True, resume_at: int | None = None):
+                 path: Path | None, deterministic: bool = True, resume_at: int | None = None):
+        """``path``: eval.csv (None: no file, e.g. for ``python -m safecrl.evaluate``)."""
         self.tasks, self.every_steps, self.deterministic = tasks, every_steps, deterministic
-        # own env copies, one per episode, seeded apart from training's
-        self.envs = TaskVectorEnv(make_env, episodes, seed + 10_000)
-        self._csv = CsvFile(path, EVAL_COLUMNS, resume_at)
+        # own env copies, one per episode
+        self.envs = TaskVectorEnv(make_env, episodes, seed + EVAL_SEED_OFFSET)
+        self._csv = CsvFile(path, EVAL_COLUMNS, resume_at) if path is not None else None
         self.next_step = every_steps
 
     def due(self, global_step: int) -> bool:
         return global_step >= self.next_step
 
-    def evaluate(self, learner, global_step: int, current_task: str) -> dict[str, float]:
-        """One episode per env copy on every task; returns mean return per task."""
+    def episodes(self, act, task: str) -> list:
+        """One episode per env copy on ``task`` with ``act(observations) -> actions``; their
+        records, in env-copy order."""
+        self.envs.set_task(task)
+        results: dict[int, object] = {}
+        while len(results) < self.envs.num_envs:  # run until every copy ended one episode
+            *_, finished = self.envs.step(act(self.envs.obs))
+            for rec in finished:
+                results.setdefault(rec.env_index, rec)
+        return [results[i] for i in sorted(results)]
+
+    def evaluate(self, learner, global_step: int, current_task: str) -> dict[str, dict[str, float]]:
+        """One episode per env copy on every task; returns per task the mean return, cost and
+        (where the env reports it) success."""
         while self.next_step <= global_step:
             self.next_step += self.every_steps
         means = {}
         for task in self.tasks:
-            self.envs.set_task(task)
-            results: dict[int, tuple] = {}
-            while len(results) < self.envs.num_envs:  # run until every copy ended one episode
-                actions = learner.act(self.envs.obs, deterministic=self.deterministic)
-                *_, finished = self.envs.step(actions)
-                for rec in finished:
-                    results.setdefault(rec.env_index, rec)
-            for rec in results.values():
+            records = self.episodes(lambda obs: learner.act(obs, deterministic=self.deterministic), task)
+            for rec in records:
                 success = "" if rec.success is None else int(rec.success)
                 self._csv.write([global_step, current_task, task, f"{rec.ret:.6g}",
-                                    f"{rec.cost:.6g}", success])
-            means[task] = float(np.mean([r.ret for r in results.values()]))
+                                 f"{rec.cost:.6g}", success])
+            means[task] = {"return": float(np.mean([r.ret for r in records])),
+                           "cost": float(np.mean([r.cost for r in records]))}
+            if records[0].success is not None:
+                means[task]["success"] = float(np.mean([bool(r.success) for r in records]))
         self._csv.flush()
         return means
 
@@ -56,5 +70,6 @@ class Evaluator:
             self.envs.load_state_dict(state["envs"])
 
     def close(self) -> None:
-        self._csv.close()
+        if self._csv is not None:
+            self._csv.close()
         self.envs.close()

@@ -126,10 +126,27 @@ def _wandb_mode(requested: str | None) -> str:
     return "offline"
 
 
+WINDOW = 20  # finished episodes of the current task averaged in the progress line
+
+
+def _flat(config: dict, prefix: str = "") -> dict:
+    """Nested config -> {"algo.batch_size": 64, ...} of the types TensorBoard's hparams take."""
+    flat = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flat(value, f"{name}."))
+        elif isinstance(value, (bool, int, float, str)):
+            flat[name] = value
+        elif value is not None:
+            flat[name] = str(value)
+    return flat
+
+
 class RunLog:
     def __init__(self, run_dir: Path, total_steps: int, tensorboard: bool = True,
                  progress: bool = True, wandb_cfg: dict | None = None, config: dict | None = None,
-                 resume: dict | None = None):
+                 resume: dict | None = None, cost_limit: float | None = None):
         """``resume``: a checkpoint's ``state_dict()`` of this log, to continue from there."""
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -145,6 +162,8 @@ class RunLog:
             # on resume, TensorBoard hides events logged after the checkpoint's step
             purge = resume["global_step"] + 1 if resume else None
             self.tb = SummaryWriter(str(self.run_dir / "tb"), purge_step=purge)
+            if config is not None and not resume:
+                self._describe_run(config)
         self.wandb = None
         if wandb_cfg is not None:
             import wandb
@@ -152,7 +171,7 @@ class RunLog:
             settings = {k: v for k, v in wandb_cfg.items() if k != "mode" and v is not None}
             self.wandb = wandb.init(dir=str(self.run_dir), config=config,
                                     mode=_wandb_mode(wandb_cfg.get("mode")), **settings)
-        self.total_steps = total_steps
+        self.total_steps, self.cost_limit = total_steps, cost_limit
         self.episode_count = resume["episode_count"] if resume else 0
         self._recent: list[tuple[float, float]] = [tuple(r) for r in resume["recent"]] if resume else []
         self._start = time.perf_counter()
@@ -185,8 +204,9 @@ class RunLog:
         if rec.cut:
             return
         self.episode_count += 1
-        self._recent = (self._recent + [(rec.ret, rec.cost)])[-20:]
+        self._recent = (self._recent + [(rec.ret, rec.cost)])[-WINDOW:]
         self.scalars("episode", {"return": rec.ret, "cost": rec.cost}, global_step)
+        self.scalars(f"episode_by_task/{task.name}", {"return": rec.ret, "cost": rec.cost}, global_step)
 
     def update(self, global_step: int, task: TaskInfo, info: dict[str, float], sps: float) -> None:
         row = {"global_step": global_step, "task_index": task.index, "task": task.name,
@@ -195,13 +215,16 @@ class RunLog:
         self.flush()
         self.scalars("update", info, global_step)
         self.scalars("time", {"steps_per_s": sps}, global_step)
-        if self._recent:  # the last 20 finished episodes
+        if self._recent:  # the current task's last finished episodes (the window restarts at a switch)
             ret = sum(r for r, _ in self._recent) / len(self._recent)
             cost = sum(c for _, c in self._recent) / len(self._recent)
-            recent = f"return {ret:8.1f}  cost {cost:6.1f}"
+            limit = "" if self.cost_limit is None else f" {'>' if cost > self.cost_limit else '<='} {self.cost_limit:g}"
+            recent = f"last {len(self._recent)} ep: return {ret:8.1f}  cost {cost:6.1f}{limit}"
         else:
-            recent = f"return {'-':>8}  cost {'-':>6}"
-        stats = f"ep {self.episode_count}  {recent}  {sps:6.0f} steps/s"
+            recent = f"last 0 ep: return {'-':>8}  cost {'-':>6}"
+        multiplier = info.get("safety/lambda")
+        stats = (f"ep {self.episode_count}  {recent}"
+                 + ("" if multiplier is None else f"  lambda {multiplier:.3g}") + f"  {sps:6.0f} steps/s")
         elapsed = time.perf_counter() - self._start
         eta = elapsed / max(global_step, 1) * (self.total_steps - global_step)
         line = (f"task {task.index} {task.name:<10} step {global_step:>10,}/{self.total_steps:,}  "
@@ -219,8 +242,37 @@ class RunLog:
         if self.wandb:
             self.wandb.log({f"{prefix}/{k}": v for k, v in values.items()}, step=global_step)
 
+    def evaluation(self, global_step: int, means: dict[str, dict[str, float]]) -> None:
+        """One periodic evaluation's means per task: TensorBoard (eval/return/<task>, eval/cost/...,
+        eval/success/...) and a log line."""
+        for key in ("return", "cost", "success"):
+            values = {task: m[key] for task, m in means.items() if key in m}
+            if values:
+                self.scalars(f"eval/{key}", values, global_step)
+        parts = [f"{task} return {m['return']:.1f} cost {m['cost']:.1f}"
+                 + (f" success {m['success']:.2f}" if "success" in m else "") for task, m in means.items()]
+        self.say(f"evaluation at step {global_step:,}: " + "; ".join(parts))
+
+    def _describe_run(self, config: dict) -> None:
+        """The run's config in TensorBoard: as text, and as hparams (with the final metrics
+        written as hparams/... scalars when the run ends)."""
+        import yaml
+        from torch.utils.tensorboard.summary import hparams
+
+        self.tb.add_text("config", "```yaml\n" + yaml.safe_dump(config, sort_keys=False) + "\n```", 0)
+        metrics = {f"hparams/{k}": 0.0 for k in ("final_return", "normalized_forgetting", "total_cost")}
+        for summary in hparams(_flat(config), metrics):
+            self.tb.file_writer.add_summary(summary)
+
+    def final_metrics(self, metrics: dict, global_step: int) -> None:
+        overall = metrics["overall"]
+        values = {k: overall[k] for k in ("final_return", "normalized_forgetting", "total_cost")
+                  if overall.get(k) is not None}
+        self.scalars("hparams", values, global_step)
+
     def task_start(self, task: TaskInfo) -> None:
-        """A boundary marker: the task index from this step on."""
+        """A boundary marker: the task index from this step on; the progress window restarts."""
+        self._recent = []
         self.scalars("task", {"index": task.index, "visit": task.visit}, task.start_step)
         self.say(f"task {task.index}: {task.name} (visit {task.visit}), "
                  f"{task.steps:,} steps from step {task.start_step:,}")

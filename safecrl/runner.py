@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import logging
 import random
+import re
 import signal
 import time
 from pathlib import Path
@@ -31,9 +33,12 @@ from safecrl.run_log import RunLog
 _RUNNER_ENV_KEYS = {"name", "id", "task_kwarg", "max_episode_steps", "cost_limit", "nominal_task"}
 
 
-def env_factory(env_cfg: DictConfig):
+def env_factory(env_cfg: DictConfig, **extra):
+    """make(task): the env config's env of that task, wrapped for training; ``extra`` keyword
+    arguments (e.g. render_mode) go to gymnasium.make beside the config's own."""
     kwargs = {k: v for k, v in OmegaConf.to_container(env_cfg, resolve=True).items()
               if k not in _RUNNER_ENV_KEYS}
+    kwargs.update(extra)
 
     def make(task: str) -> gym.Env:
         return SimulationGuard(gym.make(env_cfg.id, max_episode_steps=env_cfg.max_episode_steps,
@@ -43,6 +48,37 @@ def env_factory(env_cfg: DictConfig):
 
 
 log = logging.getLogger("safecrl")
+
+
+def _env_options(env_id: str) -> set[str]:
+    """The keyword arguments an env id's entry point accepts (its class's and its bases')."""
+    entry = gym.spec(env_id).entry_point
+    if isinstance(entry, str):
+        module, name = entry.split(":")
+        entry = getattr(__import__(module, fromlist=[name]), name)
+    options = set()
+    for owner in (entry.__mro__ if isinstance(entry, type) else [entry]):
+        init = owner.__init__ if isinstance(entry, type) else owner
+        options |= {p.name for p in inspect.signature(init).parameters.values()
+                    if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"}
+    return options
+
+
+def _env_error(env_cfg: DictConfig, task: str, err: Exception) -> str:
+    """An env's refusal as a one-line config error that names the key at fault."""
+    message = str(err).splitlines()[0]
+    unknown = re.search(r"unexpected keyword argument '(\w+)'", message)
+    if unknown:
+        options = _env_options(env_cfg.id) - set(_RUNNER_ENV_KEYS) - {env_cfg.task_kwarg}
+        return (f"env.{unknown.group(1)}: not an option of {env_cfg.id}; allowed: "
+                f"{', '.join(sorted(options))}")
+    named = re.match(r"(\w+)=", message)
+    if named and named.group(1) in env_cfg:  # the env names the option it refused
+        return f"env.{message}"
+    if str(task) in message:
+        return f"task_sequence.tasks: {message}"
+    return f"env: {message}"
+
 
 # signals that stop a run gracefully: at the end of the epoch in progress a checkpoint and
 # metrics.json are written (SIGTERM: what Slurm and `kill` send; SIGINT: Ctrl-C, a second one
@@ -129,12 +165,13 @@ class Runner:
         self.sequence = TaskSequence(cfg.task_sequence.tasks, cfg.task_sequence.steps_per_task)
         self.make_env = env_factory(cfg.env)
         probe = None
-        for task in self.sequence.distinct_tasks:  # fail on a bad task name before training
+        for task in self.sequence.distinct_tasks:  # fail on a bad task or env option before training
             try:
                 probe = self.make_env(task)
             except (ValueError, TypeError) as err:
-                raise ConfigError(f"task_sequence.tasks: {err}") from None
+                raise ConfigError(_env_error(cfg.env, task, err)) from None
             probe.close()
+        self._warn_about_budgets(probe)
         torch.set_num_threads(cfg.torch_threads)
         # Adam's second moments for rarely-driven weights decay into subnormal floats, which
         # made some updates 2x slower on CPU (measured); flushing them to 0 is harmless here
@@ -158,6 +195,23 @@ class Runner:
                 self._restore(self.resume_state)
             else:
                 self._check_restart_is_safe()
+
+    def _warn_about_budgets(self, env) -> None:
+        """One warning line per task whose budget leaves the metrics nothing (or too little)."""
+        length = self.cfg.env.max_episode_steps
+        window = self.cfg.metrics.window
+        for task in self.sequence:
+            per_copy = task.steps // self.cfg.num_envs
+            episodes = (per_copy // length) * self.cfg.num_envs  # at full length; early ends add more
+            if per_copy < length:
+                log.warning("task %d (%s): %s steps over %d env copies is %s per copy, shorter than an "
+                            "episode (env.max_episode_steps=%d): no episode may finish, its metrics "
+                            "stay empty", task.index, task.name, f"{task.steps:,}", self.cfg.num_envs,
+                            f"{per_copy:,}", length)
+            elif episodes < window:
+                log.warning("task %d (%s): about %d finished episodes, fewer than metrics.window=%d: "
+                            "its final and forgetting values average what there is", task.index,
+                            task.name, episodes, window)
 
     # --- checkpoints -------------------------------------------------------------------
     def _check_restart_is_safe(self) -> None:
@@ -197,7 +251,8 @@ class Runner:
             "log": log.state_dict(step), "rng": _rng_states(),
         })
         path = checkpoint.checkpoint_path(self.run_dir, step)
-        size = checkpoint.save(state, path, keep=self.cfg.checkpoint.keep)
+        task_ends = [t.start_step + t.steps for t in self.sequence] if self.cfg.checkpoint.get("keep_task_ends") else ()
+        size = checkpoint.save(state, path, keep=self.cfg.checkpoint.keep, protect=task_ends)
         self.last_checkpoint = path
         log.say(f"checkpoint {path.name}: {size:.1f} MB in {time.perf_counter() - t0:.2f} s")
 
@@ -226,7 +281,8 @@ class Runner:
                      progress=cfg.progress,
                      wandb_cfg=OmegaConf.to_container(wandb_cfg) if wandb_cfg else None,
                      config=OmegaConf.to_container(cfg, resolve=True),
-                     resume=state["log"] if state else None)
+                     resume=state["log"] if state else None,
+                     cost_limit=cfg.safety_mechanism.get("cost_limit"))
         if self.resumed_from:
             log.say(f"resuming from {self.resumed_from} (step {state['global_step']:,})")
         evaluator = None
@@ -264,8 +320,7 @@ class Runner:
                     step = task.start_step + done
                     log.update(step, task, info, n / (time.perf_counter() - t0))
                     if evaluator and (evaluator.due(step) or done == task.steps):  # and at task ends
-                        means = evaluator.evaluate(learner, step, task.name)
-                        log.scalars("eval/return", means, step)
+                        log.evaluation(step, evaluator.evaluate(learner, step, task.name))
                     if stops.signum is not None and done < task.steps:  # stop here, resumable
                         self._save((task.index, done), log, evaluator)
                         raise RunStopped(stops.signum, step, self.last_checkpoint, self.run_dir)
@@ -294,8 +349,10 @@ class Runner:
                         f"with: python -m safecrl resume={self.run_dir}")
             raise
         stops.__exit__()
-        self._close(log, evaluator)
+        log.flush()
         metrics = self.write_metrics()
+        log.final_metrics(metrics, learner.global_step)
+        self._close(log, evaluator)
         log.say(self.summary(metrics))
         return log
 

@@ -121,8 +121,8 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
     assert {"loss_pi", "loss_v", "loss_c", "kl", "entropy", "steps_per_s", "task"} <= set(updates.columns)
     assert (out / ".hydra" / "config.yaml").exists()
     assert list((out / "tb").glob("events.out.tfevents*"))
-    saved = sorted(p.name for p in (out / "checkpoints").glob("step_*.pt"))  # the newest 3 kept
-    assert saved == ["step_000000001200.pt", "step_000000001400.pt", "step_000000001600.pt"]
+    saved = sorted(p.name for p in (out / "checkpoints").glob("step_*.pt"))  # every task end kept
+    assert saved == [f"step_{200 * k:012d}.pt" for k in range(1, 9)]
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["per_task"]) == {"nominal", "back", "front"}
     assert metrics["per_task"]["nominal"]["visits"] == 4
@@ -171,6 +171,10 @@ def test_every_preset_and_combination_runs_a_short_sequence(compose_cfg, tmp_pat
     ("eval.episodes=0", "eval.episodes"),
     ("seed=-1", "seed"),
     ("resume=/nonexistent/run", "resume"),
+    ("+env.velocty_threshold=3", "env.velocty_threshold: not an option of"),  # not task_sequence
+    ("env.velocity_threshold=-1", "env.velocity_threshold=-1: must be > 0"),
+    ("env.damage_mode=cut", "env.damage_mode='cut': allowed: remove, shrink"),
+    ("algo.compile=fast", "algo.compile"),
 ])
 def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     out = tmp_path / "run"
@@ -229,3 +233,44 @@ def test_wandb_offline_run_gets_the_same_scalars(compose_cfg, tmp_path, monkeypa
         assert f"{prefix}/{column}".encode() in data, column
     assert b"episode/return" in data and b"task/index" in data  # episodes and boundary markers
     assert len(updates) == 4
+
+
+def test_budget_warnings_fire_before_training(compose_cfg, tmp_path, caplog):
+    cfg = compose_cfg(TINY + ["task_sequence.tasks=[nominal,back]", "task_sequence.steps_per_task=[800,4000]",
+                              "num_envs=2", "env.max_episode_steps=500"])
+    with caplog.at_level("WARNING", logger="safecrl"):
+        Runner(cfg, tmp_path)
+    lines = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any(m.startswith("task 0 (nominal): 800 steps over 2 env copies is 400 per copy, shorter than an "
+                            "episode") for m in lines), lines
+    assert any(m.startswith("task 1 (back): about 8 finished episodes, fewer than metrics.window=20")
+               for m in lines), lines
+    assert len(lines) == 2
+
+
+def test_the_default_command_lands_in_outputs_and_starts_without_third_party_noise(tmp_path):
+    proc = cli("task_sequence.steps_per_task=200", "algo.steps_per_epoch=100", "algo.update_iters=1",
+               "eval.enabled=false", "tensorboard=false", "progress=false", "env.max_episode_steps=50",
+               cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    [run] = (tmp_path / "outputs" / "halfcheetah" / "ppo").iterdir()
+    assert run.name.endswith("_seed0") and (run / "metrics.json").exists()
+    log = proc.stdout + proc.stderr
+    assert "OpenGL" not in log and "Warning" not in log
+    assert f"finished: {run.relative_to(tmp_path)}" in log or f"finished: {run}" in log
+
+
+def test_help_shows_the_groups_a_user_picks_and_the_other_commands():
+    out = cli("--help").stdout
+    for group in ("env ", "algo ", "safety_mechanism", "continual_mechanism", "conventions", "experiment"):
+        assert f"\n  {group}" in out
+    for command in ("safecrl.report", "safecrl.metrics", "safecrl.evaluate", "safecrl.bench", "safecrl.sweeps"):
+        assert command in out
+    assert "tuned/" not in out and "sweep/base" not in out
+
+
+def test_report_says_when_a_path_does_not_exist(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "safecrl.report", str(tmp_path / "nope"), "--out",
+                           str(tmp_path / "r")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    assert proc.stderr.strip().splitlines()[-1] == f"safecrl.report: no such directory: {tmp_path / 'nope'}"

@@ -5,3 +5,6 @@ defaults:
   - override /safety_mechanism: none
   - override /continual_mechanism: replay
   - _self_
+
+checkpoint:
+  keep_task_ends: false  # a replay checkpoint holds the reservoir (100-460 B a transition, GBs at 5M)

@@ -9,3 +9,6 @@ algo:
 hydra:
   run:
     dir: outputs/quickstart/${now:%Y-%m-%d_%H-%M-%S}
+metrics:                 # 8 finished episodes per task visit: windows to match
+  window: 8
+  boundary_episodes: 4

@@ -150,6 +150,8 @@ class _DamagedVelocityMixin:
         self.velocity_threshold = float(
             self.DEFAULT_THRESHOLD if velocity_threshold is None else velocity_threshold
         )
+        if not self.velocity_threshold > 0:
+            raise ValueError(f"velocity_threshold={velocity_threshold!r}: must be > 0 (m/s)")
         super().__init__(**kwargs)  # Gymnasium's env, which calls _initialize_simulation
         self.observation_space = Box(-np.inf, np.inf, shape=(self._full_obs_size,), dtype=np.float64)
         self.action_space = self._full_action_space

@@ -18,6 +18,11 @@ import numpy as np
 from safecrl.envs.snapshot import env_state, load_env_state
 
 
+def reset_seed(seed: int, copy: int, task_number: int) -> int:
+    """The seed of env copy ``copy`` of the ``task_number``-th task (from 1) a vector env sets up."""
+    return seed * 1000 + copy + 100 * task_number
+
+
 @dataclass
 class EpisodeRecord:
     env_index: int
@@ -42,7 +47,7 @@ class TaskVectorEnv:
         if first_time:
             self._envs[task] = [self.make_env(task) for _ in range(self.num_envs)]
         self.task, self.envs = task, self._envs[task]
-        seeds = [self.seed * 1000 + i + 100 * len(self._envs) for i in range(self.num_envs)]
+        seeds = [reset_seed(self.seed, i, len(self._envs)) for i in range(self.num_envs)]
         self.obs = np.stack(
             [env.reset(seed=s if first_time else None)[0] for env, s in zip(self.envs, seeds)]
         )

@@ -15,6 +15,9 @@ from safecrl.report.runs import find_runs
 
 
 def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper: bool = False) -> Path:
+    for root in roots:
+        if not Path(root).is_dir():
+            raise SystemExit(f"safecrl.report: no such directory: {root}")
     runs, skipped = find_runs(roots)
     if not runs:
         raise SystemExit(f"safecrl.report: no finished runs under {', '.join(roots)}"

@@ -1,0 +1,93 @@
+"""A trained policy loaded, evaluated and filmed as a researcher does it."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import safecrl
+from safecrl.evaluate import evaluate
+from safecrl.runner import Runner
+
+from conftest import TINY
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN = TINY + ["task_sequence.tasks=[nominal,back]", "task_sequence.steps_per_task=1000",
+              "env.max_episode_steps=50", "num_envs=2", "eval.enabled=true", "eval.episodes=3",
+              "eval.every_steps=100000", "checkpoint.every_steps=300", "checkpoint.keep=1"]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    from hydra import compose, initialize_config_dir
+
+    from conftest import CONF_DIR
+
+    path = tmp_path_factory.mktemp("trained")
+    with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
+        cfg = compose(config_name="config", overrides=RUN)
+    Runner(cfg, path).run()
+    (path / "run_config").mkdir()
+    from omegaconf import OmegaConf
+
+    OmegaConf.save(cfg, path / "run_config" / "config.yaml")
+    return path
+
+
+def test_task_end_checkpoints_survive_rotation(run_dir):
+    kept = sorted(p.name for p in (run_dir / "checkpoints").glob("step_*.pt"))
+    # keep=1 rotating one (the newest, the run's end) beside the task ends: 1000 and 2000
+    assert kept == ["step_000000001000.pt", "step_000000002000.pt"]
+
+
+def test_a_loaded_policy_reproduces_the_runs_first_evaluation_exactly(run_dir):
+    # the first evaluation ran at the end of task 0, with fresh env copies: the policy of that
+    # task end on the same copies gives the same episodes
+    policy = safecrl.load_policy(run_dir, task_end=0)
+    assert policy.global_step == 1000 and policy.tasks == ["nominal", "back"]
+    records = evaluate(policy, policy.tasks, episodes=3, seed=0)
+    logged = pd.read_csv(run_dir / "eval.csv")
+    first = logged[logged["global_step"] == 1000]
+    for task in policy.tasks:
+        ours = [float(f"{r.ret:.6g}") for r in records[task]]
+        assert ours == first[first["eval_task"] == task]["return"].tolist()
+    last = safecrl.load_policy(run_dir)
+    assert last.global_step == 2000 and last.checkpoint.name == "step_000000002000.pt"
+    env = last.make_env("back")
+    obs, _ = env.reset(seed=0)
+    action = last.act(obs)
+    assert action.shape == env.action_space.shape and np.all(np.abs(action) <= 1)
+    assert np.array_equal(last.act(obs), action)  # deterministic: the mean
+    assert not np.array_equal(last.act(obs, deterministic=False), action)
+
+
+def test_evaluate_prints_per_task_results_and_films_a_playable_video(run_dir, tmp_path):
+    import imageio.v2 as imageio
+
+    video = tmp_path / "policy.mp4"
+    out = subprocess.run([sys.executable, "-m", "safecrl.evaluate", str(run_dir), "--task", "back",
+                          "--episodes", "2", "--video", str(video)], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    if "libOSMesa" in out.stderr or "OSMesa" in out.stderr and out.returncode:
+        pytest.skip("offscreen rendering needs libOSMesa (apt-get install libosmesa6)")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "policy at step 2,000" in out.stdout and "\nback " in out.stdout and "nominal" not in out.stdout
+    reader = imageio.get_reader(video)
+    assert reader.count_frames() == 50  # one 50-step episode of the one task
+    assert reader.get_data(0).shape == (480, 480, 3)
+
+
+def test_evaluate_refuses_what_the_run_does_not_have(run_dir):
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "safecrl.evaluate", str(run_dir), *args], cwd=ROOT,
+                              capture_output=True, text=True, timeout=120)
+
+    bad_task = run("--task", "left")
+    assert bad_task.returncode != 0 and "--task left: not a task of the run" in bad_task.stderr
+    bad_end = run("--task-end", "5")
+    assert bad_end.returncode != 0 and "task_end=5: the run has tasks 0 to 1" in bad_end.stderr
+    bad_checkpoint = run("--checkpoint", "step_000000000300")
+    assert bad_checkpoint.returncode != 0 and "not found; kept: step_000000001000" in bad_checkpoint.stderr
