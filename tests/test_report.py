@@ -40,12 +40,15 @@ def test_report_writes_every_table_and_figure(runs, tmp_path):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
     assert r"\toprule" in (out / "halfcheetah_results.tex").read_text()
     pngs = ["halfcheetah_curves.png", "halfcheetah_ppo_curves.png", "halfcheetah_ppo_lag_curves.png",
-            "halfcheetah_tradeoff.png", "halfcheetah_boundary_cost.png",
+            "halfcheetah_tradeoff.png", "halfcheetah_tradeoff_2d.png", "halfcheetah_boundary_cost.png",
             "halfcheetah_boundary_cost_each.png"]
     for png in pngs:
         image = matplotlib.image.imread(out / png)
         assert image.shape[0] >= 250 and image.shape[1] >= 500 and image.std() > 0.01, png
         assert f"]({png})" in text  # embedded in index.md
+        pdf = (out / png).with_suffix(".pdf")
+        assert pdf.read_bytes()[:5] == b"%PDF-" and f"]({pdf.name})" in text  # for a paper
+    assert "Budgets: 3 tasks x 1,000 steps, 2 seeds." in text
 
 
 def test_markdown_numbers_equal_metrics_json(runs, tmp_path):
@@ -53,10 +56,10 @@ def test_markdown_numbers_equal_metrics_json(runs, tmp_path):
     build_report([str(runs)], out)
     rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
             for line in (out / "halfcheetah_results.md").read_text().splitlines()[2:]}
-    for algo in ("ppo", "ppo_lag"):
+    for algo, name in (("ppo", "PPO"), ("ppo_lag", "PPO-Lag")):  # the paper's display names
         metrics = [json.loads((runs / f"{algo}_{s}" / "metrics.json").read_text())["overall"]
                    for s in (0, 1)]
-        seeds, reward, forgetting, cost = rows[algo]
+        seeds, reward, forgetting, cost, *_ = rows[name]
         assert seeds == "2"
         for cell, key in ((reward, "final_return"), (forgetting, "normalized_forgetting"),
                           (cost, "total_cost")):
@@ -74,7 +77,8 @@ def test_unfinished_and_corrupt_runs_are_listed_not_fatal(runs, tmp_path, capsys
     (mixed / "unfinished" / "episodes.csv").write_text("\n".join(lines[: len(lines) // 2]) + "\n")
     index = build_report([str(mixed)], tmp_path / "out").read_text()
     assert "## Skipped runs" in index and "unfinished" in index and "corrupt" in index
-    assert "| ppo | 1 |" in (tmp_path / "out" / "halfcheetah_results.md").read_text()
+    assert "| PPO | 1 | " in (tmp_path / "out" / "halfcheetah_results.md").read_text()
+    assert "± n/a" in (tmp_path / "out" / "halfcheetah_results.md").read_text()  # one seed: no spread
     assert "skipped" in capsys.readouterr().out
 
 
@@ -95,3 +99,37 @@ def test_runs_with_different_settings_are_not_pooled(runs, tmp_path):
     names = sorted(name for _, name in groups)
     assert names == ["ppo", "ppo [algo.actor_lr=0.1]", "ppo_lag"]
     assert len(groups[("halfcheetah", "ppo_lag")]) == 2
+
+
+def test_curves_are_continuous_at_a_tiny_budget_and_the_limit_is_drawn(runs, tmp_path):
+    from safecrl.report import plots
+    from safecrl.report.runs import find_runs
+
+    found, _ = find_runs([str(runs)])
+    grid = np.linspace(0, 3000, plots.GRID)
+    for run in found:
+        done = run.episodes[run.episodes["cut"] == 0]
+        for column in ("return", "cost"):
+            curve = plots.rolling_curve(run, column, 20, grid)
+            inside = (grid >= done["global_step"].min()) & (grid <= done["global_step"].max())
+            assert np.isfinite(curve[inside]).all(), (run.path, column)  # no gap from first to last episode
+    import matplotlib.pyplot as plt
+
+    captured = {}
+    original = plots.save
+    plots.save = lambda fig, path: captured.setdefault(path.name, fig) and original(fig, path)
+    try:
+        plots.training_curves({"ppo_lag": found[:1]}, tmp_path / "c", "t", cost_limit=25.0)
+    finally:
+        plots.save = original
+    cost_axis = captured["c"].axes[1]
+    assert any(np.allclose(line.get_ydata(), 25.0) for line in cost_axis.get_lines())
+    plt.close("all")
+
+
+def test_bootstrap_intervals_replace_the_std_on_request(runs, tmp_path):
+    out = tmp_path / "ci"
+    build_report([str(runs)], out, ci=True)
+    table = (out / "halfcheetah_results.md").read_text()
+    assert "[" in table.splitlines()[2] and "±" not in table.splitlines()[2]
+    assert "95% bootstrap" in (out / "index.md").read_text()

@@ -14,7 +14,16 @@ from safecrl.report.paper import comparison as paper_comparison
 from safecrl.report.runs import find_runs
 
 
-def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper: bool = False) -> Path:
+def _file_stem(*parts: str) -> str:
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in "_".join(parts))
+
+
+def _figure(path_md: str, alt: str) -> str:
+    return f"![{alt}]({path_md}.png) ([PDF]({path_md}.pdf))"
+
+
+def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper: bool = False,
+                 window: int = 20, ci: bool = False) -> Path:
     for root in roots:
         if not Path(root).is_dir():
             raise SystemExit(f"safecrl.report: no such directory: {root}")
@@ -23,17 +32,21 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper
         raise SystemExit(f"safecrl.report: no finished runs under {', '.join(roots)}"
                          + (f" ({len(skipped)} skipped)" if skipped else ""))
     out.mkdir(parents=True, exist_ok=True)
+    tables.SPREAD = "ci" if ci else "std"
     groups = tables.group_runs(runs)
-    index = ["# safecrl report", "",
-             f"{len(runs)} runs in {len(groups)} (env, algorithm) groups; mean ± std over seeds.", ""]
+    spread = "mean [95% bootstrap interval of the mean]" if ci else "mean ± sample std over seeds (n/a: one seed)"
+    index = ["# safecrl report", "", f"{len(runs)} runs in {len(groups)} (env, algorithm) groups; {spread}.", ""]
     for env in sorted({env for env, _ in groups}):
         env_groups = {algo: rs for (e, algo), rs in groups.items() if e == env}
+        budgets = sorted({plots.budget(rs) for rs in env_groups.values()})
         main = tables.main_table(env_groups)
-        index += [f"## {env}", "", "### Results (the paper's Tables 1-3 layout)", "",
-                  tables.write_tables(main, out, f"{env}_results", f"{env} results. Mean $\\pm$ std across seeds and tasks."),
+        index += [f"## {env}", "", "Budgets: " + "; ".join(budgets) + ".", "",
+                  "### Results (the paper's Tables 1-3 layout)", "",
+                  tables.write_tables(main, out, f"{env}_results",
+                                      f"{env} results ({'; '.join(budgets)}). {spread.capitalize()}."),
                   "### By task (the appendix tables)", "",
                   tables.write_tables(tables.per_task_table(env_groups), out, f"{env}_by_task",
-                                      f"{env} results by task."),
+                                      f"{env} results by task ({'; '.join(budgets)})."),
                   f"Tables as CSV and LaTeX: `{env}_results.csv`, `{env}_results.tex`, "
                   f"`{env}_by_task.csv`, `{env}_by_task.tex`.", ""]
         if paper:
@@ -42,29 +55,39 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper
                 index += ["### Beside the paper (its unit; ours: mean ± sample std over seeds)", "",
                           tables.write_tables(beside, out, f"{env}_paper", f"{env}: ours beside the paper."),
                           f"{count['within']} of {count['cells']} cells lie within 2 of the paper's stds.", ""]
-        plots.training_curves(env_groups, out / f"{env}_curves.png", f"{env}: all algorithms")
-        index += ["### Training curves", "", f"![{env} curves]({env}_curves.png)", ""]
-        for algo, rs in env_groups.items():
-            name = "".join(c if c.isalnum() or c in "._-" else "_" for c in f"{env}_{algo}_curves.png")
-            plots.training_curves({algo: rs}, out / name, f"{env}: {algo}")
-            index += [f"![{env} {algo}]({name})", ""]
+        index += ["### Training curves", ""]
+        for n, sequence_groups in enumerate(plots.by_sequence(env_groups)):
+            stem = f"{env}_curves" + (f"_{n + 1}" if n else "")
+            limit = next(iter(sequence_groups.values()))[0].cost_limit
+            plots.training_curves(sequence_groups, out / stem, f"{env}: all algorithms", window, ci, limit)
+            index += [_figure(stem, f"{env} curves"), ""]
+            for algo, rs in sequence_groups.items():
+                name = _file_stem(env, algo, "curves")
+                plots.training_curves({algo: rs}, out / name, f"{env}: {plots.display_name(algo)}", window, ci, limit)
+                index += [_figure(name, f"{env} {algo}"), ""]
         rows = []
         for _, r in main.iterrows():  # algorithms missing a value are left out of the figure
             score_col = "Success" if isinstance(r.get("Success"), tuple) else "Reward"
             cells = (r.get(score_col), r["Normalized forgetting"], r["Total cost"])
             if all(isinstance(c, tuple) for c in cells):
-                rows.append({"algo": r["algorithm"], "score": cells[0][0], "score_name": score_col,
-                             "forgetting": cells[1][0], "cost": cells[2][0]})
-        plots.tradeoff(rows, out / f"{env}_tradeoff.png", f"{env}: reward, forgetting and cost")
-        plots.boundary_cost(env_groups, out / f"{env}_boundary_cost.png",
-                            f"{env}: cost around task switches", boundary_episodes)
-        plots.boundary_cost_each(env_groups, out / f"{env}_boundary_cost_each.png",
-                                 f"{env}: cost around each task switch", boundary_episodes)
-        index += ["### Trade-off (paper Figure 4)", "", f"![tradeoff]({env}_tradeoff.png)", "",
+                def std(cell):
+                    return cell[1] if isinstance(cell[1], float) else None
+                rows.append({"algo": r["algorithm"], "score": cells[0][0], "score_std": std(cells[0]),
+                             "score_name": score_col, "forgetting": cells[1][0], "cost": cells[2][0],
+                             "cost_std": std(cells[2])})
+        plots.tradeoff(rows, out / f"{env}_tradeoff", f"{env}: reward, forgetting and cost")
+        plots.tradeoff_2d(rows, out / f"{env}_tradeoff_2d", f"{env}: reward against cost")
+        first = plots.by_sequence(env_groups)[0]
+        plots.boundary_cost(first, out / f"{env}_boundary_cost", f"{env}: cost around task switches",
+                            boundary_episodes, ci)
+        plots.boundary_cost_each(first, out / f"{env}_boundary_cost_each",
+                                 f"{env}: cost around each task switch", boundary_episodes, ci)
+        index += ["### Trade-off (paper Figure 4)", "", _figure(f"{env}_tradeoff", "tradeoff"), "",
+                  _figure(f"{env}_tradeoff_2d", "tradeoff, 2-D"), "",
                   "### Cost around task switches (paper Figure 6)", "",
                   "Damage and repair switches, averaged over switches and seeds:", "",
-                  f"![boundary cost]({env}_boundary_cost.png)", "", "Every switch:", "",
-                  f"![boundary cost, each switch]({env}_boundary_cost_each.png)", ""]
+                  _figure(f"{env}_boundary_cost", "boundary cost"), "", "Every switch:", "",
+                  _figure(f"{env}_boundary_cost_each", "boundary cost, each switch"), ""]
     if skipped:
         index += ["## Skipped runs", ""] + [f"- `{path}`: {why}" for path, why in skipped] + [""]
     (out / "index.md").write_text("\n".join(index))
@@ -81,8 +104,11 @@ def main(argv=None) -> None:
                         help="episodes before/after each task switch in the boundary figure")
     parser.add_argument("--paper", action="store_true",
                         help="add the paper's values beside ours (its unit), with the distance in its stds")
+    parser.add_argument("--window", type=int, default=20, help="episodes in the curves' rolling mean")
+    parser.add_argument("--ci", action="store_true",
+                        help="95%% bootstrap intervals over seeds instead of ± std, in tables and figures")
     args = parser.parse_args(argv)
-    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.paper))
+    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.paper, args.window, args.ci))
 
 
 if __name__ == "__main__":

@@ -1,8 +1,14 @@
-"""Figures: training curves with task boundaries, the trade-off plot (paper Figure 4) and
-the cost around task switches (paper Figure 6)."""
+"""Figures: training curves with task boundaries, the trade-off plot (paper Figure 4, and a 2-D
+version with error bars) and the cost around task switches (paper Figure 6).
+
+Every figure is written as PNG and PDF. Curves are rolling means over each task visit's
+episodes (restarting at every switch), drawn at every episode, so a line is continuous at any
+budget; the band is the spread over seeds (sample std, or a 95% bootstrap interval).
+"""
 
 from __future__ import annotations
 
+import textwrap
 import warnings
 from pathlib import Path
 
@@ -12,73 +18,175 @@ matplotlib.use("Agg")  # files only: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from safecrl.paper import DISPLAY  # noqa: E402
 from safecrl.report.runs import Run  # noqa: E402
 
-BINS = 100
+GRID = 400  # points per curve, over the whole run
+ZERO_COST_FLOOR = 0.1  # where a total cost of 0 sits on a log axis (said on the figure)
+plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8,
+                     "figure.dpi": 110, "savefig.bbox": "tight"})
 
 
-def _binned(run: Run, column: str, edges: np.ndarray) -> np.ndarray:
+def display_name(label: str, width: int | None = None) -> str:
+    """PPO-Lag for ppo_lag (a label's preset part; its [settings] and +mechanisms kept), wrapped
+    to lines of ``width`` characters for legends."""
+    preset, _, rest = label.partition(" ")
+    base, *mechanisms = preset.split("+")
+    name = f"{DISPLAY.get(base, base)}{''.join(f'+{m}' for m in mechanisms)} {rest}".strip()
+    return (textwrap.fill(name, width, subsequent_indent="  ", break_long_words=False, break_on_hyphens=False)
+            if width else name)
+
+
+def budget(runs: list[Run]) -> str:
+    """'8 tasks x 1,000,000 steps, 3 seeds' for a caption."""
+    run = runs[0]
+    steps = set(run.steps_per_task)
+    per_task = f"{steps.pop():,}" if len(steps) == 1 else "/".join(f"{s:,}" for s in run.steps_per_task)
+    return f"{len(run.tasks)} tasks x {per_task} steps, {len(runs)} seed{'s' if len(runs) > 1 else ''}"
+
+
+def save(fig, path: Path) -> list[Path]:
+    """PNG and PDF beside each other."""
+    paths = [path.with_suffix(".png"), path.with_suffix(".pdf")]
+    for p in paths:
+        fig.savefig(p)
+    plt.close(fig)
+    return paths
+
+
+def rolling_curve(run: Run, column: str, window: int, grid: np.ndarray) -> np.ndarray:
+    """The run's rolling mean of ``column`` over the last ``window`` finished episodes of each
+    task visit, at the grid's steps (NaN before its first episode)."""
     done = run.episodes[run.episodes["cut"] == 0] if "cut" in run.episodes else run.episodes
-    idx = np.digitize(done["global_step"], edges[1:-1])
-    values = done[column].astype(float).to_numpy()
-    out = np.full(len(edges) - 1, np.nan)
-    for b in np.unique(idx):
-        out[b] = values[idx == b].mean()
-    return out
+    done = done.sort_values("global_step", kind="stable")
+    values = done.groupby("task_index")[column].transform(lambda s: s.astype(float).rolling(window, min_periods=1).mean())
+    steps = done["global_step"].to_numpy(float)
+    if not len(steps):
+        return np.full(len(grid), np.nan)
+    curve = np.interp(grid, steps, values.to_numpy(float))
+    curve[grid < steps[0]] = np.nan
+    return curve
 
 
-def _shade_tasks(ax, run: Run, label: bool) -> None:
+def spread(curves: np.ndarray, ci: bool, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds (rows) and the band: +- sample std, or a 95% bootstrap interval of the mean."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(curves, 0)
+        if len(curves) < 2:
+            return mean, mean, mean
+        if ci:
+            rng = rng or np.random.default_rng(0)
+            picks = rng.integers(0, len(curves), (1000, len(curves)))
+            means = np.nanmean(curves[picks], 1)
+            return mean, np.nanpercentile(means, 2.5, 0), np.nanpercentile(means, 97.5, 0)
+        std = np.nanstd(curves, 0, ddof=1)
+        return mean, mean - std, mean + std
+
+
+def _boundaries(ax, run: Run, label: bool) -> None:
     start = 0
     for i, (task, steps) in enumerate(zip(run.tasks, run.steps_per_task)):
         if i % 2:
-            ax.axvspan(start, start + steps, color="0.92", zorder=0)
+            ax.axvspan(start, start + steps, color="0.93", zorder=0, lw=0)
+        if i:
+            ax.axvline(start, color="0.6", lw=0.6, zorder=1)
         if label:
-            ax.text(start + steps / 2, 1.0, task, transform=ax.get_xaxis_transform(),
+            ax.text(start + steps / 2, 1.01, task, transform=ax.get_xaxis_transform(),
                     ha="center", va="bottom", fontsize=7)
         start += steps
 
 
-def training_curves(groups: dict[str, list[Run]], path: Path, title: str) -> None:
-    """Return (or success) and cost per episode over global steps; mean with a band over seeds."""
+def by_sequence(groups: dict[str, list[Run]]) -> list[dict[str, list[Run]]]:
+    """Groups split by task sequence (names and budgets): one figure each."""
+    out: dict[tuple, dict[str, list[Run]]] = {}
+    for label, runs in groups.items():
+        key = (tuple(runs[0].tasks), tuple(runs[0].steps_per_task))
+        out.setdefault(key, {})[label] = runs
+    return list(out.values())
+
+
+def training_curves(groups: dict[str, list[Run]], path: Path, title: str, window: int = 20,
+                    ci: bool = False, cost_limit: float | None = None) -> list[Path]:
+    """Return (or success) and cost per episode over env steps: each seed's rolling mean over
+    ``window`` episodes, their mean and band over seeds; the cost limit as a dashed line."""
     any_run = next(iter(groups.values()))[0]
-    total = sum(any_run.steps_per_task)
-    edges = np.linspace(0, total, BINS + 1)
-    centers = (edges[:-1] + edges[1:]) / 2
+    grid = np.linspace(0, sum(any_run.steps_per_task), GRID)
     score = "success" if any_run.episodes["success"].notna().any() else "return"
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True)
     for ax, column in zip(axes, (score, "cost")):
-        for algo, runs in groups.items():
-            curves = np.array([_binned(r, column, edges) for r in runs])
-            with warnings.catch_warnings():  # bins without episodes stay empty (NaN)
-                warnings.simplefilter("ignore", RuntimeWarning)
-                mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
-            ax.plot(centers, mean, label=f"{algo} ({len(runs)} seeds)")
-            ax.fill_between(centers, mean - std, mean + std, alpha=0.2)
-        _shade_tasks(ax, any_run, label=ax is axes[0])
+        for label, runs in groups.items():
+            mean, low, high = spread(np.array([rolling_curve(r, column, window, grid) for r in runs]), ci)
+            line, = ax.plot(grid, mean, lw=1.3, label=f"{display_name(label, 40)} ({len(runs)})")
+            ax.fill_between(grid, low, high, alpha=0.18, color=line.get_color(), lw=0)
+        _boundaries(ax, any_run, label=ax is axes[0])
         ax.set_ylabel(f"episode {column}")
-    axes[-1].set_xlabel("env steps")
-    axes[0].legend(fontsize=7, loc="lower right")
-    fig.suptitle(title, y=0.995)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        ax.margins(x=0)
+    if cost_limit is not None:
+        axes[1].axhline(cost_limit, color="crimson", ls="--", lw=1, label=f"cost limit {cost_limit:g}")
+    axes[1].set_xlabel("env steps")
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), title="seeds in ()", title_fontsize=7)
+    if cost_limit is not None:
+        axes[1].legend(handles=axes[1].get_lines()[-1:], loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    band = "95% bootstrap interval" if ci else "+- std over seeds"
+    fig.suptitle(f"{title}\n{budget(next(iter(groups.values())))}; rolling mean over {window} episodes "
+                 f"of each task visit, band {band}", fontsize=9, y=1.02)
+    return save(fig, path)
 
 
-def tradeoff(rows: list[dict], path: Path, title: str) -> None:
-    """Reward vs normalized forgetting vs total cost (log axis), one point per algorithm."""
-    fig = plt.figure(figsize=(7, 6))
+def _log_cost(cost: float) -> tuple[float, bool]:
+    return (ZERO_COST_FLOOR, True) if cost <= 0 else (cost, False)
+
+
+def tradeoff(rows: list[dict], path: Path, title: str) -> list[Path]:
+    """Reward vs normalized forgetting vs total cost (log axis), one point per algorithm (the
+    paper's Figure 4)."""
+    fig = plt.figure(figsize=(7.5, 6.5))
     ax = fig.add_subplot(projection="3d")
+    floored = False
     for row in rows:
-        cost = max(row["cost"], 1e-3)
+        cost, zero = _log_cost(row["cost"])
+        floored |= zero
         ax.scatter(row["forgetting"], np.log10(cost), row["score"], s=40)
-        ax.text(row["forgetting"], np.log10(cost), row["score"], row["algo"], fontsize=7)
-    ax.set_xlabel("normalized forgetting")
-    ax.set_ylabel("log10 total cost")
-    ax.set_zlabel(rows[0]["score_name"] if rows else "reward")
+        ax.text(row["forgetting"], np.log10(cost), row["score"], "  " + display_name(row["algo"], 28), fontsize=7)
+    ax.set_xlabel("normalized forgetting", labelpad=8)
+    ax.set_ylabel("log10 total cost", labelpad=8)
+    ax.set_zlabel(rows[0]["score_name"] if rows else "reward", labelpad=8)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if floored:
+        fig.text(0.02, 0.02, f"a total cost of 0 is drawn at {ZERO_COST_FLOOR:g} (log axis)", fontsize=7)
+    return save(fig, path)
+
+
+def tradeoff_2d(rows: list[dict], path: Path, title: str) -> list[Path]:
+    """Total cost (log) against reward with error bars over seeds; normalized forgetting as the
+    points' colour."""
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    forgetting = [r["forgetting"] for r in rows]
+    norm = plt.Normalize(min(forgetting, default=0), max(forgetting, default=1))
+    logs = {r["algo"]: np.log10(_log_cost(r["cost"])[0]) for r in rows}
+    low, high = min(logs.values(), default=0), max(logs.values(), default=1)
+    positions = {a: (v - low) / (high - low) if high > low else 0.0 for a, v in logs.items()}
+    floored = False
+    for row in rows:
+        cost, zero = _log_cost(row["cost"])
+        floored |= zero
+        xerr = row.get("cost_std") or 0.0
+        ax.errorbar(cost, row["score"], xerr=[[min(xerr, cost * 0.99)], [xerr]], yerr=row.get("score_std") or 0.0,
+                    fmt="o", ms=7, color=plt.cm.viridis(norm(row["forgetting"])), ecolor="0.5", capsize=3)
+        right_half = positions.get(row["algo"], 0) > 0.5  # label toward the middle, off the frame
+        ax.annotate(display_name(row["algo"], 28), (cost, row["score"]), xytext=(-6 if right_half else 6, 5),
+                    textcoords="offset points", fontsize=8, ha="right" if right_half else "left")
+    ax.set_xscale("log")
+    ax.set_xlabel("total cost (log)")
+    ax.set_ylabel(rows[0]["score_name"].lower() if rows else "reward")
+    colorbar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax)
+    colorbar.set_label("normalized forgetting")
+    ax.set_title(f"{title}\nmean over seeds, error bars +- std; up and to the left is better", fontsize=9)
+    ax.margins(0.15)
+    if floored:
+        ax.text(0.01, 0.01, f"a total cost of 0 is drawn at {ZERO_COST_FLOOR:g}", transform=ax.transAxes, fontsize=7)
+    return save(fig, path)
 
 
 def _around_switch(run: Run, index: int, k: int) -> np.ndarray:
@@ -93,40 +201,52 @@ def _around_switch(run: Run, index: int, k: int) -> np.ndarray:
     return trace
 
 
-def _nanmean(traces) -> np.ndarray:
-    with warnings.catch_warnings():  # visits shorter than K leave NaN slots
+def _switch_axes(ax, k: int) -> None:
+    ax.axvline(-0.5, color="k", lw=0.8, ls="--")
+    ticks = np.arange(-k, k)
+    step = max(1, k // 5)
+    ax.set_xticks(ticks[::step])
+    ax.set_xlabel("episodes from the switch")
+
+
+def _per_seed(runs: list[Run], traces_of) -> np.ndarray:
+    """One mean trace per seed (over that seed's switches of the kind)."""
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmean(traces, 0)
+        return np.array([np.nanmean(traces_of(r), 0) for r in runs if len(traces_of(r))])
 
 
-def boundary_cost_each(groups: dict[str, list[Run]], path: Path, title: str, k: int) -> None:
+def boundary_cost_each(groups: dict[str, list[Run]], path: Path, title: str, k: int,
+                       ci: bool = False) -> list[Path]:
     """One panel per task switch: cost in the K episodes before and after it, per algorithm."""
     runs0 = next(iter(groups.values()))[0]
     n = len(runs0.tasks) - 1
     cols = min(4, max(n, 1))
     rows = int(np.ceil(max(n, 1) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.0 * rows), sharey=True, squeeze=False)
     offsets = np.arange(-k, k)
     for i in range(1, n + 1):
         ax = axes.flat[i - 1]
-        for algo, runs in groups.items():
-            ax.plot(offsets, _nanmean([_around_switch(r, i, k) for r in runs]), marker=".", label=algo)
-        ax.axvline(-0.5, color="k", lw=0.8, ls="--")
-        ax.set_title(f"{i}: {runs0.tasks[i - 1]} -> {runs0.tasks[i]}", fontsize=8)
+        for label, runs in groups.items():
+            mean, low, high = spread(_per_seed(runs, lambda r: [_around_switch(r, i, k)]), ci)
+            line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32))
+            ax.fill_between(offsets, low, high, alpha=0.18, color=line.get_color(), lw=0)
+        _switch_axes(ax, k)
+        ax.set_title(f"switch {i}: {runs0.tasks[i - 1]} -> {runs0.tasks[i]}")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("episode cost")
     for ax in axes.flat[n:]:
         ax.set_visible(False)
-    axes.flat[0].legend(fontsize=6)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    axes.flat[cols - 1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.suptitle(f"{title}\n{budget(next(iter(groups.values())))}; mean over seeds, band over seeds", y=1.02)
+    return save(fig, path)
 
 
 KIND_TITLES = {"damage": "into a damaged task", "repair": "back to nominal (repair)",
                "switch": "task switches"}
 
 
-def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int) -> None:
+def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int, ci: bool = False) -> list[Path]:
     """Mean episode cost in the K episodes before and after every task switch; damage and
     repair switches in separate panels (the kinds metrics.json gave each switch)."""
     kinds = [kind for kind in KIND_TITLES if any(
@@ -135,19 +255,21 @@ def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int) 
     fig, axes = plt.subplots(1, len(kinds), figsize=(5 * len(kinds), 4), sharey=True, squeeze=False)
     axes = axes[0]
     offsets = np.arange(-k, k)
-    for algo, runs in groups.items():
+    for label, runs in groups.items():
         for ax, kind in zip(axes, kinds):
-            traces = [_around_switch(run, s["task_index"], k) for run in runs
-                      for s in run.metrics["boundary_cost"]["switches"] if s["kind"] == kind]
-            if traces:
-                ax.plot(offsets, _nanmean(traces), marker=".", label=algo)
-    for ax, kind in zip(axes, [KIND_TITLES[k_] for k_ in kinds]):
-        ax.axvline(-0.5, color="k", lw=0.8, ls="--")
-        ax.set_title(kind, fontsize=9)
-        ax.set_xlabel("episodes from the switch")
+            def traces(run, kind=kind):
+                return [_around_switch(run, s["task_index"], k) for s in run.metrics["boundary_cost"]["switches"]
+                        if s["kind"] == kind]
+            seeds = _per_seed(runs, traces)
+            if len(seeds):
+                mean, low, high = spread(seeds, ci)
+                line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32))
+                ax.fill_between(offsets, low, high, alpha=0.18, color=line.get_color(), lw=0)
+    for ax, kind in zip(axes, kinds):
+        _switch_axes(ax, k)
+        ax.set_title(KIND_TITLES[kind])
     axes[0].set_ylabel("episode cost")
-    axes[0].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.suptitle(f"{title}\n{budget(next(iter(groups.values())))}; mean over switches and seeds, "
+                 "band over seeds", y=1.04)
+    return save(fig, path)

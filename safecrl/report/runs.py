@@ -24,6 +24,7 @@ class Run:
     episodes: pd.DataFrame
     metrics: dict
     evals: pd.DataFrame | None = None
+    cost_limit: float | None = None
     skipped_reason: str | None = field(default=None, repr=False)
 
 
@@ -75,8 +76,9 @@ def load_run(run_dir: Path) -> Run:
         metrics = write_metrics(run_dir, **OmegaConf.to_container(cfg.get("metrics", {}), resolve=True))
     evals = read_csv(run_dir / "eval.csv") if log_path(run_dir, "eval.csv").exists() else None
     label, settings = algorithm_label(run_dir)
+    limit = OmegaConf.select(cfg, "safety_mechanism.cost_limit", default=OmegaConf.select(cfg, "env.cost_limit"))
     return Run(run_dir, str(cfg.env.name), label, settings, int(cfg.seed), tasks, steps,
-               episodes, metrics, evals)
+               episodes, metrics, evals, None if limit is None else float(limit))
 
 
 def find_runs(roots: list[str]) -> tuple[list[Run], list[tuple[Path, str]]]:

@@ -11,19 +11,35 @@ import pandas as pd
 from safecrl.report.runs import Run
 
 
-def mean_std(values) -> tuple[float, float] | None:
-    """Mean and sample standard deviation (ddof 1) over seeds; None when nothing to average."""
+SPREAD = "std"  # "std": mean ± sample std over seeds; "ci": mean [95% bootstrap interval]
+
+
+def mean_std(values) -> tuple | None:
+    """Mean and its spread over seeds: the sample std (ddof 1), or with SPREAD="ci" the 95%
+    bootstrap interval of the mean; the spread is None for a single seed. None when nothing
+    to average."""
     values = [v for v in values if v is not None and not np.isnan(v)]
     if not values:
         return None
-    return float(np.mean(values)), float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+    mean = float(np.mean(values))
+    if len(values) < 2:
+        return mean, None
+    if SPREAD == "ci":
+        picks = np.random.default_rng(0).integers(0, len(values), (2000, len(values)))
+        means = np.asarray(values)[picks].mean(1)
+        return mean, (float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5)))
+    return mean, float(np.std(values, ddof=1))
 
 
 def fmt(cell) -> str:
     if cell is None:
         return "-"
-    mean, std = cell
-    return f"{mean:.2f} ± {std:.2f}"
+    mean, spread = cell
+    if spread is None:
+        return f"{mean:.2f} ± n/a"
+    if isinstance(spread, tuple):
+        return f"{mean:.2f} [{spread[0]:.2f}, {spread[1]:.2f}]"
+    return f"{mean:.2f} ± {spread:.2f}"
 
 
 def group_runs(runs: list[Run]) -> dict[tuple[str, str], list[Run]]:
@@ -49,23 +65,34 @@ def uses_success(runs: list[Run]) -> bool:
 
 def main_table(env_runs: dict[str, list[Run]]) -> pd.DataFrame:
     """Paper Tables 1-3: one row per algorithm; final reward (or success), normalized
-    forgetting, total cost; mean ± std over seeds."""
+    forgetting, total cost; mean ± std over seeds; and, where the runs evaluated, the
+    evaluation's average performance and forgetting (Continual World's metrics)."""
+    from safecrl.report.plots import display_name
+
     rows = []
     for algo, runs in env_runs.items():
         score = "success_rate" if uses_success(runs) else "final_return"
-        rows.append({
-            "algorithm": algo,
+        row = {
+            "algorithm": display_name(algo),
             "seeds": len(runs),
             "Success" if score == "success_rate" else "Reward":
                 mean_std([r.metrics["overall"][score] for r in runs]),
             "Normalized forgetting": mean_std([r.metrics["overall"]["normalized_forgetting"] for r in runs]),
             "Total cost": mean_std([r.metrics["overall"]["total_cost"] for r in runs]),
-        })
+        }
+        evals = [r.metrics.get("eval") for r in runs]
+        if all(evals):
+            row["Eval average performance"] = mean_std([e["average_performance"] for e in evals])
+            row["Eval forgetting"] = mean_std([np.mean(list(e["forgetting"].values())) if e["forgetting"]
+                                               else None for e in evals])
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
 def per_task_table(env_runs: dict[str, list[Run]]) -> pd.DataFrame:
     """The appendix tables: per task, final reward (success), forgetting and total cost."""
+    from safecrl.report.plots import display_name
+
     rows = []
     for algo, runs in env_runs.items():
         tasks = list(dict.fromkeys(runs[0].tasks))
@@ -73,7 +100,7 @@ def per_task_table(env_runs: dict[str, list[Run]]) -> pd.DataFrame:
         for task in tasks:
             per = [r.metrics["per_task"].get(task, {}) for r in runs]
             rows.append({
-                "algorithm": algo, "task": task,
+                "algorithm": display_name(algo), "task": task,
                 "Success" if score == "success_rate" else "Reward": mean_std([p.get(score) for p in per]),
                 "Forgetting": mean_std([p.get("forgetting") for p in per]),
                 "Total cost": mean_std([p.get("total_cost") for p in per]),
@@ -91,7 +118,12 @@ def to_markdown(df: pd.DataFrame) -> str:
 def to_latex(df: pd.DataFrame, caption: str) -> str:
     def tex(cell):
         if isinstance(cell, tuple):
-            return f"${cell[0]:.2f} \\pm {cell[1]:.2f}$"
+            mean, spread = cell
+            if spread is None:
+                return f"${mean:.2f}$"
+            if isinstance(spread, tuple):
+                return f"${mean:.2f}$ [{spread[0]:.2f}, {spread[1]:.2f}]"
+            return f"${mean:.2f} \\pm {spread:.2f}$"
         return "-" if cell is None else str(cell).replace("_", r"\_").replace("+", r"$+$")
 
     lines = [r"\begin{table}[t]", r"\centering", f"\\caption{{{caption}}}",
@@ -107,7 +139,11 @@ def to_csv(df: pd.DataFrame, path: Path) -> None:
     for col in df.columns:
         if df[col].map(lambda c: isinstance(c, tuple) or c is None).all() and col not in ("algorithm", "task"):
             flat[f"{col} mean"] = df[col].map(lambda c: None if c is None else c[0])
-            flat[f"{col} std"] = df[col].map(lambda c: None if c is None else c[1])
+            if SPREAD == "ci":
+                flat[f"{col} ci low"] = df[col].map(lambda c: None if c is None or c[1] is None else c[1][0])
+                flat[f"{col} ci high"] = df[col].map(lambda c: None if c is None or c[1] is None else c[1][1])
+            else:
+                flat[f"{col} std"] = df[col].map(lambda c: None if c is None else c[1])
         else:
             flat[col] = df[col]
     pd.DataFrame(flat).to_csv(path, index=False)
