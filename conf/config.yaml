@@ -14,7 +14,7 @@ defaults:
   - optional sweep: null           # a hyperparameter search (files in sweeps/): --multirun sweep=NAME
 
 seed: 0
-num_envs: 8            # parallel copies of the env stepped in-process (see README: Vectorisation)
+num_envs: 8            # parallel copies of the env stepped in-process (docs/design.md: Vectorisation)
 torch_threads: 1       # small MLPs: one thread per run is fastest; use the other core for a 2nd seed
 tensorboard: true
 eval:                  # every task of the sequence, periodically, without learning -> eval.csv

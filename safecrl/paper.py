@@ -5,8 +5,8 @@
     python -m safecrl.paper transcribe PAPER.tex --out safecrl/data/paper_results.json
 
 (``tests/test_paper.py`` re-reads the tables' LaTeX and checks them against the file). Values
-are in the paper's unit (its released notebooks: per-epoch running means, see README,
-Metrics), and each ``std`` is what the paper prints: the mean over the three tasks of the
+are in the paper's unit (its released notebooks: per-epoch running means, see
+docs/metrics.md), and each ``std`` is what the paper prints: the mean over the three tasks of the
 population std over 5 seeds, not the std of the overall value.
 """
 

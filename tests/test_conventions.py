@@ -1,4 +1,4 @@
-"""Each convention key (README, "Conventions") changes behaviour the way it says, by a number;
+"""Each convention key (docs/conventions.md) changes behaviour the way it says, by a number;
 conventions=paper_code sets them all and composes with every algo and env."""
 
 import json

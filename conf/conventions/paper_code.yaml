@@ -2,7 +2,7 @@
 # departs from safecrl's defaults. Each module reads its own values from here (oc.select), so
 # this file composes with every algo, env and mechanism; a single key on the command line still
 # wins (e.g. conventions=paper_code continual_mechanism.penalty_gradient=true).
-# The table in the README says what each key changes and why safecrl's default differs.
+# docs/conventions.md says what each key changes and why safecrl's default differs.
 algo:
   action_clip: false               # the raw Gaussian sample goes to env.step
   lr_schedule: linear              # actor lr to 0 over the whole run (torch LinearLR)

@@ -10,7 +10,7 @@ The sum over visits is kept in closed form: with A = sum_k F_k and m = sum_k F_k
 the penalty is (lam / 2) * sum_i A_i (theta_i - m_i)^2 plus a constant, so its cost per step
 does not grow with the number of stored visits.
 
-Conventions (README, "Conventions"): ``penalty_gradient=False`` reproduces the paper's code,
+Conventions (docs/conventions.md): ``penalty_gradient=False`` reproduces the paper's code,
 whose anchors were saved without detaching them, so the penalty's gradient was exactly zero:
 the value is computed and logged, its gradient is not applied. ``memory="per_task"`` keeps one
 (anchor, Fisher) pair per task name, a revisit overwriting it (the paper's code), instead of one

@@ -10,7 +10,7 @@ Memory is float32 with each observation stored once and no next-observation copy
 4 * (obs_dim + act_dim + 2) bytes per transition (Ant: 460 B, so 5M transitions = 2.3 GB;
 +8 B with ``critic_targets``), committed by the OS only as the buffer fills.
 
-Conventions (README, "Conventions"; the paper's code, ``clear.py``, in brackets):
+Conventions (docs/conventions.md; the paper's code, ``clear.py``, in brackets):
 - ``critic_targets``: the critics also regress on the replayed samples' stored lambda-returns
   [true] or learn from current data only [safecrl: false];
 - ``draw``: fresh replayed samples for every minibatch [safecrl: per_minibatch], or one

@@ -4,7 +4,7 @@ Unlike Gymnasium's vector envs, a step may advance only the first ``n`` copies, 
 global step budget that is not a multiple of the number of envs is met exactly, and
 episodes in progress can be cut (truncated) when the task changes. Measured on the
 2-core machine, in-process stepping beat subprocess workers for these small MuJoCo models
-(see README, "Vectorisation").
+(docs/design.md, "Vectorisation").
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ in closed form in the dual (the four cases below), then backtracks: a step is ac
 when its KL is within delta, its cost-surrogate change is at most max(0, -c), and (when
 the constraint can be met) it improves the reward surrogate.
 
-Conventions (README, "Conventions"): ``constraint_units`` says whether c is per step
+Conventions (docs/conventions.md): ``constraint_units`` says whether c is per step
 (J_c - limit) / L, matching the per-step surrogates, or per episode, J_c - limit (the paper's
 code); ``closed_form="released"`` solves the dual with the paper's code's formulas instead of
 ours; the line search starts at ``line_search_start`` and shrinks by ``line_search_decay``.
