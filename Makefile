@@ -5,11 +5,14 @@ STAMP := $(VENV)/.installed
 
 .PHONY: install system-deps run quickstart test clean
 
-# offscreen rendering (Safe Continual World scenes) needs OSMesa; installed where apt and root allow
+# what some tests need beyond Python, installed where apt and root allow (else they skip):
+# OSMesa for offscreen rendering, a single-node Slurm (slurm-wlm, munge) and a PostgreSQL server
+SYSTEM_PACKAGES := libosmesa6 slurm-wlm munge postgresql
 system-deps:
-	@ldconfig -p 2>/dev/null | grep -q libOSMesa || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null \
-	  && (apt-get install -y -q libosmesa6 >/dev/null 2>&1 || (apt-get update -q >/dev/null && apt-get install -y -q libosmesa6 >/dev/null)) \
-	  || echo "note: libosmesa6 not installed; rendering tests will be skipped"; }
+	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	[ -z "$$missing" ] || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null \
+	  && (apt-get install -y -q $$missing >/dev/null 2>&1 || (apt-get update -q >/dev/null && apt-get install -y -q $$missing >/dev/null)) \
+	  || echo "note: not installed: $$missing; the tests that need them will be skipped"; }
 
 $(STAMP): pyproject.toml
 	[ -x $(PY) ] || python3 -m venv $(VENV)

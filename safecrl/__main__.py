@@ -149,6 +149,9 @@ def _main(cfg: DictConfig) -> float | None:
     try:
         runner.run()
     except RunStopped as err:  # already logged, with the command that continues the run
+        if hydra_cfg.mode == RunMode.MULTIRUN:  # a job: the same --multirun command continues it
+            raise JobFailed(f"{err.args[0].split('; continue with')[0]}; run the same --multirun "
+                            "command again to continue it") from None
         raise SafecrlExit(128 + err.signum) from None
     except NumericalFault as err:
         raise SafecrlExit(f"safecrl: stopped by a numerical fault: {err}; reason in "

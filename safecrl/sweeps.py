@@ -99,8 +99,9 @@ def _sweep_config(name: str):
         return compose(config_name="config", overrides=[f"sweep={name}"], return_hydra_config=True)
 
 
-def tuned_file(params: dict, comment: str) -> str:
-    """A ``conf/tuned`` file for the given trial parameters (the sweep's config keys)."""
+def tuned_file(params: dict, comment: str, left_out: list | None = None) -> str:
+    """A ``conf/tuned`` file for the given trial parameters (the sweep's config keys); keys a
+    tuned file cannot set (a search key of your own) go to ``left_out`` when given."""
     algo, tuned = {}, {}
     for key, value in params.items():
         if key == "search.width":
@@ -109,6 +110,8 @@ def tuned_file(params: dict, comment: str) -> str:
             algo[key.split(".", 1)[1]] = value
         elif key.startswith("tuned."):
             tuned[key.split(".", 1)[1]] = value
+        elif left_out is not None:
+            left_out.append(key)
         else:
             raise ValueError(f"{key}: not a key a tuned file sets")
     lines = ["# @package _global_", f"# {comment}"]
@@ -136,11 +139,18 @@ def best(name: str, storage: str | None, out: str | None) -> Path:
     for key, value in trial.params.items():
         print(f"  {key}={value}")
     env, algo = cfg.hydra.runtime.choices["env"], cfg.hydra.runtime.choices["algo"]
+    left_out: list[str] = []
+    text = tuned_file(trial.params, f"{algo} on {env}: best of study {study.study_name} (trial "
+                                    f"{trial.number}, objective {trial.value:.4g}, "
+                                    f"{len(complete)} complete trials)", left_out)
+    if left_out:
+        print(f"left out of the tuned file (not tuned numbers): {', '.join(left_out)}")
+    if out == "-":  # print it only
+        print(text, end="")
+        return None
     path = Path(out) if out else Path(__file__).resolve().parent.parent / "conf" / "tuned" / env / f"{algo}.yaml"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(tuned_file(trial.params, f"{algo} on {env}: best of study {study.study_name} (trial "
-                                             f"{trial.number}, objective {trial.value:.4g}, "
-                                             f"{len(complete)} complete trials)"))
+    path.write_text(text)
     print(f"wrote {path}")
     return path
 
@@ -151,7 +161,8 @@ def main(argv: list[str] | None = None) -> None:
     best_cmd = commands.add_parser("best", help="print a study's best trial and write it as a tuned file")
     best_cmd.add_argument("name", help="the sweep's name (a file in sweeps/)")
     best_cmd.add_argument("--storage", help="the study's storage URL (default: the sweep's own)")
-    best_cmd.add_argument("--out", help="where to write the tuned file (default: conf/tuned/<env>/<algo>.yaml)")
+    best_cmd.add_argument("--out", help="where to write the tuned file (default: conf/tuned/<env>/<algo>.yaml; "
+                                        "'-': print it only)")
     args = parser.parse_args(argv)
     if not (Path(__file__).resolve().parent.parent / "sweeps" / f"{args.name}.yaml").exists():
         raise SystemExit(f"safecrl.sweeps: no sweep {args.name!r} in sweeps/")

@@ -1,0 +1,88 @@
+"""Slurm through submitit, as ``hydra/launcher=slurm`` uses it: two repairs of what a live
+cluster shows.
+
+* submitit asks ``sacct`` for the state of its jobs. Many small clusters run no accounting;
+  then sacct fails, every state stays unknown, and a cancelled job (which never writes its
+  result) leaves the submitting process waiting forever. Where sacct says accounting is
+  disabled, ``squeue -t all`` answers instead (it lists ended jobs for MinJobAge seconds).
+* A job that ended without a result (cancelled, killed, out of requeues) fails only itself:
+  the sweep records it as failed, logs one line with what to do, and collects the others.
+
+Inside a job, safecrl's own handlers turn SIGTERM (``scancel``) into a checkpoint and
+metrics.json at the end of the epoch in progress, and SIGUSR2 (pre-emption, time-out) into the
+same followed by submitit's requeue (safecrl/runner.py).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import subprocess
+from contextlib import contextmanager
+
+from hydra.core.utils import JobReturn, JobStatus
+from hydra_plugins.hydra_submitit_launcher import submitit_launcher
+from submitit.core.utils import UncompletedJobError
+from submitit.slurm.slurm import SlurmInfoWatcher, SlurmJob
+
+log = logging.getLogger("safecrl")
+
+
+@functools.lru_cache(maxsize=None)
+def accounting_available() -> bool:
+    """Whether sacct answers on this cluster (cached for the process)."""
+    try:
+        out = subprocess.run(["sacct", "-n", "-X", "-j", "1"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return out.returncode == 0
+
+
+class QueueInfoWatcher(SlurmInfoWatcher):
+    """sacct where accounting runs, else squeue in sacct's format."""
+
+    def _make_command(self):
+        command = super()._make_command()
+        if command is None or accounting_available():
+            return command
+        ids = [command[i + 1] for i, part in enumerate(command) if part == "-j"]
+        return ["squeue", "-h", "-t", "all", "-o", "%i|%T|%N", "-j", ",".join(ids)]
+
+    def read_info(self, string):
+        if not isinstance(string, str):
+            string = string.decode()
+        if not string.startswith("JobID"):  # squeue's lines: give them sacct's header
+            string = "JobID|State|NodeList\n" + string
+        return super().read_info(string)
+
+
+@contextmanager
+def _failed_jobs_fail_alone():
+    """Within the block, a job that ended without a result returns a FAILED JobReturn."""
+    original = SlurmJob.results
+
+    def results(self):
+        try:
+            return original(self)
+        except UncompletedJobError as err:
+            reason = [line for line in str(err).splitlines() if line.strip()][-1:] or [""]
+            log.error("Slurm job %s (%s) did not finish: %s; run the same command again to continue it "
+                      "from its checkpoint", self.job_id, self.watcher.get_state(self.job_id), reason[0][:300])
+            return [JobReturn(status=JobStatus.FAILED, _return_value=err)]
+
+    SlurmJob.results = results
+    try:
+        yield
+    finally:
+        SlurmJob.results = original
+
+
+class SlurmLauncher(submitit_launcher.SlurmLauncher):
+    """Hydra's submitit Slurm launcher, with job states from squeue where sacct has no
+    accounting, and failed jobs recorded as failed instead of ending the sweep."""
+
+    def launch(self, job_overrides, initial_job_idx):
+        if not isinstance(SlurmJob.watcher, QueueInfoWatcher):
+            SlurmJob.watcher = QueueInfoWatcher(delay_s=SlurmJob.watcher._delay_s)
+        with _failed_jobs_fail_alone():
+            return super().launch(job_overrides, initial_job_idx)

@@ -1,0 +1,178 @@
+"""The cluster path for real: a live single-node Slurm (hydra/launcher=slurm) and a study shared
+through a live PostgreSQL. Skipped with one line where the servers cannot start (not root,
+packages missing: `make test` installs slurm-wlm, munge and postgresql where it can)."""
+
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+
+from services import LocalPostgres, LocalSlurm
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN = ["task_sequence.tasks=[nominal,back]", "task_sequence.steps_per_task=12000",
+       "algo.steps_per_epoch=500", "algo.update_iters=2", "algo.hidden_sizes=[16,16]", "num_envs=2",
+       "env.max_episode_steps=100", "eval.every_steps=6000", "eval.episodes=2", "tensorboard=false",
+       "progress=false", "checkpoint.every_steps=2000"]
+SLURM = ["hydra/launcher=slurm", "hydra.launcher.cpus_per_task=1", "hydra.launcher.mem_gb=1",
+         "hydra.launcher.timeout_min=10"]
+TRIAL = ["task_sequence.steps_per_task=200", "algo.steps_per_epoch=100", "num_envs=2",
+         "env.max_episode_steps=50", "eval.episodes=2", "tensorboard=false",
+         "algo.update_iters=int(interval(1,3))"]
+
+
+@pytest.fixture(scope="module")
+def slurm():
+    folder = Path(tempfile.mkdtemp(prefix="safecrl-slurm-"))
+    server = LocalSlurm(folder)
+    if server.start() is None:
+        pytest.skip(f"no live Slurm here: {server.why}")
+    yield server
+    server.stop()
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def postgres():
+    try:
+        import psycopg  # noqa: F401
+    except ImportError:
+        pytest.skip("no PostgreSQL driver: pip install 'safecrl[postgres]'")
+    folder = Path(tempfile.mkdtemp(prefix="safecrl-pg-"))  # the postgres user must reach it
+    folder.chmod(0o755)
+    server = LocalPostgres(folder / "server")
+    if server.start() is None:
+        pytest.skip(f"no live PostgreSQL here: {server.why}")
+    yield server
+    server.stop()
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def safecrl(*args, env=None, timeout=300, wait=True):
+    cmd = [sys.executable, "-m", "safecrl", *args]
+    if not wait:
+        return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def reference(tmp_path) -> Path:
+    """The same run, uninterrupted and off the cluster."""
+    run = tmp_path / "reference"
+    done = safecrl(*RUN, "seed=0", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    return run
+
+
+def assert_same_results(a: Path, b: Path) -> None:
+    for name in ("episodes.csv", "eval.csv", "metrics.json"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def wait_for_checkpoint(run: Path, at_least: int, proc, timeout=120) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        steps = [int(p.stem[5:]) for p in (run / "checkpoints").glob("step_*.pt")] if run.exists() else []
+        if steps and max(steps) >= at_least:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"no checkpoint at {at_least:,} or later in {run}")
+
+
+def test_a_two_seed_multirun_runs_as_two_slurm_jobs(slurm, tmp_path):
+    sweep = tmp_path / "sweep"
+    out = safecrl("--multirun", *SLURM, *RUN[:2], "task_sequence.steps_per_task=1000", *RUN[2:],
+                  "seed=0,1", f"hydra.sweep.dir={sweep}", env=slurm.env)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    runs = sorted(sweep.glob("*_ppo_seed*"))
+    assert [r.name for r in runs] == ["0_ppo_seed0", "1_ppo_seed1"]
+    for run in runs:
+        assert json.loads((run / "metrics.json").read_text())["overall"]["final_return"] is not None
+    logs = sorted(p.name for p in sweep.glob(".submitit/*/*_log.out"))
+    assert len(logs) == 2  # one Slurm job each: <job id>_<task>_log.out
+    assert "Bypassing sacct error" not in out.stderr  # squeue answers where accounting is off
+
+
+def test_scancel_checkpoints_and_the_same_command_resumes_exactly(slurm, tmp_path):
+    sweep = tmp_path / "sweep"
+    args = ["--multirun", *SLURM, *RUN, "seed=0", f"hydra.sweep.dir={sweep}"]
+    proc = safecrl(*args, env=slurm.env, wait=False)
+    run = sweep / "0_ppo_seed0"
+    wait_for_checkpoint(run, 2000, proc)
+    [job] = slurm.jobs()
+    subprocess.run(["scancel", job.split()[0]], env=slurm.env, check=True, timeout=20)
+    output = proc.communicate(timeout=120)[0]  # the submitting process ends (no accounting here)
+    assert "run the same --multirun command again to continue it" in output, output[-3000:]
+    stopped = [int(p.stem[5:]) for p in (run / "checkpoints").glob("step_*.pt")]
+    assert max(stopped) < 24000 and max(stopped) % 500 == 0  # a checkpoint at the epoch it stopped
+    assert "stopped by SIGTERM" in (run / "__main__.log").read_text()
+    again = safecrl(*args, env=slurm.env)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "resuming from" in (run / "__main__.log").read_text()
+    assert_same_results(reference(tmp_path), run)
+
+
+def test_preemption_requeues_the_job_and_it_resumes_exactly(slurm, tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = safecrl("--multirun", *SLURM, *RUN, "seed=0", f"hydra.sweep.dir={sweep}", env=slurm.env, wait=False)
+    run = sweep / "0_ppo_seed0"
+    wait_for_checkpoint(run, 2000, proc)
+    [job] = slurm.jobs()
+    subprocess.run(["scancel", "--signal=USR2", job.split()[0]], env=slurm.env, check=True, timeout=20)
+    output = proc.communicate(timeout=180)[0]
+    assert proc.returncode == 0, output[-3000:]  # requeued by Slurm, finished in the same job
+    log = (run / "__main__.log").read_text()
+    assert "stopped by SIGUSR2" in log and "resuming from" in log
+    assert_same_results(reference(tmp_path), run)
+
+
+def _sweep(storage: str, seed: int, folder: Path, env, launcher=(), extra=(), wait=True):
+    return safecrl("--multirun", "sweep=ppo_halfcheetah", f"hydra.sweeper.storage='{storage}'", *TRIAL,
+                   *launcher, *extra, "hydra.sweeper.n_trials=3", f"hydra.sweeper.sampler.seed={seed}",
+                   f"hydra.sweep.dir={folder}", env=env, wait=wait)
+
+
+def test_an_optuna_sweep_through_slurm_records_every_trial_once(slurm, tmp_path):
+    db = tmp_path / "study.db"
+    out = _sweep(f"sqlite:///{db}?timeout=60", 0, tmp_path / "sweep", slurm.env, SLURM)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    trials = optuna.load_study(study_name="ppo_halfcheetah", storage=f"sqlite:///{db}").trials
+    assert sorted(t.number for t in trials) == [0, 1, 2]
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+    assert len(list((tmp_path / "sweep").glob("*/eval.csv"))) == 3
+
+
+@pytest.mark.parametrize("launcher", ["local", "slurm"])
+def test_two_machines_share_one_study_through_postgresql(postgres, request, tmp_path, launcher):
+    import os
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "tests")}
+    hydra_launcher = ()
+    if launcher == "slurm":
+        env.update(request.getfixturevalue("slurm").env)
+        hydra_launcher = SLURM
+    name, storage = "ppo_halfcheetah", postgres.url  # the sweep's own study, fresh for each launcher
+    if name in optuna.get_all_study_names(storage):
+        optuna.delete_study(study_name=name, storage=storage)
+    failing = ["continual_mechanism._target_=helpers.NaNLoss", "trusted_targets=[safecrl.*,helpers.*]",
+               "+continual_mechanism.at_epoch=choice(0,1000)"]
+    procs = [_sweep(storage, seed, tmp_path / str(seed), env, hydra_launcher, failing, wait=False)
+             for seed in (1, 2)]  # two sweep processes at once, as on two machines
+    for proc in procs:
+        output = proc.communicate(timeout=600)[0]
+        assert proc.returncode == 0, output[-3000:]
+    trials = optuna.load_study(study_name=name, storage=storage).trials
+    assert sorted(t.number for t in trials) == list(range(6))  # every trial once, none lost
+    for trial in trials:  # a NaN at epoch 0 fails the trial; the others complete
+        failed = trial.params["+continual_mechanism.at_epoch"] == 0
+        assert trial.state == (optuna.trial.TrialState.FAIL if failed else optuna.trial.TrialState.COMPLETE)
+    best = subprocess.run([sys.executable, "-m", "safecrl.sweeps", "best", name, "--storage", storage,
+                           "--out", str(tmp_path / "best.yaml")], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+    assert best.returncode == 0, best.stderr[-2000:]
+    assert (tmp_path / "best.yaml").exists()
