@@ -7,6 +7,7 @@ ordinary ``python -m safecrl`` run in ``study_runs/<study>/<set>/<algo>/seed<k>/
     python -m safecrl.study run halfcheetah_paper --jobs 2      # start or continue, 2 at a time
     python -m safecrl.study status halfcheetah_paper            # what is done, running, waiting
     python -m safecrl.study export halfcheetah_paper            # finished runs -> results/
+    python -m safecrl.study doc halfcheetah_paper               # results/ -> docs/reproduction.md
 
 ``run`` is also how a study continues: finished runs are skipped, interrupted ones resume from
 their newest checkpoint (``resume=``, exact), the others start. When a run finishes, its results
@@ -167,6 +168,20 @@ def export(run: StudyRun) -> Path:
     return dst
 
 
+def publish(name: str, run: StudyRun, do_commit: bool) -> None:
+    """Export a finished run; rebuild the study's document (its data changed); commit both."""
+    exported = export(run)
+    paths = [exported]
+    spec = OmegaConf.load(study_file(name))
+    if "doc" in spec:
+        from safecrl.report.reproduction import build
+
+        out = build(RESULTS_ROOT / spec.name, Path(spec.doc.template), Path(spec.doc.out))
+        paths += [out, out.parent / out.stem]
+    if do_commit:
+        commit(paths, f"results: {run.study}/{run.key}")
+
+
 def commit(paths: list[Path], message: str, attempts: int = 20) -> bool:
     """``git add`` + ``git commit`` of just these paths; retried while git's index is locked."""
     for attempt in range(attempts):
@@ -220,9 +235,7 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
         status, _ = state(run)
         if status == "finished":
             if not (run.results_dir / "metrics.json").exists():
-                exported = export(run)
-                if do_commit:
-                    commit([exported], f"results: {study}/{run.key}")
+                publish(name, run, do_commit)
         else:
             waiting.append(run)
     print(f"safecrl.study {study}: {len(runs) - len(waiting)} of {len(runs)} runs finished, "
@@ -272,9 +285,7 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
         print(f"end    {run.key}: exit {returncode}, {status} at step {reached:,}, "
               f"{(time.time() - started) / 60:.1f} min", flush=True)
         if status == "finished":
-            exported = export(run)
-            if do_commit:
-                commit([exported], f"results: {study}/{run.key}")
+            publish(name, run, do_commit)
         else:
             failed.append(run)
         lock.close()
@@ -302,7 +313,8 @@ def main(argv=None) -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     for name, help_text in (("run", "start or continue the study's runs"),
                             ("status", "list every run: finished, partial (the step it reached) or new"),
-                            ("export", "copy every finished run's results to results/")):
+                            ("export", "copy every finished run's results to results/"),
+                            ("doc", "build the study's document from its committed results alone")):
         p = sub.add_parser(name, help=help_text)
         p.add_argument("study", help="a study in study/ (e.g. halfcheetah_paper) or a YAML path")
         p.add_argument("--sets", help="comma-separated sets to include (default: all)")
@@ -315,14 +327,19 @@ def main(argv=None) -> None:
     sets = args.sets.split(",") if args.sets else None
     if args.command == "status":
         print_status(args.study, sets)
+    elif args.command == "doc":
+        from safecrl.report.reproduction import build
+
+        spec = OmegaConf.load(study_file(args.study))
+        if "doc" not in spec:
+            raise SystemExit(f"safecrl.study: {args.study} has no doc: (template, out) to build")
+        print(build(RESULTS_ROOT / spec.name, Path(spec.doc.template), Path(spec.doc.out)))
     elif args.command == "export":
         study, runs = load_study(args.study, sets)
         for run in runs:
             if state(run)[0] == "finished":
-                exported = export(run)
-                print(exported)
-                if args.commit:
-                    commit([exported], f"results: {study}/{run.key}")
+                publish(args.study, run, args.commit)
+                print(run.results_dir)
     else:
         if args.jobs < 1:
             raise SystemExit(f"safecrl.study: --jobs={args.jobs}: must be a positive integer")

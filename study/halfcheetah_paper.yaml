@@ -3,6 +3,9 @@
 # limit 25, periodic evaluation on. docs/reproduction.md is built from its results.
 #   python -m safecrl.study run halfcheetah_paper --jobs 2     (the same command continues it)
 name: halfcheetah_paper
+doc:  # python -m safecrl.study doc halfcheetah_paper
+  template: study/halfcheetah_paper.md
+  out: docs/reproduction.md
 common: [env=halfcheetah, progress=false, tensorboard=false]
 algos: [ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc]
 sets:

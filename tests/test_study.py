@@ -77,8 +77,8 @@ def test_a_killed_study_continues_exactly_and_exports_its_results(tmp_path):
     assert episodes["global_step"].max() == 9000
     index = build_report([str(results)], tmp_path / "report")
     table = (tmp_path / "report/halfcheetah_results.md").read_text()
-    assert index.exists() and "ppo_lag | 2" in table  # A and B pooled as two seeds of one setting
-    assert "| ppo_ewc | 1 |" in table
+    assert index.exists() and "| PPO-Lag | 2 |" in table  # A and B pooled as two seeds of one setting
+    assert "| PPO+EWC | 1 |" in table
 
     status = study(tmp_path, "status", "tiny.yaml")
     assert status.stdout.count(" finished ") == 3 and status.stdout.count("exported") == 3

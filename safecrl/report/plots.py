@@ -45,9 +45,12 @@ def budget(runs: list[Run]) -> str:
     return f"{len(run.tasks)} tasks x {per_task} steps, {len(runs)} seed{'s' if len(runs) > 1 else ''}"
 
 
+FORMATS = ("png", "pdf")  # what ``save`` writes (a document in the repository keeps PNG only)
+
+
 def save(fig, path: Path) -> list[Path]:
-    """PNG and PDF beside each other."""
-    paths = [path.with_suffix(".png"), path.with_suffix(".pdf")]
+    """The figure in every format of FORMATS, beside each other (PNG and PDF)."""
+    paths = [path.with_suffix(f".{ext}") for ext in FORMATS]
     for p in paths:
         fig.savefig(p)
     plt.close(fig)
