@@ -16,6 +16,10 @@ sets:
     seeds: [0, 1]
     overrides: []
     algo_overrides:
-      ppo_ewc: [continual_mechanism.lam=LAM_TBD]
-      safe_ewc: [continual_mechanism.lam=LAM_TBD]
-      cf_ewc: [continual_mechanism.lam=LAM_TBD]
+      ppo_ewc: [continual_mechanism.lam=0.0326]
+      safe_ewc: [continual_mechanism.lam=0.0326]
+      cf_ewc: [continual_mechanism.lam=0.0326]
+  L:  # safecrl's defaults with the paper's own EWC lambda (12.926): what a working penalty does at it
+    seeds: [0, 1]
+    algos: [ppo_ewc, safe_ewc, cf_ewc]
+    overrides: []
