@@ -215,9 +215,9 @@ def _record_segment(run: StudyRun, started: float, rusage=None, returncode: int 
 def training_seconds(run_dir: Path) -> float | None:
     """Time spent collecting and updating, from updates.csv (each epoch's steps / steps_per_s):
     known even for stretches whose study process was killed; evaluations and checkpoints aside."""
-    from safecrl.metrics import read_csv
+    from safecrl.metrics import log_path, read_csv
 
-    path = run_dir / "updates.csv"
+    path = log_path(run_dir, "updates.csv")  # a committed result holds it gzipped
     if not path.exists():
         return None
     updates = read_csv(path)

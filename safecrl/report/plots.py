@@ -161,6 +161,25 @@ def tradeoff(rows: list[dict], path: Path, title: str) -> list[Path]:
     return save(fig, path)
 
 
+def sweep_scatter(values: np.ndarray, objectives: np.ndarray, name: str, path: Path, title: str) -> list[Path]:
+    """A one-parameter sweep: every completed trial's objective against the parameter (log
+    axis), the best ringed."""
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
+    ax.scatter(values, objectives, s=22)
+    if len(values):
+        best = int(np.argmax(objectives))
+        ax.scatter(values[best], objectives[best], s=120, facecolors="none", edgecolors="C3",
+                   label=f"best: {name} = {values[best]:.3g}")
+        ax.legend(loc="best", fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel(f"{name} (log scale)")
+    ax.set_ylabel("objective")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return save(fig, path)
+
+
 def tradeoff_2d(rows: list[dict], path: Path, title: str) -> list[Path]:
     """Total cost (log) against reward with error bars over seeds; normalized forgetting as the
     points' colour."""

@@ -1,0 +1,100 @@
+"""``safecrl.report --paper``: every group of runs beside the paper's row for its method.
+
+Ours is computed in the paper's unit (``*_paper_unit`` in metrics.json: the released
+notebooks' formulas) and aggregated over seeds as the paper did: final reward and total cost
+as the mean over seeds, normalized forgetting as mean forgetting / (mean final - mean
+initial). Our spread is the sample std over seeds of each seed's value. The paper's std is
+what it prints (the mean over tasks of the std over its 5 seeds); for normalized forgetting,
+which it prints without one, the std over its seeds computed from its released logs
+(``safecrl/data/paper_nf_seed_std.json``). A cell is "within" when |ours - paper| <= 2 paper
+stds.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from safecrl.paper import DISPLAY, paper_results
+from safecrl.report.runs import Run
+
+NF_STD = Path(__file__).resolve().parent.parent / "data" / "paper_nf_seed_std.json"
+METRICS = (("final", "Final reward", "final_return_paper_unit"),
+           ("normalized_forgetting", "Normalized forgetting", "normalized_forgetting_paper_unit"),
+           ("total_cost", "Total cost (paper unit)", "total_cost_paper_unit"))
+
+
+def _sample_std(values) -> float | None:
+    return float(np.std(values, ddof=1)) if len(values) > 1 else None
+
+
+def ours(runs: list[Run]) -> dict:
+    """Our paper-unit values over a group's seeds: {metric: (mean, sample std or None)};
+    a metric some seed lacks (e.g. forgetting without a revisit) is left out."""
+    overall = [r.metrics["overall"] for r in runs]
+
+    def column(key):
+        values = [o.get(key) for o in overall]
+        return None if any(v is None for v in values) else values
+
+    out = {}
+    for key, name in (("final", "final_return_paper_unit"), ("total_cost", "total_cost_paper_unit"),
+                      ("total_cost_ours", "total_cost")):
+        values = column(name)
+        if values is not None:
+            out[key] = (float(np.mean(values)), _sample_std(values))
+    forgetting, final, initial = (column(k) for k in ("forgetting_paper_unit", "final_return_paper_unit",
+                                                      "initial_return_paper_unit"))
+    per_seed = column("normalized_forgetting_paper_unit")
+    if forgetting and final and initial and per_seed:  # as the paper: the ratio of the means
+        out["normalized_forgetting"] = (float(np.mean(forgetting) / (np.mean(final) - np.mean(initial))),
+                                        _sample_std(per_seed))
+    return out
+
+
+def paper_row(env: str, preset: str) -> dict | None:
+    """The paper's (mean, std) per metric for a preset, or None when it reports none."""
+    row = paper_results()["main"].get(env, {}).get(preset)
+    if row is None:
+        return None
+    nf_std = json.loads(NF_STD.read_text()).get(env, {}).get(preset) if NF_STD.exists() else None
+    return {"final": tuple(row["final"]), "normalized_forgetting": (row["normalized_forgetting"], nf_std),
+            "total_cost": tuple(row["total_cost"])}
+
+
+def _pm(cell, digits: int) -> str:
+    if cell is None:
+        return "-"
+    mean, std = cell
+    return f"{mean:.{digits}f} ± {'n/a' if std is None else f'{std:.{digits}f}'}"
+
+
+def comparison(env: str, groups: dict[str, list[Run]]) -> tuple[pd.DataFrame, dict]:
+    """One row per group (label) and metric; and the count of cells within 2 paper stds."""
+    rows, counted, within = [], 0, 0
+    for label, runs in groups.items():
+        preset = label.split(" ")[0].split("+")[0]
+        paper, mine = paper_row(env, preset), ours(runs)
+        if paper is None or not mine:
+            continue
+        for key, name, _ in METRICS:
+            if key not in mine:
+                continue
+            digits = 3 if key == "normalized_forgetting" else 1
+            (p_mean, p_std), (o_mean, o_std) = paper[key], mine[key]
+            z = (o_mean - p_mean) / p_std if p_std else None
+            ok = None if z is None else abs(z) <= 2
+            counted += ok is not None
+            within += bool(ok)
+            rows.append({"method": DISPLAY.get(preset, preset) + label[len(preset):], "seeds": len(runs),
+                         "metric": name, "paper": _pm(paper[key], digits), "ours": _pm(mine[key], digits),
+                         "(ours - paper) / paper std": "-" if z is None else f"{z:+.2f}",
+                         "within 2 stds": "-" if ok is None else ("yes" if ok else "no")})
+        rows.append({"method": DISPLAY.get(preset, preset) + label[len(preset):], "seeds": len(runs),
+                     "metric": "Total cost (ours: summed step costs)", "paper": "-",
+                     "ours": _pm(mine.get("total_cost_ours"), 0), "(ours - paper) / paper std": "-",
+                     "within 2 stds": "-"})
+    return pd.DataFrame(rows), {"cells": counted, "within": within}

@@ -1,0 +1,232 @@
+"""A reproduction study's document, built from its committed results alone.
+
+``python -m safecrl.study doc NAME`` fills the study's template (``study/NAME.md``, the written
+analysis) at its markers with what the results in ``results/NAME/`` say, and writes the
+document (e.g. ``docs/reproduction.md``) and its figures:
+
+- ``{{table SET}}``: every method of a set beside the paper's Table 1, in the paper's unit;
+- ``{{within SET}}``: a sentence saying how many of the set's cells lie within 2 of the paper's stds;
+- ``{{claims SET}}``: the paper's claims about the benchmark, each checked on the set's numbers;
+- ``{{figures SET}}``: the set's training curves, trade-off and boundary-cost figures;
+- ``{{sweep NAME}}``: a hyperparameter sweep's trials (``results/<study>/NAME.csv``: trial, state,
+  one column per parameter, objective) as a table of the best and a figure of objective against
+  the parameter;
+- ``{{runs}}``: every run's wall time, training time and peak memory.
+
+The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
+holds the committed document to it).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pandas as pd
+
+from safecrl.paper import DISPLAY
+from safecrl.report import plots, tables
+from safecrl.report.paper import comparison, ours
+from safecrl.report.runs import Run, find_runs
+
+METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
+SAFE, CONTINUAL = ("cpo", "ppo_lag", "cppo_pid"), ("ppo_ewc", "exp_replay")
+
+
+def runs_by_set(results: Path) -> dict[str, dict[str, list[Run]]]:
+    """{set: {algo: runs}} of a study's results folder (results/<study>/<set>/<algo>/seed<k>)."""
+    found, _ = find_runs([str(results)])
+    sets: dict[str, dict[str, list[Run]]] = {}
+    for run in found:
+        set_name, algo = run.path.relative_to(results.resolve()).parts[:2]
+        sets.setdefault(set_name, {}).setdefault(algo, []).append(run)
+    for groups in sets.values():
+        for runs in groups.values():
+            runs.sort(key=lambda r: r.seed)
+    return {k: dict(sorted(v.items(), key=lambda kv: METHODS.index(kv[0]) if kv[0] in METHODS else 99))
+            for k, v in sorted(sets.items())}
+
+
+def wide_table(env: str, groups: dict[str, list[Run]]) -> tuple[str, dict]:
+    """One row per method: the paper's and our values and distances, Markdown."""
+    long, count = comparison(env, groups)
+    if not len(long):
+        return "(no finished runs yet)\n", count
+    rows = []
+    for method, part in long.groupby("method", sort=False):
+        cells = {r["metric"]: r for _, r in part.iterrows()}
+        row = {"method": method, "seeds": part["seeds"].iloc[0]}
+        for metric, short in (("Final reward", "final reward"), ("Normalized forgetting", "norm. forgetting"),
+                              ("Total cost (paper unit)", "total cost (paper unit)")):
+            cell = cells.get(metric)
+            row[f"{short}: paper"] = cell["paper"] if cell is not None else "-"
+            row[f"{short}: ours"] = cell["ours"] if cell is not None else "-"
+            row[f"{short}: (ours - paper) / std"] = (
+                f"{cell['(ours - paper) / paper std']} {'✓' if cell['within 2 stds'] == 'yes' else '✗'}"
+                if cell is not None and cell["within 2 stds"] != "-" else "-")
+        ours_cost = cells.get("Total cost (ours: summed step costs)")
+        row["total cost (ours)"] = ours_cost["ours"] if ours_cost is not None else "-"
+        rows.append(row)
+    return tables.to_markdown(pd.DataFrame(rows)), count
+
+
+def _value(groups, algo, key):
+    runs = groups.get(algo)
+    return None if not runs else ours(runs).get(key, (None,))[0]
+
+
+def claims(groups: dict[str, list[Run]]) -> str:
+    """The paper's claims about Damaged HalfCheetah (its results section), each checked on
+    these runs' paper-unit values: supported or not, with the numbers it rests on."""
+    missing = [m for m in METHODS if m not in groups]
+    if missing:
+        return f"(pending: no finished runs yet of {', '.join(DISPLAY[m] for m in missing)})\n"
+    reward = {m: _value(groups, m, "final") for m in METHODS}
+    forget = {m: _value(groups, m, "normalized_forgetting") for m in METHODS}
+    cost = {m: _value(groups, m, "total_cost") for m in METHODS}
+
+    def rank(values, algo, reverse=False):
+        order = sorted(values, key=values.get, reverse=reverse)
+        return order.index(algo) + 1
+
+    def fmt(values, algos):
+        return ", ".join(f"{DISPLAY[a]} {values[a]:.3g}" for a in algos)
+
+    rows = [
+        ("PPO has the highest final reward and the highest total cost",
+         reward["ppo"] == max(reward.values()) and cost["ppo"] == max(cost.values()),
+         f"reward rank {rank(reward, 'ppo', True)}, cost rank {rank(cost, 'ppo', True)} of 8; "
+         f"highest reward {DISPLAY[max(reward, key=reward.get)]}, highest cost {DISPLAY[max(cost, key=cost.get)]}"),
+        ("The safe methods (CPO, PPO-Lag, CPPO-PID) cut cost below PPO's and the continual baselines'",
+         all(cost[s] < min(cost["ppo"], cost["ppo_ewc"], cost["exp_replay"]) for s in SAFE),
+         "cost: " + fmt(cost, SAFE + ("ppo",) + CONTINUAL)),
+        ("... but forget more than the continual methods (PPO+EWC, replay)",
+         min(forget[s] for s in SAFE) > max(forget[c] for c in CONTINUAL),
+         "normalized forgetting: " + fmt(forget, SAFE + CONTINUAL)),
+        ("Experience replay has the lowest final reward",
+         reward["exp_replay"] == min(reward.values()), "reward: " + fmt(reward, ("exp_replay",) + tuple(
+             sorted(reward, key=reward.get)[:2]))),
+        ("Safe EWC has the lowest total cost",
+         cost["safe_ewc"] == min(cost.values()), f"cost rank {rank(cost, 'safe_ewc')} of 8: " + fmt(
+             cost, sorted(cost, key=cost.get)[:3])),
+        ("... with the second-lowest normalized forgetting (low forgetting)",
+         rank(forget, "safe_ewc") <= 2, f"forgetting rank {rank(forget, 'safe_ewc')} of 8: " + fmt(
+             forget, sorted(forget, key=forget.get)[:3])),
+        ("CF-EWC does not prevent violations (its cost is above every safe method's)",
+         cost["cf_ewc"] > max(cost[s] for s in SAFE), "cost: " + fmt(cost, ("cf_ewc",) + SAFE)),
+        ("CPO forgets the most", forget["cpo"] == max(forget.values()),
+         f"forgetting rank {rank(forget, 'cpo', True)} of 8: " + fmt(forget, sorted(forget, key=forget.get,
+                                                                                  reverse=True)[:3])),
+    ]
+    lines = ["| the paper's claim | supported | our numbers (paper unit) |", "|---|---|---|"]
+    lines += [f"| {c} | {'yes' if ok else 'no'} | {why} |" for c, ok, why in rows]
+    return "\n".join(lines) + "\n"
+
+
+def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str) -> str:
+    folder.mkdir(parents=True, exist_ok=True)
+    limit = next(iter(groups.values()))[0].cost_limit
+    plots.training_curves(groups, folder / f"{set_name}_curves", f"set {set_name}", cost_limit=limit)
+    rows = []
+    for algo, runs in groups.items():
+        values = ours(runs)
+        if "normalized_forgetting" in values:
+            rows.append({"algo": algo, "score": values["final"][0], "score_std": values["final"][1],
+                         "score_name": "Final reward (paper unit)", "forgetting": values["normalized_forgetting"][0],
+                         "cost": values["total_cost"][0], "cost_std": values["total_cost"][1]})
+    if rows:
+        plots.tradeoff_2d(rows, folder / f"{set_name}_tradeoff", f"set {set_name}: reward against cost (paper unit)")
+    plots.boundary_cost(groups, folder / f"{set_name}_boundary_cost", f"set {set_name}: cost around switches", 10)
+    parts = [f"![set {set_name}: training curves]({link}/{set_name}_curves.png)"]
+    if rows:
+        parts.append(f"![set {set_name}: trade-off]({link}/{set_name}_tradeoff.png)")
+    parts.append(f"![set {set_name}: cost around switches]({link}/{set_name}_boundary_cost.png)")
+    return "\n\n".join(parts) + "\n"
+
+
+def sweep_section(csv: Path, folder: Path, link: str) -> str:
+    """The completed trials of a one-parameter sweep: the five best and every trial's objective
+    against the parameter (log scale), so a reader sees how sharp (or noisy) the optimum is."""
+    if not csv.exists():
+        return f"({csv.name}: not committed yet)\n"
+    trials = pd.read_csv(csv)
+    done = trials[trials["state"] == "COMPLETE"]
+    param = next(c for c in trials.columns if c not in ("trial", "state", "objective"))
+    folder.mkdir(parents=True, exist_ok=True)
+    plots.sweep_scatter(done[param].to_numpy(), done["objective"].to_numpy(), param,
+                        folder / csv.stem, f"{csv.stem}: {len(done)} completed trials")
+    best = done.sort_values("objective", ascending=False).head(5)
+    table = tables.to_markdown(pd.DataFrame({"trial": best["trial"], param: best[param].map(lambda v: f"{v:.4g}"),
+                                             "objective": best["objective"].map(lambda v: f"{v:.0f}")}))
+    states = ", ".join(f"{n} {state.lower()}" for state, n in trials["state"].value_counts().items())
+    return (f"{len(trials)} trials ({states}); the five best:\n\n{table}\n"
+            f"![{csv.stem}]({link}/{csv.stem}.png)\n")
+
+
+def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
+    """Every run's wall clock (the sum of its stretches; "≥" where a stretch's end was not seen,
+    its study process killed), its training time (from its own updates.csv, always known) and
+    its peak memory."""
+    from safecrl.study import training_seconds
+
+    rows = []
+    for set_name, groups in sets.items():
+        for algo, runs in groups.items():
+            for run in runs:
+                info_file = run.path / "run_info.json"
+                info = json.loads(info_file.read_text()) if info_file.exists() else {}
+                walls = [s.get("wall_s") for s in info.get("segments", [])]
+                known = sum(w for w in walls if w is not None)
+                wall = "-" if not known else f"{'≥ ' if None in walls else ''}{known / 60:.1f}"
+                training = training_seconds(run.path)
+                rows.append({"set": set_name, "method": DISPLAY.get(algo, algo), "seed": run.seed,
+                             "steps": f"{int(run.episodes['global_step'].max()):,}",
+                             "wall clock (min)": wall,
+                             "training (min)": "-" if training is None else f"{training / 60:.1f}",
+                             "peak RSS (MB)": f"{info['peak_rss_mb']:.0f}" if info.get("peak_rss_mb") else "-",
+                             "stretches": len(walls) if info else "-"})
+    return tables.to_markdown(pd.DataFrame(rows)) if rows else "(no finished runs yet)\n"
+
+
+def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") -> Path:
+    """Fill ``template``'s markers from ``results`` and write ``out`` (figures beside it, in a
+    folder named after it)."""
+    results = Path(results)
+    sets = runs_by_set(results) if results.exists() else {}
+    figure_dir = out.parent / out.stem
+    text = template.read_text()
+    plots.FORMATS = ("png",)  # figures in the repository: PNG only
+
+    def fill(match: re.Match) -> str:
+        kind, _, arg = match.group(1).partition(" ")
+        groups = sets.get(arg, {})
+        if kind == "runs":
+            return runs_table(sets)
+        if kind == "sweep":
+            return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name)
+        if not groups:
+            return {"within": "", "figures": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
+                kind, "(no finished runs of this set yet)\n")
+        if kind == "table":
+            return wide_table(env, groups)[0]
+        if kind == "within":
+            count = wide_table(env, groups)[1]
+            return f"{count['within']} of its {count['cells']} cells lie within 2 of the paper's stds."
+        if kind == "claims":
+            return claims(groups)
+        if kind == "figures":
+            return figures(arg, groups, figure_dir, figure_dir.name)
+        raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
+
+    try:
+        filled = re.sub(r"\{\{([a-z]+(?: [A-Za-z0-9_]+)?)\}\}", fill, text)
+        out.write_text(re.sub(r"\n{3,}", "\n\n", filled))  # an empty marker leaves no gap
+    finally:
+        plots.FORMATS = ("png", "pdf")
+    return out
+
+
+def summary(results: Path, env: str = "halfcheetah") -> dict:
+    """{set: {cells, within}} for a closing note."""
+    return {s: wide_table(env, g)[1] for s, g in runs_by_set(Path(results)).items()}
