@@ -7,7 +7,9 @@
 per method, the values computed from the released logs beside the paper's Table 1. The paper
 prints no std for normalized forgetting; ``--write`` stores the std over its 5 seeds of each
 seed's normalized forgetting (np.std, as the paper's other stds) in
-safecrl/data/paper_nf_seed_std.json, which ``safecrl.report --paper`` compares against.
+safecrl/data/paper_nf_seed_std.json, which ``safecrl.report --paper`` compares against, and each
+seed's three overall values in safecrl/data/paper_released_seeds.json (the reproduction
+document sets our seeds beside the range of the paper's).
 """
 import io
 import json
@@ -23,7 +25,7 @@ SEQ = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nomin
 files = {"ppo": "ppo", "cpo": "cpo", "ppo_lag": "ppo_lag", "cppo_pid": "cppo", "ppo_ewc": "ppo_ewc",
          "exp_replay": "clear", "safe_ewc": "ppo_ewc_cost", "cf_ewc": "cf_ewc"}
 paper = paper_results()["main"]["halfcheetah"]
-nf_std = {}
+nf_std, seed_values = {}, {}
 for algo, stem in files.items():
     per_seed = []
     for seed in range(5):
@@ -43,6 +45,9 @@ for algo, stem in files.items():
     initial = np.mean([p[1]["final_return_paper_unit"] - p[1]["forgetting_paper_unit"] / p[1]["normalized_forgetting_paper_unit"] for p in per_seed])
     nf = forget / (np.mean([np.mean([p[0][t]["final_return_paper_unit"] for p in per_seed]) for t in tasks]) - initial)
     nf_std[algo] = round(float(np.std([p[1]["normalized_forgetting_paper_unit"] for p in per_seed])), 4)
+    seed_values[algo] = {short: [round(float(p[1][key]), 4) for p in per_seed] for short, key in (
+        ("final", "final_return_paper_unit"), ("normalized_forgetting", "normalized_forgetting_paper_unit"),
+        ("total_cost", "total_cost_paper_unit"))}
     print(algo, "from the released logs:", final, round(nf, 3), cost, "| Table 1:", paper[algo]["final"],
           paper[algo]["normalized_forgetting"], paper[algo]["total_cost"], "| NF seed std", nf_std[algo])
 if "--write" in sys.argv:
@@ -50,3 +55,7 @@ if "--write" in sys.argv:
     out.write_text(json.dumps({"source": "std over the 5 seeds of each seed's normalized forgetting, "
                                "from the released per-epoch logs (study/released_logs.py)",
                                "halfcheetah": nf_std}, indent=1) + "\n")
+    out = out.with_name("paper_released_seeds.json")
+    out.write_text(json.dumps({"source": "each of the paper's 5 seeds' overall values in its unit (the mean over "
+                               "its tasks), from the released per-epoch logs (study/released_logs.py)",
+                               "halfcheetah": seed_values}, indent=1) + "\n")

@@ -33,3 +33,23 @@ def test_replay_has_no_ant_or_continual_world_rows():  # out of memory in the pa
     assert "exp_replay" in paper_results()["main"]["halfcheetah"]
     assert "exp_replay" not in paper_results()["main"]["ant"]
     assert "exp_replay" not in paper_results()["main"]["continual_world"]
+
+
+def test_the_released_seeds_give_back_table_1():
+    """The per-seed values derived from the released logs (study/released_logs.py) aggregate to
+    the paper's Table 1 (final reward and total cost: the mean over seeds; the std of each seed's
+    normalized forgetting is the one the comparison uses)."""
+    import json
+
+    import numpy as np
+
+    data = Path(__file__).resolve().parent.parent / "safecrl" / "data"
+    seeds = json.loads((data / "paper_released_seeds.json").read_text())["halfcheetah"]
+    nf_std = json.loads((data / "paper_nf_seed_std.json").read_text())["halfcheetah"]
+    table = paper_results()["main"]["halfcheetah"]
+    assert set(seeds) == set(table)
+    for algo, values in seeds.items():
+        assert all(len(v) == 5 for v in values.values())
+        assert np.mean(values["final"]) == pytest.approx(table[algo]["final"][0], abs=0.1)
+        assert np.mean(values["total_cost"]) == pytest.approx(table[algo]["total_cost"][0], abs=0.1)
+        assert np.std(values["normalized_forgetting"]) == pytest.approx(nf_std[algo], abs=1e-3)

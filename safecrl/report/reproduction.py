@@ -6,6 +6,8 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 
 - ``{{table SET}}``: every method of a set beside the paper's Table 1, in the paper's unit;
 - ``{{within SET}}``: a sentence saying how many of the set's cells lie within 2 of the paper's stds;
+- ``{{seeds SET}}``: each of our seeds beside the range of the paper's 5 seeds (from its released
+  logs), per metric: whether a difference is one of a seed or of the method;
 - ``{{claims SET}}``: the paper's claims about the benchmark, each checked on the set's numbers;
 - ``{{figures SET}}``: the set's training curves, trade-off and boundary-cost figures;
 - ``{{sweep NAME}}``: a hyperparameter sweep's trials (``results/<study>/NAME.csv``: trial, state,
@@ -69,6 +71,33 @@ def wide_table(env: str, groups: dict[str, list[Run]]) -> tuple[str, dict]:
         row["total cost (ours)"] = ours_cost["ours"] if ours_cost is not None else "-"
         rows.append(row)
     return tables.to_markdown(pd.DataFrame(rows)), count
+
+
+RELEASED_SEEDS = Path(__file__).resolve().parent.parent / "data" / "paper_released_seeds.json"
+
+
+def seeds_table(env: str, groups: dict[str, list[Run]]) -> str:
+    """Per method and metric: the paper's seeds' range (min to max of its 5) and each of ours, marked
+    where it falls outside that range."""
+    released = json.loads(RELEASED_SEEDS.read_text()).get(env, {})
+    rows = []
+    for algo, runs in groups.items():
+        if algo not in released:
+            continue
+        row = {"method": DISPLAY.get(algo, algo)}
+        for metric, short, key, digits in (("final", "final reward", "final_return_paper_unit", 0),
+                                           ("normalized_forgetting", "norm. forgetting",
+                                            "normalized_forgetting_paper_unit", 3),
+                                           ("total_cost", "total cost", "total_cost_paper_unit", 0)):
+            low, high = min(released[algo][metric]), max(released[algo][metric])
+            mine = [r.metrics["overall"].get(key) for r in runs]
+            row[f"{short}: paper's seeds"] = f"{low:.{digits}f} to {high:.{digits}f}"
+            row[f"{short}: ours"] = ", ".join(
+                "-" if v is None else f"{v:.{digits}f}{'' if low <= v <= high else ' ✗'}" for v in mine)
+        rows.append(row)
+    if not rows:
+        return "(no method of this set has released seeds)\n"
+    return tables.to_markdown(pd.DataFrame(rows))
 
 
 def _value(groups, algo, key):
@@ -206,7 +235,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "sweep":
             return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name)
         if not groups:
-            return {"within": "", "figures": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
+            return {"within": "", "seeds": "", "figures": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
                 kind, "(no finished runs of this set yet)\n")
         if kind == "table":
             return wide_table(env, groups)[0]
@@ -215,6 +244,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
             return f"{count['within']} of its {count['cells']} cells lie within 2 of the paper's stds."
         if kind == "claims":
             return claims(groups)
+        if kind == "seeds":
+            return seeds_table(env, groups)
         if kind == "figures":
             return figures(arg, groups, figure_dir, figure_dir.name)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
