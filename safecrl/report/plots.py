@@ -225,9 +225,8 @@ def _around_switch(run: Run, index: int, k: int) -> np.ndarray:
 
 def _switch_axes(ax, k: int) -> None:
     ax.axvline(-0.5, color="k", lw=0.8, ls="--")
-    ticks = np.arange(-k, k)
-    step = max(1, k // 5)
-    ax.set_xticks(ticks[::step])
+    step = 5 if k >= 10 else 2 if k >= 4 else 1  # a few round ticks: -10, -5, 0, 5
+    ax.set_xticks([t for t in range(-k, k) if t % step == 0])
     ax.set_xlabel("episodes from the switch")
 
 
@@ -260,6 +259,7 @@ def boundary_cost_each(groups: dict[str, list[Run]], path: Path, title: str, k: 
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     axes.flat[cols - 1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.subplots_adjust(hspace=0.55)  # room for each row's x label below and the next row's titles
     fig.suptitle(f"{title}\n{budget(next(iter(groups.values())))}; mean over seeds, band over seeds", y=1.02)
     return save(fig, path)
 
