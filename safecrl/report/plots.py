@@ -180,28 +180,38 @@ def sweep_scatter(values: np.ndarray, objectives: np.ndarray, name: str, path: P
     return save(fig, path)
 
 
-def tradeoff_2d(rows: list[dict], path: Path, title: str) -> list[Path]:
+def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "total cost") -> list[Path]:
     """Total cost (log) against reward with error bars over seeds; normalized forgetting as the
-    points' colour."""
+    points' colour. A row with ``paper_score`` and ``paper_cost`` also draws the paper's value
+    (an open square, its std as error bars) and a thin line from it to ours."""
     fig, ax = plt.subplots(figsize=(7.5, 5))
     forgetting = [r["forgetting"] for r in rows]
     norm = plt.Normalize(min(forgetting, default=0), max(forgetting, default=1))
     logs = {r["algo"]: np.log10(_log_cost(r["cost"])[0]) for r in rows}
     low, high = min(logs.values(), default=0), max(logs.values(), default=1)
     positions = {a: (v - low) / (high - low) if high > low else 0.0 for a, v in logs.items()}
-    floored = False
+    floored = paper_drawn = False
     for row in rows:
         cost, zero = _log_cost(row["cost"])
         floored |= zero
         xerr = row.get("cost_std") or 0.0
         ax.errorbar(cost, row["score"], xerr=[[min(xerr, cost * 0.99)], [xerr]], yerr=row.get("score_std") or 0.0,
                     fmt="o", ms=7, color=plt.cm.viridis(norm(row["forgetting"])), ecolor="0.5", capsize=3)
+        if row.get("paper_cost") is not None:
+            paper_cost, paper_std = _log_cost(row["paper_cost"])[0], row.get("paper_cost_std") or 0.0
+            ax.errorbar(paper_cost, row["paper_score"], xerr=[[min(paper_std, paper_cost * 0.99)], [paper_std]],
+                        yerr=row.get("paper_score_std") or 0.0, fmt="s", ms=7, mfc="none", color="0.35",
+                        ecolor="0.75", capsize=2, label="the paper (Table 1), ± its std" if not paper_drawn else None)
+            ax.plot([paper_cost, cost], [row["paper_score"], row["score"]], color="0.6", lw=0.7, ls=":")
+            paper_drawn = True
         right_half = positions.get(row["algo"], 0) > 0.5  # label toward the middle, off the frame
         ax.annotate(display_name(row["algo"], 28), (cost, row["score"]), xytext=(-6 if right_half else 6, 5),
                     textcoords="offset points", fontsize=8, ha="right" if right_half else "left")
     ax.set_xscale("log")
-    ax.set_xlabel("total cost (log)")
+    ax.set_xlabel(f"{cost_name}, log scale")
     ax.set_ylabel(rows[0]["score_name"].lower() if rows else "reward")
+    if paper_drawn:
+        ax.legend(loc="lower left", fontsize=7)
     colorbar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax)
     colorbar.set_label("normalized forgetting")
     ax.set_title(f"{title}\nmean over seeds, error bars +- std; up and to the left is better", fontsize=9)

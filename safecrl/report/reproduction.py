@@ -29,7 +29,7 @@ import pandas as pd
 
 from safecrl.paper import DISPLAY
 from safecrl.report import plots, tables
-from safecrl.report.paper import comparison, ours
+from safecrl.report.paper import comparison, ours, paper_row
 from safecrl.report.runs import Run, find_runs
 
 METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
@@ -153,7 +153,7 @@ def claims(groups: dict[str, list[Run]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str) -> str:
+def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str, env: str) -> str:
     folder.mkdir(parents=True, exist_ok=True)
     limit = next(iter(groups.values()))[0].cost_limit
     plots.training_curves(groups, folder / f"{set_name}_curves", f"set {set_name}", cost_limit=limit)
@@ -161,11 +161,17 @@ def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str
     for algo, runs in groups.items():
         values = ours(runs)
         if "normalized_forgetting" in values:
-            rows.append({"algo": algo, "score": values["final"][0], "score_std": values["final"][1],
-                         "score_name": "Final reward (paper unit)", "forgetting": values["normalized_forgetting"][0],
-                         "cost": values["total_cost"][0], "cost_std": values["total_cost"][1]})
+            row = {"algo": algo, "score": values["final"][0], "score_std": values["final"][1],
+                   "score_name": "Final reward (paper unit)", "forgetting": values["normalized_forgetting"][0],
+                   "cost": values["total_cost"][0], "cost_std": values["total_cost"][1]}
+            paper = paper_row(env, algo)
+            if paper is not None:
+                row.update(paper_score=paper["final"][0], paper_score_std=paper["final"][1],
+                           paper_cost=paper["total_cost"][0], paper_cost_std=paper["total_cost"][1])
+            rows.append(row)
     if rows:
-        plots.tradeoff_2d(rows, folder / f"{set_name}_tradeoff", f"set {set_name}: reward against cost (paper unit)")
+        plots.tradeoff_2d(rows, folder / f"{set_name}_tradeoff", f"set {set_name}: reward against cost, ours and the "
+                          "paper's", cost_name="total cost (paper unit)")
     plots.boundary_cost(groups, folder / f"{set_name}_boundary_cost", f"set {set_name}: cost around switches", 10)
     parts = [f"![set {set_name}: training curves]({link}/{set_name}_curves.png)"]
     if rows:
@@ -247,7 +253,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "seeds":
             return seeds_table(env, groups)
         if kind == "figures":
-            return figures(arg, groups, figure_dir, figure_dir.name)
+            return figures(arg, groups, figure_dir, figure_dir.name, env)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
 
     try:
