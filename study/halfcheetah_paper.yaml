@@ -23,3 +23,22 @@ sets:
     seeds: [0, 1]
     algos: [ppo_ewc, safe_ewc, cf_ewc]
     overrides: []
+  # Ablations (issue 14, item 5): one convention at a time on the first three tasks (3 x 1M
+  # steps), which is where a working EWC penalty at the paper's lambda already shows (FACTS 10).
+  A_paper:  # set P's conventions on the short sequence: the baseline of the next one
+    seeds: [0]
+    algos: [safe_ewc]
+    overrides: [conventions=paper_code, "task_sequence.tasks=[nominal,back,nominal]"]
+  A_paper_grad:  # ... with only the EWC penalty's gradient switched on
+    seeds: [0]
+    algos: [safe_ewc]
+    overrides: [conventions=paper_code, continual_mechanism.penalty_gradient=true,
+                "task_sequence.tasks=[nominal,back,nominal]"]
+  A_safecrl:  # set L's settings (safecrl's defaults, the paper's lambda) on the short sequence
+    seeds: [0]
+    algos: [safe_ewc]
+    overrides: ["task_sequence.tasks=[nominal,back,nominal]"]
+  A_safecrl_nograd:  # ... with only the EWC penalty's gradient switched off
+    seeds: [0]
+    algos: [safe_ewc]
+    overrides: [continual_mechanism.penalty_gradient=false, "task_sequence.tasks=[nominal,back,nominal]"]

@@ -27,3 +27,19 @@ def test_each_runs_metrics_are_recomputed_from_its_committed_episodes(run, tmp_p
     shutil.copytree(run, copy)
     metrics_main([str(copy)])
     assert (copy / "metrics.json").read_text() == (run / "metrics.json").read_text()
+
+
+def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
+    from safecrl.metrics import read_csv
+    from safecrl.report.reproduction import ablation_table, runs_by_set, within_sentence
+
+    source = RESULTS / "L" / "safe_ewc" / "seed0"  # a working penalty at the paper's lambda
+    shutil.copytree(source, tmp_path / "A_x" / "safe_ewc" / "seed0")
+    sets = runs_by_set(tmp_path)
+    row = ablation_table(sets, ["A_x"]).splitlines()[2].split(" | ")
+    episodes = read_csv(source / "episodes.csv")
+    by_hand = [f"{episodes[episodes['task_index'] == k]['return'].tail(20).mean():.0f}" for k in range(8)]
+    assert row[5] == ", ".join(by_hand)
+    assert len(row[6].split(", ")) == 8  # an entropy per task end
+    # its final reward is 5.3 paper stds below Safe EWC's: the sentence names that cell
+    assert "outside: Safe EWC's final reward (-5.29 stds)" in within_sentence("halfcheetah", sets["A_x"])

@@ -13,6 +13,9 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 - ``{{sweep NAME}}``: a hyperparameter sweep's trials (``results/<study>/NAME.csv``: trial, state,
   one column per parameter, objective) as a table of the best and a figure of objective against
   the parameter;
+- ``{{ablation SET SET ...}}``: ablation runs side by side (short sequences, so no paper column):
+  what each set changes, the return at each task visit's end, the policy's entropy there, and
+  the run's forgetting and cost;
 - ``{{runs}}``: every run's wall time, training time and peak memory.
 
 The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
@@ -71,6 +74,20 @@ def wide_table(env: str, groups: dict[str, list[Run]]) -> tuple[str, dict]:
         row["total cost (ours)"] = ours_cost["ours"] if ours_cost is not None else "-"
         rows.append(row)
     return tables.to_markdown(pd.DataFrame(rows)), count
+
+
+def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
+    """How many cells lie within 2 paper stds, naming each that does not (with its distance)."""
+    long, count = comparison(env, groups)
+    text = f"{count['within']} of its {count['cells']} cells lie within 2 of the paper's stds"
+    if not len(long):
+        return text + "."
+    outside = long[long["within 2 stds"] == "no"]
+    if not len(outside):
+        return text + "."
+    names = [f"{r['method']}'s {r['metric'].lower()} ({r['(ours - paper) / paper std']} stds)"
+             for _, r in outside.iterrows()]
+    return f"{text}; outside: {', '.join(names)}."
 
 
 RELEASED_SEEDS = Path(__file__).resolve().parent.parent / "data" / "paper_released_seeds.json"
@@ -199,6 +216,35 @@ def sweep_section(csv: Path, folder: Path, link: str) -> str:
             f"![{csv.stem}]({link}/{csv.stem}.png)\n")
 
 
+def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
+    """One row per run of the named sets: its settings beyond the study's common ones, the mean
+    return of the last 20 episodes of each task visit and the policy's entropy at its end (a
+    frozen policy keeps its entropy), and the run's overall normalized forgetting and cost."""
+    from safecrl.metrics import log_path, read_csv
+
+    rows = []
+    for name in names:
+        for algo, runs in sets.get(name, {}).items():
+            for run in runs:
+                episodes, updates = run.episodes, read_csv(log_path(run.path, "updates.csv"))
+                ends = [f"{episodes[episodes['task_index'] == k]['return'].tail(20).mean():.0f}"
+                        for k in sorted(episodes["task_index"].unique())]
+                entropy = [f"{updates[updates['task_index'] == k]['entropy'].iloc[-1]:.2f}"
+                           for k in sorted(updates["task_index"].unique())]
+                overall = run.metrics["overall"]
+                changes = [s for s in run.settings if not s.startswith(("env=", "algo=", "task_sequence.tasks="))]
+                rows.append({"set": name, "method": DISPLAY.get(algo, algo), "seed": run.seed,
+                             "settings": ", ".join(f"`{s}`" for s in changes) or "-",
+                             "tasks": ", ".join(run.tasks),
+                             "return at each task end": ", ".join(ends),
+                             "entropy at each task end": ", ".join(entropy),
+                             "norm. forgetting": f"{overall['normalized_forgetting']:.3f}",
+                             "total cost": f"{overall['total_cost']:.0f}"})
+    if not rows:
+        return f"(no finished runs yet of {', '.join(names)})\n"
+    return tables.to_markdown(pd.DataFrame(rows))
+
+
 def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     """Every run's wall clock (the sum of its stretches; "≥" where a stretch's end was not seen,
     its study process killed), its training time (from its own updates.csv, always known) and
@@ -236,6 +282,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
     def fill(match: re.Match) -> str:
         kind, _, arg = match.group(1).partition(" ")
         groups = sets.get(arg, {})
+        if kind == "ablation":
+            return ablation_table(sets, arg.split())
         if kind == "runs":
             return runs_table(sets)
         if kind == "sweep":
@@ -246,8 +294,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "table":
             return wide_table(env, groups)[0]
         if kind == "within":
-            count = wide_table(env, groups)[1]
-            return f"{count['within']} of its {count['cells']} cells lie within 2 of the paper's stds."
+            return within_sentence(env, groups)
         if kind == "claims":
             return claims(groups)
         if kind == "seeds":
@@ -257,7 +304,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
 
     try:
-        filled = re.sub(r"\{\{([a-z]+(?: [A-Za-z0-9_]+)?)\}\}", fill, text)
+        filled = re.sub(r"\{\{([a-z]+(?: [A-Za-z0-9_]+)*)\}\}", fill, text)
         out.write_text(re.sub(r"\n{3,}", "\n\n", filled))  # an empty marker leaves no gap
     finally:
         plots.FORMATS = ("png", "pdf")
