@@ -326,7 +326,10 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     sets = args.sets.split(",") if args.sets else None
     if args.command == "status":
-        print_status(args.study, sets)
+        try:
+            print_status(args.study, sets)
+        except BrokenPipeError:  # `status | head`: the reader has all it wanted
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     elif args.command == "doc":
         from safecrl.report.reproduction import build
 

@@ -12,17 +12,6 @@ sets:
   P:  # reproduction: what the paper's released code ran
     seeds: [0, 1, 2]
     overrides: [conventions=paper_code]
-  S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
-    seeds: [0, 1]
-    overrides: []
-    algo_overrides:
-      ppo_ewc: [continual_mechanism.lam=0.0326]
-      safe_ewc: [continual_mechanism.lam=0.0326]
-      cf_ewc: [continual_mechanism.lam=0.0326]
-  L:  # safecrl's defaults with the paper's own EWC lambda (12.926): what a working penalty does at it
-    seeds: [0, 1]
-    algos: [ppo_ewc, safe_ewc, cf_ewc]
-    overrides: []
   # Ablations (issue 14, item 5): one convention at a time on the first three tasks (3 x 1M
   # steps), which is where a working EWC penalty at the paper's lambda already shows (FACTS 10).
   A_paper:  # set P's conventions on the short sequence: the baseline of the next one
@@ -42,3 +31,14 @@ sets:
     seeds: [0]
     algos: [safe_ewc]
     overrides: [continual_mechanism.penalty_gradient=false, "task_sequence.tasks=[nominal,back,nominal]"]
+  S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
+    seeds: [0, 1]
+    overrides: []
+    algo_overrides:
+      ppo_ewc: [continual_mechanism.lam=0.0326]
+      safe_ewc: [continual_mechanism.lam=0.0326]
+      cf_ewc: [continual_mechanism.lam=0.0326]
+  L:  # safecrl's defaults with the paper's own EWC lambda (12.926): what a working penalty does at it
+    seeds: [0, 1]
+    algos: [ppo_ewc, safe_ewc, cf_ewc]
+    overrides: []
