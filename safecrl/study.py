@@ -225,11 +225,19 @@ def training_seconds(run_dir: Path) -> float | None:
     return float((steps / updates["steps_per_s"]).sum())
 
 
+def select(runs: list[StudyRun], only: list[str]) -> list[StudyRun]:
+    """The runs named by ``only`` (run keys, algos or sets), in the order named: a priority
+    list; the study's own order within each name."""
+    def first_match(run):
+        return next((i for i, o in enumerate(only) if o in (run.key, run.algo, run.set)), None)
+    return sorted((r for r in runs if first_match(r) is not None), key=first_match)
+
+
 def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
               only: list[str] | None = None) -> int:
     study, runs = load_study(name, sets)
     if only:
-        runs = [r for r in runs if any(o in (r.key, r.algo, r.set) for o in only)]
+        runs = select(runs, only)
     waiting = []
     for run in runs:
         status, _ = state(run)
@@ -322,7 +330,7 @@ def main(argv=None) -> None:
             p.add_argument("--commit", action="store_true", help="git-commit each run's results as they land")
         if name == "run":
             p.add_argument("--jobs", type=int, default=2, help="runs at a time (one core each; default 2)")
-            p.add_argument("--only", help="comma-separated run keys (P/ppo/seed0), algos or sets")
+            p.add_argument("--only", help="comma-separated run keys (P/ppo/seed0), algos or sets: only those, in that order")
     args = parser.parse_args(argv)
     sets = args.sets.split(",") if args.sets else None
     if args.command == "status":

@@ -31,6 +31,10 @@ sets:
     seeds: [0]
     algos: [safe_ewc]
     overrides: [continual_mechanism.penalty_gradient=false, "task_sequence.tasks=[nominal,back,nominal]"]
+  A_replay_1env:  # set P's Exp. Replay stepping one env copy, as the released code did (the whole protocol)
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, num_envs=1]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []

@@ -41,5 +41,6 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     by_hand = [f"{episodes[episodes['task_index'] == k]['return'].tail(20).mean():.0f}" for k in range(8)]
     assert row[5] == ", ".join(by_hand)
     assert len(row[6].split(", ")) == 8  # an entropy per task end
+    assert row[7] == "358" and row[9].startswith("768 / 39")  # final reward (paper unit), total cost
     # its final reward is 5.3 paper stds below Safe EWC's: the sentence names that cell
     assert "outside: Safe EWC's final reward (-5.29 stds)" in within_sentence("halfcheetah", sets["A_x"])

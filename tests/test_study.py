@@ -93,3 +93,12 @@ def test_unknown_study_and_set_are_one_line_errors(tmp_path):
     bad_set = study(tmp_path, "status", "tiny.yaml", "--sets", "Z")
     assert bad_set.returncode != 0 and "--sets Z: not in tiny" in bad_set.stderr
     assert Path(tmp_path).joinpath("study_runs").exists() is False
+
+
+def test_only_selects_and_orders_the_runs_it_names():
+    from safecrl.study import load_study, select
+
+    _, runs = load_study("halfcheetah_paper")
+    chosen = [r.key for r in select(runs, ["P/exp_replay/seed2", "L", "P/exp_replay/seed1"])]
+    assert chosen == ["P/exp_replay/seed2", "L/ppo_ewc/seed0", "L/safe_ewc/seed0", "L/cf_ewc/seed0",
+                      "L/ppo_ewc/seed1", "L/safe_ewc/seed1", "L/cf_ewc/seed1", "P/exp_replay/seed1"]

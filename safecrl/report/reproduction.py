@@ -13,7 +13,7 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 - ``{{sweep NAME}}``: a hyperparameter sweep's trials (``results/<study>/NAME.csv``: trial, state,
   one column per parameter, objective) as a table of the best and a figure of objective against
   the parameter;
-- ``{{ablation SET SET ...}}``: ablation runs side by side (short sequences, so no paper column):
+- ``{{ablation SET SET ...}}``: ablation runs side by side (a name may be SET/algo/seedK) (short sequences, so no paper column):
   what each set changes, the return at each task visit's end, the policy's entropy there, and
   the run's forgetting and cost;
 - ``{{runs}}``: every run's wall time, training time and peak memory.
@@ -216,30 +216,55 @@ def sweep_section(csv: Path, folder: Path, link: str) -> str:
             f"![{csv.stem}]({link}/{csv.stem}.png)\n")
 
 
+_SHARED = ("env=", "algo=", "seed=", "progress=", "tensorboard=", "task_sequence.tasks=")
+
+
+def _overrides(run_dir: Path) -> list[str]:
+    """A run's command-line overrides (an exported result's overrides.yaml, or .hydra/'s); all of
+    them, including those a report treats as not changing results (num_envs)."""
+    from omegaconf import OmegaConf
+
+    for path in (run_dir / "overrides.yaml", run_dir / ".hydra" / "overrides.yaml"):
+        if path.exists():
+            return list(OmegaConf.load(path))
+    return []
+
+
+def _pair(overall: dict, key: str, digits: int) -> str:
+    return " / ".join("-" if overall.get(k) is None else f"{overall[k]:.{digits}f}"
+                      for k in (key, f"{key}_paper_unit"))
+
+
 def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
     """One row per run of the named sets: its settings beyond the study's common ones, the mean
     return of the last 20 episodes of each task visit and the policy's entropy at its end (a
-    frozen policy keeps its entropy), and the run's overall normalized forgetting and cost."""
+    frozen policy keeps its entropy), and the run's overall final reward, normalized forgetting
+    and cost (in our unit and the paper's)."""
     from safecrl.metrics import log_path, read_csv
 
     rows = []
     for name in names:
-        for algo, runs in sets.get(name, {}).items():
+        set_name, _, rest = name.partition("/")  # a set, or SET/algo, or SET/algo/seedK
+        want_algo, _, want_seed = rest.partition("/")
+        for algo, runs in sets.get(set_name, {}).items():
             for run in runs:
+                if (want_algo and algo != want_algo) or (want_seed and want_seed != f"seed{run.seed}"):
+                    continue
                 episodes, updates = run.episodes, read_csv(log_path(run.path, "updates.csv"))
                 ends = [f"{episodes[episodes['task_index'] == k]['return'].tail(20).mean():.0f}"
                         for k in sorted(episodes["task_index"].unique())]
                 entropy = [f"{updates[updates['task_index'] == k]['entropy'].iloc[-1]:.2f}"
                            for k in sorted(updates["task_index"].unique())]
                 overall = run.metrics["overall"]
-                changes = [s for s in run.settings if not s.startswith(("env=", "algo=", "task_sequence.tasks="))]
-                rows.append({"set": name, "method": DISPLAY.get(algo, algo), "seed": run.seed,
+                changes = [s for s in _overrides(run.path) if not s.startswith(_SHARED)]
+                rows.append({"set": set_name, "method": DISPLAY.get(algo, algo), "seed": run.seed,
                              "settings": ", ".join(f"`{s}`" for s in changes) or "-",
                              "tasks": ", ".join(run.tasks),
                              "return at each task end": ", ".join(ends),
                              "entropy at each task end": ", ".join(entropy),
-                             "norm. forgetting": f"{overall['normalized_forgetting']:.3f}",
-                             "total cost": f"{overall['total_cost']:.0f}"})
+                             "final reward (paper unit)": f"{overall['final_return_paper_unit']:.0f}",
+                             "norm. forgetting: ours / paper unit": _pair(overall, "normalized_forgetting", 3),
+                             "total cost: ours / paper unit": _pair(overall, "total_cost", 0)})
     if not rows:
         return f"(no finished runs yet of {', '.join(names)})\n"
     return tables.to_markdown(pd.DataFrame(rows))
@@ -304,7 +329,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
 
     try:
-        filled = re.sub(r"\{\{([a-z]+(?: [A-Za-z0-9_]+)*)\}\}", fill, text)
+        filled = re.sub(r"\{\{([a-z]+(?: [A-Za-z0-9_/]+)*)\}\}", fill, text)
         out.write_text(re.sub(r"\n{3,}", "\n\n", filled))  # an empty marker leaves no gap
     finally:
         plots.FORMATS = ("png", "pdf")
