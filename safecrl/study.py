@@ -251,9 +251,19 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
     active: dict[int, tuple[StudyRun, subprocess.Popen, float, object]] = {}
     failed = []
 
-    def stop(signum, frame):  # forward the stop: the runs resume from their checkpoints later
+    def stop(signum, frame):  # forward the stop: the runs checkpoint now and resume from it later
         for _, proc, _, _ in active.values():
             proc.send_signal(signum)
+        deadline = time.time() + 120  # a run checkpoints at the end of its epoch (stop_grace_s)
+        while active and time.time() < deadline:  # record each stretch: its wall time and memory
+            pid, status_code, rusage = os.wait4(-1, os.WNOHANG)
+            if pid in active:
+                run, _, started, lock = active.pop(pid)
+                _record_segment(run, started, rusage, os.waitstatus_to_exitcode(status_code))
+                print(f"stop   {run.key}: checkpointed at step {state(run)[1]:,}", flush=True)
+                lock.close()
+            elif not pid:
+                time.sleep(0.2)
         raise SystemExit(128 + signum)
 
     signal.signal(signal.SIGTERM, stop)

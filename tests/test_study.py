@@ -102,3 +102,18 @@ def test_only_selects_and_orders_the_runs_it_names():
     chosen = [r.key for r in select(runs, ["P/exp_replay/seed2", "L", "P/exp_replay/seed1"])]
     assert chosen == ["P/exp_replay/seed2", "L/ppo_ewc/seed0", "L/safe_ewc/seed0", "L/cf_ewc/seed0",
                       "L/ppo_ewc/seed1", "L/safe_ewc/seed1", "L/cf_ewc/seed1", "P/exp_replay/seed1"]
+
+
+def test_a_stopped_study_records_each_stretch_it_stopped(tmp_path):
+    (tmp_path / "tiny.yaml").write_text(TINY_STUDY)
+    proc = study(tmp_path, "run", "tiny.yaml", "--jobs", "1", "--only", "B", wait=False)
+    checkpoints = tmp_path / "study_runs/tiny/B/ppo_lag/seed0/checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and not any(checkpoints.glob("step_*.pt")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)  # the study process alone: it forwards the stop to its run
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM and "stop   B/ppo_lag/seed0: checkpointed at step" in out
+    segment = json.loads((tmp_path / "study_runs/tiny/B/ppo_lag/seed0.segments.json").read_text())[-1]
+    assert segment["wall_s"] > 0 and segment["peak_rss_mb"] > 50 and segment["returncode"] is not None
+    assert "partial" in study(tmp_path, "status", "tiny.yaml").stdout
