@@ -44,3 +44,14 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     assert row[7] == "358" and row[9].startswith("768 / 39")  # final reward (paper unit), total cost
     # its final reward is 5.3 paper stds below Safe EWC's: the sentence names that cell
     assert "outside: Safe EWC's final reward (-5.29 stds)" in within_sentence("halfcheetah", sets["A_x"])
+
+
+def test_the_papers_claims_checked_on_its_own_table_1():
+    """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
+    forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""
+    from safecrl.report.paper import paper_row
+    from safecrl.report.reproduction import METHODS, _claim_rows
+
+    values = ({m: paper_row("halfcheetah", m)[key][0] for m in METHODS}
+              for key in ("final", "normalized_forgetting", "total_cost"))
+    assert [ok for _, ok, _ in _claim_rows(*values)] == [True, False, False, True, True, True, True, True]

@@ -122,16 +122,9 @@ def _value(groups, algo, key):
     return None if not runs else ours(runs).get(key, (None,))[0]
 
 
-def claims(groups: dict[str, list[Run]]) -> str:
-    """The paper's claims about Damaged HalfCheetah (its results section), each checked on
-    these runs' paper-unit values: supported or not, with the numbers it rests on."""
-    missing = [m for m in METHODS if m not in groups]
-    if missing:
-        return f"(pending: no finished runs yet of {', '.join(DISPLAY[m] for m in missing)})\n"
-    reward = {m: _value(groups, m, "final") for m in METHODS}
-    forget = {m: _value(groups, m, "normalized_forgetting") for m in METHODS}
-    cost = {m: _value(groups, m, "total_cost") for m in METHODS}
-
+def _claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
+    """The paper's claims about Damaged HalfCheetah (its results section), each checked on one
+    set of values per method: (claim, supported, the numbers it rests on)."""
     def rank(values, algo, reverse=False):
         order = sorted(values, key=values.get, reverse=reverse)
         return order.index(algo) + 1
@@ -139,7 +132,7 @@ def claims(groups: dict[str, list[Run]]) -> str:
     def fmt(values, algos):
         return ", ".join(f"{DISPLAY[a]} {values[a]:.3g}" for a in algos)
 
-    rows = [
+    return [
         ("PPO has the highest final reward and the highest total cost",
          reward["ppo"] == max(reward.values()) and cost["ppo"] == max(cost.values()),
          f"reward rank {rank(reward, 'ppo', True)}, cost rank {rank(cost, 'ppo', True)} of 8; "
@@ -152,7 +145,7 @@ def claims(groups: dict[str, list[Run]]) -> str:
          "normalized forgetting: " + fmt(forget, SAFE + CONTINUAL)),
         ("Experience replay has the lowest final reward",
          reward["exp_replay"] == min(reward.values()), "reward: " + fmt(reward, ("exp_replay",) + tuple(
-             sorted(reward, key=reward.get)[:2]))),
+             a for a in sorted(reward, key=reward.get)[:2] if a != "exp_replay"))),
         ("Safe EWC has the lowest total cost",
          cost["safe_ewc"] == min(cost.values()), f"cost rank {rank(cost, 'safe_ewc')} of 8: " + fmt(
              cost, sorted(cost, key=cost.get)[:3])),
@@ -165,8 +158,20 @@ def claims(groups: dict[str, list[Run]]) -> str:
          f"forgetting rank {rank(forget, 'cpo', True)} of 8: " + fmt(forget, sorted(forget, key=forget.get,
                                                                                   reverse=True)[:3])),
     ]
-    lines = ["| the paper's claim | supported | our numbers (paper unit) |", "|---|---|---|"]
-    lines += [f"| {c} | {'yes' if ok else 'no'} | {why} |" for c, ok, why in rows]
+
+
+def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
+    """Each of the paper's claims checked on its own Table 1 and on these runs' paper-unit values."""
+    missing = [m for m in METHODS if m not in groups]
+    if missing:
+        return f"(pending: no finished runs yet of {', '.join(DISPLAY[m] for m in missing)})\n"
+    mine = _claim_rows(*({m: _value(groups, m, key) for m in METHODS}
+                         for key in ("final", "normalized_forgetting", "total_cost")))
+    paper = _claim_rows(*({m: paper_row(env, m)[key][0] for m in METHODS}
+                          for key in ("final", "normalized_forgetting", "total_cost")))
+    lines = ["| the paper's claim | on its Table 1 | on this set | our numbers (paper unit) |", "|---|---|---|---|"]
+    lines += [f"| {c} | {'yes' if p_ok else 'no'} | {'yes' if ok else 'no'} | {why} |"
+              for (c, ok, why), (_, p_ok, _) in zip(mine, paper)]
     return "\n".join(lines) + "\n"
 
 
@@ -321,7 +326,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "within":
             return within_sentence(env, groups)
         if kind == "claims":
-            return claims(groups)
+            return claims(groups, env)
         if kind == "seeds":
             return seeds_table(env, groups)
         if kind == "figures":
