@@ -173,11 +173,13 @@ def publish(name: str, run: StudyRun, do_commit: bool) -> None:
     exported = export(run)
     paths = [exported]
     spec = OmegaConf.load(study_file(name))
-    if "doc" in spec:
-        from safecrl.report.reproduction import build
-
-        out = build(RESULTS_ROOT / spec.name, Path(spec.doc.template), Path(spec.doc.out))
-        paths += [out, out.parent / out.stem]
+    if "doc" in spec:  # in a fresh process: a study runs for days, its report code may change meanwhile
+        built = subprocess.run([sys.executable, "-m", "safecrl.study", "doc", name], capture_output=True, text=True)
+        if built.returncode:
+            print(f"safecrl.study: the document did not build:\n{built.stderr}", flush=True)
+        else:
+            out = Path(spec.doc.out)
+            paths += [out, out.parent / out.stem]
     if do_commit:
         commit(paths, f"results: {run.study}/{run.key}")
 
