@@ -5,6 +5,7 @@ of runs, each with its seeds and overrides (e.g. ``conventions=paper_code``). Ev
 ordinary ``python -m safecrl`` run in ``study_runs/<study>/<set>/<algo>/seed<k>/``.
 
     python -m safecrl.study run halfcheetah_paper --jobs 2      # start or continue, 2 at a time
+    python -m safecrl.study run halfcheetah_paper --only A_paper,P/ppo/seed1   # just these, in this order
     python -m safecrl.study status halfcheetah_paper            # what is done, running, waiting
     python -m safecrl.study export halfcheetah_paper            # finished runs -> results/
     python -m safecrl.study doc halfcheetah_paper               # results/ -> docs/reproduction.md
