@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=safe_ewc
+- seed=0
+- conventions=paper_code
+- continual_mechanism.penalty_gradient=true
+- task_sequence.tasks=[nominal,back,nominal]
