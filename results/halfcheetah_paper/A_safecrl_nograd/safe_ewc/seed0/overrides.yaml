@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=safe_ewc
+- seed=0
+- continual_mechanism.penalty_gradient=false
+- task_sequence.tasks=[nominal,back,nominal]
