@@ -191,6 +191,7 @@ def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "tota
     low, high = min(logs.values(), default=0), max(logs.values(), default=1)
     positions = {a: (v - low) / (high - low) if high > low else 0.0 for a, v in logs.items()}
     floored = paper_drawn = False
+    labels = []
     for row in rows:
         cost, zero = _log_cost(row["cost"])
         floored |= zero
@@ -204,9 +205,13 @@ def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "tota
                         ecolor="0.75", capsize=2, label="the paper (Table 1), ± its std" if not paper_drawn else None)
             ax.plot([paper_cost, cost], [row["paper_score"], row["score"]], color="0.6", lw=0.7, ls=":")
             paper_drawn = True
+        same = [r["algo"] for r in rows if (r["cost"], r["score"]) == (row["cost"], row["score"])]
+        if same[0] != row["algo"]:
+            continue  # one label for points that coincide (e.g. two identical runs)
         right_half = positions.get(row["algo"], 0) > 0.5  # label toward the middle, off the frame
-        ax.annotate(display_name(row["algo"], 28), (cost, row["score"]), xytext=(-6 if right_half else 6, 5),
-                    textcoords="offset points", fontsize=8, ha="right" if right_half else "left")
+        labels.append(ax.annotate(" = ".join(display_name(a, 28) for a in same), (cost, row["score"]),
+                                  xytext=(-6 if right_half else 6, 5), textcoords="offset points",
+                                  fontsize=8, ha="right" if right_half else "left"))
     ax.set_xscale("log")
     ax.set_xlabel(f"{cost_name}, log scale")
     ax.set_ylabel(rows[0]["score_name"].lower() if rows else "reward")
@@ -218,7 +223,26 @@ def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "tota
     ax.margins(0.15)
     if floored:
         ax.text(0.01, 0.01, f"a total cost of 0 is drawn at {ZERO_COST_FLOOR:g}", transform=ax.transAxes, fontsize=7)
+    _spread(fig, labels)
     return save(fig, path)
+
+
+def _spread(fig, labels, rounds: int = 40) -> None:
+    """Move overlapping point labels apart vertically (the lower one down), so none hides another."""
+    renderer = fig.canvas.get_renderer()
+    for _ in range(rounds):
+        moved = False
+        boxes = [label.get_window_extent(renderer) for label in labels]
+        for i in range(len(labels)):
+            for j in range(i + 1, len(labels)):
+                a, b = boxes[i], boxes[j]
+                if a.overlaps(b):
+                    lower = labels[i] if a.y0 < b.y0 else labels[j]
+                    dx, dy = lower.xyann
+                    lower.xyann = (dx, dy - 3)
+                    moved = True
+        if not moved:
+            return
 
 
 def _around_switch(run: Run, index: int, k: int) -> np.ndarray:
