@@ -120,6 +120,8 @@ def training_curves(groups: dict[str, list[Run]], path: Path, title: str, window
     for ax, column in zip(axes, (score, "cost")):
         for label, runs in groups.items():
             mean, low, high = spread(np.array([rolling_curve(r, column, window, grid) for r in runs]), ci)
+            if column != "return":  # a cost or a success rate is never negative: nor is its band
+                low = np.maximum(low, 0)
             line, = ax.plot(grid, mean, lw=1.3, label=f"{display_name(label, 40)} ({len(runs)})")
             ax.fill_between(grid, low, high, alpha=0.18, color=line.get_color(), lw=0)
         _boundaries(ax, any_run, label=ax is axes[0])
@@ -285,7 +287,7 @@ def boundary_cost_each(groups: dict[str, list[Run]], path: Path, title: str, k: 
         for label, runs in groups.items():
             mean, low, high = spread(_per_seed(runs, lambda r: [_around_switch(r, i, k)]), ci)
             line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32))
-            ax.fill_between(offsets, low, high, alpha=0.18, color=line.get_color(), lw=0)
+            ax.fill_between(offsets, np.maximum(low, 0), high, alpha=0.18, color=line.get_color(), lw=0)
         _switch_axes(ax, k)
         ax.set_title(f"switch {i}: {runs0.tasks[i - 1]} -> {runs0.tasks[i]}")
     for ax in axes[:, 0]:
@@ -320,7 +322,7 @@ def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int, 
             if len(seeds):
                 mean, low, high = spread(seeds, ci)
                 line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32))
-                ax.fill_between(offsets, low, high, alpha=0.18, color=line.get_color(), lw=0)
+                ax.fill_between(offsets, np.maximum(low, 0), high, alpha=0.18, color=line.get_color(), lw=0)
     for ax, kind in zip(axes, kinds):
         _switch_axes(ax, k)
         ax.set_title(KIND_TITLES[kind])
