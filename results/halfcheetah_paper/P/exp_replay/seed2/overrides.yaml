@@ -1,0 +1,6 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=exp_replay
+- seed=2
+- conventions=paper_code
