@@ -1,0 +1,6 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=ppo
+- seed=2
+- conventions=paper_code
