@@ -33,7 +33,7 @@ import pandas as pd
 from safecrl.paper import DISPLAY
 from safecrl.report import plots, tables
 from safecrl.report.paper import comparison, ours, paper_row
-from safecrl.report.runs import Run, find_runs
+from safecrl.report.runs import Run, _choices_and_overrides, find_runs
 
 METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
 SAFE, CONTINUAL = ("cpo", "ppo_lag", "cppo_pid"), ("ppo_ewc", "exp_replay")
@@ -224,17 +224,6 @@ def sweep_section(csv: Path, folder: Path, link: str) -> str:
 _SHARED = ("env=", "algo=", "seed=", "progress=", "tensorboard=", "task_sequence.tasks=")
 
 
-def _overrides(run_dir: Path) -> list[str]:
-    """A run's command-line overrides (an exported result's overrides.yaml, or .hydra/'s); all of
-    them, including those a report treats as not changing results (num_envs)."""
-    from omegaconf import OmegaConf
-
-    for path in (run_dir / "overrides.yaml", run_dir / ".hydra" / "overrides.yaml"):
-        if path.exists():
-            return list(OmegaConf.load(path))
-    return []
-
-
 def _pair(overall: dict, key: str, digits: int) -> str:
     return " / ".join("-" if overall.get(k) is None else f"{overall[k]:.{digits}f}"
                       for k in (key, f"{key}_paper_unit"))
@@ -261,7 +250,7 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
                 entropy = [f"{updates[updates['task_index'] == k]['entropy'].iloc[-1]:.2f}"
                            for k in sorted(updates["task_index"].unique())]
                 overall = run.metrics["overall"]
-                changes = [s for s in _overrides(run.path) if not s.startswith(_SHARED)]
+                changes = [s for s in _choices_and_overrides(run.path)[1] if not s.startswith(_SHARED)]  # num_envs too
                 rows.append({"set": set_name, "method": DISPLAY.get(algo, algo), "seed": run.seed,
                              "settings": ", ".join(f"`{s}`" for s in changes) or "-",
                              "tasks": ", ".join(run.tasks),
