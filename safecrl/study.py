@@ -107,7 +107,10 @@ def load_study(name: str, sets: list[str] | None = None) -> tuple[str, list[Stud
 
 # --- the state of one run ------------------------------------------------------------------
 def total_steps(run_dir: Path) -> int | None:
-    config = run_dir / "run_config" / "config.yaml"
+    return _sequence_steps(run_dir / "run_config" / "config.yaml")
+
+
+def _sequence_steps(config: Path) -> int | None:
     if not config.exists():
         return None
     seq = OmegaConf.load(config).task_sequence
@@ -116,8 +119,11 @@ def total_steps(run_dir: Path) -> int | None:
 
 
 def state(run: StudyRun) -> tuple[str, int]:
-    """("finished" | "partial" | "new", steps reached)."""
+    """("finished" | "partial" | "new", steps reached). A run whose results are committed but
+    whose run directory is not here (a new machine keeps only what is committed) is finished."""
     if not (run.run_dir / "run_config" / "config.yaml").exists():
+        if (run.results_dir / "metrics.json").exists():
+            return "finished", _sequence_steps(run.results_dir / "config.yaml")
         return "new", 0
     total = total_steps(run.run_dir)
     points = [int(p.stem.split("_")[1]) for p in checkpoint.list_checkpoints(run.run_dir)]
@@ -321,7 +327,7 @@ def print_status(name: str, sets: list[str] | None) -> None:
     counts: dict[str, int] = {}
     for run in runs:
         status, reached = state(run)
-        total = total_steps(run.run_dir)
+        total = total_steps(run.run_dir) or _sequence_steps(run.results_dir / "config.yaml")
         exported = (run.results_dir / "metrics.json").exists()
         counts[status] = counts.get(status, 0) + 1
         progress = f"{reached:>12,} / {total:,}" if total else ""
