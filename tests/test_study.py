@@ -4,6 +4,7 @@ that safecrl.metrics and safecrl.report read."""
 import gzip
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -83,6 +84,13 @@ def test_a_killed_study_continues_exactly_and_exports_its_results(tmp_path):
     status = study(tmp_path, "status", "tiny.yaml")
     assert status.stdout.count(" finished ") == 3 and status.stdout.count("exported") == 3
     assert "tiny: 3 finished" in status.stdout
+
+    # a new machine keeps only what is committed: results without run directories are done
+    shutil.rmtree(tmp_path / "study_runs")
+    fresh = study(tmp_path, "run", "tiny.yaml")
+    assert fresh.returncode == 0 and "3 of 3 runs finished, 0 to run" in fresh.stdout
+    status = study(tmp_path, "status", "tiny.yaml")
+    assert "tiny: 3 finished" in status.stdout and "9,000 / 9,000" in status.stdout
 
 
 def test_unknown_study_and_set_are_one_line_errors(tmp_path):
