@@ -46,6 +46,23 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     assert "outside: Safe EWC's final reward (-5.29 stds)" in within_sentence("halfcheetah", sets["A_x"])
 
 
+def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):
+    from safecrl.metrics import read_csv
+    from safecrl.report.reproduction import first_task_table, runs_by_set
+
+    for seed in (0, 1):  # set P's PPO seeds, and one run of set S
+        shutil.copytree(RESULTS / "P" / "ppo" / f"seed{seed}", tmp_path / "P" / "ppo" / f"seed{seed}")
+    shutil.copytree(RESULTS / "S" / "ppo" / "seed0", tmp_path / "S" / "ppo" / "seed0")
+    by_hand = []
+    for seed in (0, 1):
+        episodes = read_csv(RESULTS / "P" / "ppo" / f"seed{seed}" / "episodes.csv")
+        by_hand.append(episodes[episodes["global_step"] <= 1_000_000]["return"].tail(20).mean())
+    row = first_task_table(runs_by_set(tmp_path), ["P", "S"]).splitlines()[2].split(" | ")
+    mean, std = sum(by_hand) / 2, abs(by_hand[0] - by_hand[1]) / 2 ** 0.5
+    assert row[1] == f"{mean:.0f} ± {std:.0f} ({by_hand[0]:.0f}, {by_hand[1]:.0f})"
+    assert row[2].startswith("1407 (1407)")  # one seed: no spread
+
+
 def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""

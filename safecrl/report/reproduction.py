@@ -16,6 +16,8 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 - ``{{ablation SET SET ...}}``: ablation runs side by side (a name may be SET/algo/seedK) (short sequences, so no paper column):
   what each set changes, the return at each task visit's end, the policy's entropy there, and
   the run's forgetting and cost;
+- ``{{first_task SET SET ...}}``: the return at the first task's end (the intact body, before any
+  damage or anything to remember) per method and set: how fast each set's conventions learn;
 - ``{{runs}}``: every run's wall time, training time and peak memory.
 
 The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
@@ -229,6 +231,29 @@ def _pair(overall: dict, key: str, digits: int) -> str:
                       for k in (key, f"{key}_paper_unit"))
 
 
+def visit_end_returns(episodes: pd.DataFrame) -> list[float]:
+    """The mean return of the last 20 episodes of each task visit, in order."""
+    return [episodes[episodes["task_index"] == k]["return"].tail(20).mean()
+            for k in sorted(episodes["task_index"].unique())]
+
+
+def first_task_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
+    """One row per method, one column per named set: the return at the first task's end (last 20
+    episodes), mean ± sample std over the set's seeds, with each seed's value."""
+    columns = {}
+    for name in names:
+        for algo, runs in sets.get(name, {}).items():
+            values = [visit_end_returns(run.episodes)[0] for run in runs]
+            mean = sum(values) / len(values)
+            spread = f" ± {pd.Series(values).std():.0f}" if len(values) > 1 else ""
+            columns.setdefault(algo, {})[name] = f"{mean:.0f}{spread} ({', '.join(f'{v:.0f}' for v in values)})"
+    if not columns:
+        return f"(no finished runs yet of {', '.join(names)})\n"
+    rows = [{"method": DISPLAY.get(algo, algo), **{f"set {n}: mean (each seed)": cells.get(n, "-") for n in names}}
+            for algo, cells in sorted(columns.items(), key=lambda kv: METHODS.index(kv[0]) if kv[0] in METHODS else 99)]
+    return tables.to_markdown(pd.DataFrame(rows))
+
+
 def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
     """One row per run of the named sets: its settings beyond the study's common ones, the mean
     return of the last 20 episodes of each task visit and the policy's entropy at its end (a
@@ -245,8 +270,7 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
                 if (want_algo and algo != want_algo) or (want_seed and want_seed != f"seed{run.seed}"):
                     continue
                 episodes, updates = run.episodes, read_csv(log_path(run.path, "updates.csv"))
-                ends = [f"{episodes[episodes['task_index'] == k]['return'].tail(20).mean():.0f}"
-                        for k in sorted(episodes["task_index"].unique())]
+                ends = [f"{end:.0f}" for end in visit_end_returns(episodes)]
                 entropy = [f"{updates[updates['task_index'] == k]['entropy'].iloc[-1]:.2f}"
                            for k in sorted(updates["task_index"].unique())]
                 overall = run.metrics["overall"]
@@ -303,6 +327,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         groups = sets.get(arg, {})
         if kind == "ablation":
             return ablation_table(sets, arg.split())
+        if kind == "first_task":
+            return first_task_table(sets, arg.split())
         if kind == "runs":
             return runs_table(sets)
         if kind == "sweep":
@@ -323,7 +349,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
 
     try:
-        filled = re.sub(r"\{\{([a-z]+(?: [A-Za-z0-9_/]+)*)\}\}", fill, text)
+        filled = re.sub(r"\{\{([a-z_]+(?: [A-Za-z0-9_/]+)*)\}\}", fill, text)
         out.write_text(re.sub(r"\n{3,}", "\n\n", filled))  # an empty marker leaves no gap
     finally:
         plots.FORMATS = ("png", "pdf")
