@@ -289,9 +289,10 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
 
 
 def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
-    """Every run's wall clock (the sum of its stretches; "≥" where a stretch's end was not seen,
-    its study process killed), its training time (from its own updates.csv, always known) and
-    its peak memory."""
+    """Every run's start date, wall clock (the sum of its stretches; "≥" where a stretch's end was
+    not seen, its study process killed), its training time and median training speed (from its
+    own updates.csv, always known) and its peak memory."""
+    from safecrl.metrics import log_path, read_csv
     from safecrl.study import training_seconds
 
     rows = []
@@ -304,10 +305,14 @@ def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
                 known = sum(w for w in walls if w is not None)
                 wall = "-" if not known else f"{'≥ ' if None in walls else ''}{known / 60:.1f}"
                 training = training_seconds(run.path)
+                speed = read_csv(log_path(run.path, "updates.csv"))["steps_per_s"].median()
+                segments = info.get("segments") or [{}]
                 rows.append({"set": set_name, "method": DISPLAY.get(algo, algo), "seed": run.seed,
                              "steps": f"{int(run.episodes['global_step'].max()):,}",
+                             "started": segments[0].get("started", "-")[:10],
                              "wall clock (min)": wall,
                              "training (min)": "-" if training is None else f"{training / 60:.1f}",
+                             "training steps/s (median)": f"{speed:,.0f}",
                              "peak RSS (MB)": f"{info['peak_rss_mb']:.0f}" if info.get("peak_rss_mb") else "-",
                              "stretches": len(walls) if info else "-"})
     return tables.to_markdown(pd.DataFrame(rows)) if rows else "(no finished runs yet)\n"
