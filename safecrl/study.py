@@ -66,6 +66,11 @@ class StudyRun:
         return self.run_dir.parent / f"{self.run_dir.name}.{suffix}"
 
     @property
+    def saved_config(self) -> Path:
+        """The config the run saved when it started: there once the run directory is here."""
+        return self.run_dir / "run_config" / "config.yaml"
+
+    @property
     def results_dir(self) -> Path:
         return RESULTS_ROOT / self.study / self.set / self.algo / f"seed{self.seed}"
 
@@ -121,7 +126,7 @@ def _sequence_steps(config: Path) -> int | None:
 def state(run: StudyRun) -> tuple[str, int]:
     """("finished" | "partial" | "new", steps reached). A run whose results are committed but
     whose run directory is not here (a new machine keeps only what is committed) is finished."""
-    if not (run.run_dir / "run_config" / "config.yaml").exists():
+    if not run.saved_config.exists():
         if (run.results_dir / "metrics.json").exists():
             return "finished", _sequence_steps(run.results_dir / "config.yaml")
         return "new", 0
@@ -135,7 +140,7 @@ def state(run: StudyRun) -> tuple[str, int]:
 
 def command(run: StudyRun) -> list[str]:
     base = [sys.executable, "-m", "safecrl"]
-    if (run.run_dir / "run_config" / "config.yaml").exists():
+    if run.saved_config.exists():
         return [*base, f"resume={run.run_dir}", "progress=false"]  # continues exactly
     return [*base, *run.overrides, f"hydra.run.dir={run.run_dir}"]
 
@@ -367,7 +372,7 @@ def main(argv=None) -> None:
     elif args.command == "export":
         study, runs = load_study(args.study, sets)
         for run in runs:
-            if state(run)[0] == "finished":
+            if state(run)[0] == "finished" and run.saved_config.exists():  # else only committed
                 publish(args.study, run, args.commit)
                 print(run.results_dir)
     else:

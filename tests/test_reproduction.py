@@ -31,7 +31,7 @@ def test_each_runs_metrics_are_recomputed_from_its_committed_episodes(run, tmp_p
 
 def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     from safecrl.metrics import read_csv
-    from safecrl.report.reproduction import ablation_table, runs_by_set, within_sentence
+    from safecrl.report.reproduction import ablation_table, runs_by_set, runs_table, within_sentence
 
     source = RESULTS / "L" / "safe_ewc" / "seed0"  # a working penalty at the paper's lambda
     shutil.copytree(source, tmp_path / "A_x" / "safe_ewc" / "seed0")
@@ -42,6 +42,10 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     assert row[5] == ", ".join(by_hand)
     assert len(row[6].split(", ")) == 8  # an entropy per task end
     assert row[7] == "358" and row[9].startswith("768 / 39")  # final reward (paper unit), total cost
+    runs = runs_table(sets).splitlines()
+    assert runs[0].split(" | ")[7] == "training steps/s (median)"
+    speed = read_csv(source / "updates.csv")["steps_per_s"].median()
+    assert runs[2].split(" | ")[4:8:3] == ["2026-12-15", f"{speed:,.0f}"]  # start date, speed
     # its final reward is 5.3 paper stds below Safe EWC's: the sentence names that cell
     assert "outside: Safe EWC's final reward (-5.29 stds)" in within_sentence("halfcheetah", sets["A_x"])
 

@@ -91,6 +91,9 @@ def test_a_killed_study_continues_exactly_and_exports_its_results(tmp_path):
     assert fresh.returncode == 0 and "3 of 3 runs finished, 0 to run" in fresh.stdout
     status = study(tmp_path, "status", "tiny.yaml")
     assert "tiny: 3 finished" in status.stdout and "9,000 / 9,000" in status.stdout
+    exported = study(tmp_path, "export", "tiny.yaml")  # nothing here to export: the results stand
+    assert exported.returncode == 0 and exported.stdout == "", exported.stderr
+    assert (a / "metrics.json").read_text() == own
 
 
 def test_unknown_study_and_set_are_one_line_errors(tmp_path):

@@ -18,7 +18,7 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   the run's forgetting and cost;
 - ``{{first_task SET SET ...}}``: the return at the first task's end (the intact body, before any
   damage or anything to remember) per method and set: how fast each set's conventions learn;
-- ``{{runs}}``: every run's wall time, training time and peak memory.
+- ``{{runs}}``: every run's start date, wall time, training time and speed, and peak memory.
 
 The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
 holds the committed document to it).
