@@ -35,6 +35,24 @@ sets:
     seeds: [0]
     algos: [exp_replay]
     overrides: [conventions=paper_code, num_envs=1]
+  # The first task alone (1M steps, the intact body: no damage, nothing to remember), where set S
+  # learns less than set P: action clipping flipped under either convention set, PPO.
+  A_first_paper:  # the released code's conventions (raw actions)
+    seeds: [0]
+    algos: [ppo]
+    overrides: [conventions=paper_code, "task_sequence.tasks=[nominal]"]
+  A_first_paper_clip:  # ... with only the actions clipped
+    seeds: [0]
+    algos: [ppo]
+    overrides: [conventions=paper_code, algo.action_clip=true, "task_sequence.tasks=[nominal]"]
+  A_first_safecrl:  # safecrl's defaults (clipped actions)
+    seeds: [0]
+    algos: [ppo]
+    overrides: ["task_sequence.tasks=[nominal]"]
+  A_first_safecrl_raw:  # ... with only the actions raw
+    seeds: [0]
+    algos: [ppo]
+    overrides: [algo.action_clip=false, "task_sequence.tasks=[nominal]"]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []
