@@ -67,6 +67,19 @@ def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):
     assert row[2].startswith("1407 (1407)")  # one seed: no spread
 
 
+def test_progress_lists_each_methods_finished_seeds_per_set(tmp_path):
+    from safecrl.report.reproduction import progress_table, runs_by_set
+
+    for seed in (0, 2):
+        shutil.copytree(RESULTS / "P" / "ppo" / f"seed{seed}", tmp_path / "P" / "ppo" / f"seed{seed}")
+    shutil.copytree(RESULTS / "S" / "ppo_lag" / "seed0", tmp_path / "S" / "ppo_lag" / "seed0")
+    lines = progress_table(runs_by_set(tmp_path), ["P", "S", "L"]).splitlines()
+    assert lines[0].split("|")[1:-1] == [" method ", " set P ", " set S ", " set L "]
+    assert lines[2] == "| PPO | 0, 2 | - | - |"
+    assert lines[3] == "| PPO-Lag | - | 0 | - |"
+    assert lines[4] == "| runs finished | 2 | 1 | 0 |"
+
+
 def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""

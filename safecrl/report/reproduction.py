@@ -18,6 +18,8 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   the run's forgetting and cost;
 - ``{{first_task SET SET ...}}``: the return at the first task's end (the intact body, before any
   damage or anything to remember) per method and set: how fast each set's conventions learn;
+- ``{{progress SET SET ...}}``: which seeds of each method have finished, per named set, and the
+  count per set: what the tables so far rest on;
 - ``{{runs}}``: every run's start date, wall time, training time and speed, and peak memory.
 
 The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
@@ -288,6 +290,21 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
     return tables.to_markdown(pd.DataFrame(rows))
 
 
+def progress_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
+    """One row per method, one column per named set: the seeds with committed results, and a last
+    row with each set's number of runs."""
+    algos = sorted({a for n in names for a in sets.get(n, {})},
+                   key=lambda a: METHODS.index(a) if a in METHODS else 99)
+    if not algos:
+        return f"(no finished runs yet of {', '.join(names)})\n"
+    rows = [{"method": DISPLAY.get(a, a),
+             **{f"set {n}": ", ".join(str(r.seed) for r in sets.get(n, {}).get(a, [])) or "-" for n in names}}
+            for a in algos]
+    counts = {f"set {n}": str(sum(len(runs) for runs in sets.get(n, {}).values())) for n in names}
+    rows.append({"method": "runs finished", **counts})
+    return tables.to_markdown(pd.DataFrame(rows))
+
+
 def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     """Every run's start date, wall clock (the sum of its stretches; "≥" where a stretch's end was
     not seen, its study process killed), its training time and median training speed (from its
@@ -336,6 +353,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
             return first_task_table(sets, arg.split())
         if kind == "runs":
             return runs_table(sets)
+        if kind == "progress":
+            return progress_table(sets, arg.split())
         if kind == "sweep":
             return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name)
         if not groups:
