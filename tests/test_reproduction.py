@@ -57,14 +57,25 @@ def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):
     for seed in (0, 1):  # set P's PPO seeds, and one run of set S
         shutil.copytree(RESULTS / "P" / "ppo" / f"seed{seed}", tmp_path / "P" / "ppo" / f"seed{seed}")
     shutil.copytree(RESULTS / "S" / "ppo" / "seed0", tmp_path / "S" / "ppo" / "seed0")
-    by_hand = []
+    by_hand, entropy, evaluation = [], [], []
     for seed in (0, 1):
-        episodes = read_csv(RESULTS / "P" / "ppo" / f"seed{seed}" / "episodes.csv")
+        run = RESULTS / "P" / "ppo" / f"seed{seed}"
+        episodes = read_csv(run / "episodes.csv")
         by_hand.append(episodes[episodes["global_step"] <= 1_000_000]["return"].tail(20).mean())
-    row = first_task_table(runs_by_set(tmp_path), ["P", "S"]).splitlines()[2].split(" | ")
+        updates = read_csv(run / "updates.csv")
+        entropy.append(updates[updates["global_step"] <= 1_000_000]["entropy"].iloc[-1])
+        evals = read_csv(run / "eval.csv")
+        evaluation.append(evals[(evals["global_step"] == 1_000_000) & (evals["eval_task"] == "nominal")]["return"].mean())
+    table = first_task_table(runs_by_set(tmp_path), ["P", "S"]).splitlines()
+    assert table[0].split(" | ")[1:4] == ["set P: training return (each seed)", "set P: entropy",
+                                          "set P: evaluation return"]
+    row = table[2].strip("| ").split(" | ")
     mean, std = sum(by_hand) / 2, abs(by_hand[0] - by_hand[1]) / 2 ** 0.5
     assert row[1] == f"{mean:.0f} ± {std:.0f} ({by_hand[0]:.0f}, {by_hand[1]:.0f})"
-    assert row[2].startswith("1407 (1407)")  # one seed: no spread
+    assert row[2] == f"{sum(entropy) / 2:.2f} ± {abs(entropy[0] - entropy[1]) / 2 ** 0.5:.2f}"
+    assert row[3].startswith(f"{sum(evaluation) / 2:.0f} ± ")
+    assert row[4] == "1407 (1407)"  # one seed: no spread
+    assert float(row[6]) > 2000  # set S's mean action at 1M steps: far above its training episodes
 
 
 def test_progress_lists_each_methods_finished_seeds_per_set(tmp_path):

@@ -16,8 +16,10 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 - ``{{ablation SET SET ...}}``: ablation runs side by side (a name may be SET/algo/seedK) (short sequences, so no paper column):
   what each set changes, the return at each task visit's end, the policy's entropy there, and
   the run's forgetting and cost;
-- ``{{first_task SET SET ...}}``: the return at the first task's end (the intact body, before any
-  damage or anything to remember) per method and set: how fast each set's conventions learn;
+- ``{{first_task SET SET ...}}``: the first task's end (the intact body, before any damage or
+  anything to remember) per method and set: the training episodes' return, the policy's entropy
+  and the evaluation's (mean-action) return: how fast each set's conventions learn, and how
+  much of a difference is exploration noise;
 - ``{{progress SET SET ...}}``: which seeds of each method have finished, per named set, and the
   count per set: what the tables so far rest on;
 - ``{{runs}}``: every run's start date, wall time, training time and speed, and peak memory.
@@ -239,19 +241,43 @@ def visit_end_returns(episodes: pd.DataFrame) -> list[float]:
             for k in sorted(episodes["task_index"].unique())]
 
 
+def first_task_end(run: Run) -> dict[str, float]:
+    """At the first task's end: the mean return of its last 20 training episodes (the stochastic
+    policy, as every metric scores it), the policy's entropy, and the periodic evaluation's mean
+    return there (the mean action: NaN where no evaluation fell on that step)."""
+    from safecrl.metrics import log_path, read_csv
+
+    updates = read_csv(log_path(run.path, "updates.csv"))
+    end = run.steps_per_task[0]
+    evals = run.evals if run.evals is not None else pd.DataFrame(columns=["global_step", "eval_task", "return"])
+    at_end = evals[(evals["global_step"] == end) & (evals["eval_task"] == run.tasks[0])]["return"]
+    return {"training": visit_end_returns(run.episodes)[0],
+            "entropy": float(updates[updates["task_index"] == 0]["entropy"].iloc[-1]),
+            "evaluation": float(at_end.mean()) if len(at_end) else float("nan")}
+
+
 def first_task_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
-    """One row per method, one column per named set: the return at the first task's end (last 20
-    episodes), mean ± sample std over the set's seeds, with each seed's value."""
+    """One row per method; per named set, the first task's end (``first_task_end``): the training
+    return as mean ± sample std over the set's seeds with each seed's value, the entropy and the
+    evaluation return as means over the seeds."""
+    def spread(values, digits):
+        std = f" ± {pd.Series(values).std():.{digits}f}" if len(values) > 1 else ""
+        return f"{sum(values) / len(values):.{digits}f}{std}"
+
     columns = {}
     for name in names:
         for algo, runs in sets.get(name, {}).items():
-            values = [visit_end_returns(run.episodes)[0] for run in runs]
-            mean = sum(values) / len(values)
-            spread = f" ± {pd.Series(values).std():.0f}" if len(values) > 1 else ""
-            columns.setdefault(algo, {})[name] = f"{mean:.0f}{spread} ({', '.join(f'{v:.0f}' for v in values)})"
+            ends = [first_task_end(run) for run in runs]
+            training = [e["training"] for e in ends]
+            columns.setdefault(algo, {}).update({
+                f"set {name}: training return (each seed)":
+                    f"{spread(training, 0)} ({', '.join(f'{v:.0f}' for v in training)})",
+                f"set {name}: entropy": spread([e["entropy"] for e in ends], 2),
+                f"set {name}: evaluation return": spread([e["evaluation"] for e in ends], 0)})
     if not columns:
         return f"(no finished runs yet of {', '.join(names)})\n"
-    rows = [{"method": DISPLAY.get(algo, algo), **{f"set {n}: mean (each seed)": cells.get(n, "-") for n in names}}
+    order = [f"set {n}: {c}" for n in names for c in ("training return (each seed)", "entropy", "evaluation return")]
+    rows = [{"method": DISPLAY.get(algo, algo), **{c: cells.get(c, "-") for c in order}}
             for algo, cells in sorted(columns.items(), key=lambda kv: METHODS.index(kv[0]) if kv[0] in METHODS else 99)]
     return tables.to_markdown(pd.DataFrame(rows))
 
