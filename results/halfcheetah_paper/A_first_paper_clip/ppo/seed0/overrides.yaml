@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=ppo
+- seed=0
+- conventions=paper_code
+- algo.action_clip=true
+- task_sequence.tasks=[nominal]
