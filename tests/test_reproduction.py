@@ -41,7 +41,12 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     by_hand = [f"{episodes[episodes['task_index'] == k]['return'].tail(20).mean():.0f}" for k in range(8)]
     assert row[5] == ", ".join(by_hand)
     assert len(row[6].split(", ")) == 8  # an entropy per task end
-    assert row[7] == "358" and row[9].startswith("768 / 39")  # final reward (paper unit), total cost
+    evals = read_csv(source / "eval.csv")
+    tasks = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]
+    by_hand = [evals[(evals["global_step"] == (k + 1) * 1_000_000) & (evals["eval_task"] == task)]["return"].mean()
+               for k, task in enumerate(tasks)]  # the evaluation on the visit's own task at its last step
+    assert row[7] == ", ".join(f"{v:.0f}" for v in by_hand)
+    assert row[8] == "358" and row[10].startswith("768 / 39")  # final reward (paper unit), total cost
     runs = runs_table(sets).splitlines()
     assert runs[0].split(" | ")[7] == "training steps/s (median)"
     speed = read_csv(source / "updates.csv")["steps_per_s"].median()

@@ -14,8 +14,8 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   one column per parameter, objective) as a table of the best and a figure of objective against
   the parameter;
 - ``{{ablation SET SET ...}}``: ablation runs side by side (a name may be SET/algo/seedK) (short sequences, so no paper column):
-  what each set changes, the return at each task visit's end, the policy's entropy there, and
-  the run's forgetting and cost;
+  what each set changes, the return at each task visit's end, the policy's entropy and the
+  evaluation's mean-action return there, and the run's forgetting and cost;
 - ``{{first_task SET SET ...}}``: the first task's end (the intact body, before any damage or
   anything to remember) per method and set: the training episodes' return, the policy's entropy
   and the evaluation's (mean-action) return: how fast each set's conventions learn, and how
@@ -241,6 +241,19 @@ def visit_end_returns(episodes: pd.DataFrame) -> list[float]:
             for k in sorted(episodes["task_index"].unique())]
 
 
+def visit_end_evaluations(run: Run) -> list[float]:
+    """The periodic evaluation's mean return (the mean action) on each task visit's own task at
+    the visit's last step, in order (NaN where no evaluation fell on that step)."""
+    if run.evals is None:
+        return []
+    ends, step = [], 0
+    for task, steps in zip(run.tasks, run.steps_per_task):
+        step += steps
+        rows = run.evals[(run.evals["global_step"] == step) & (run.evals["eval_task"] == task)]["return"]
+        ends.append(float(rows.mean()) if len(rows) else float("nan"))
+    return ends
+
+
 def first_task_end(run: Run) -> dict[str, float]:
     """At the first task's end: the mean return of its last 20 training episodes (the stochastic
     policy, as every metric scores it), the policy's entropy, and the periodic evaluation's mean
@@ -248,12 +261,9 @@ def first_task_end(run: Run) -> dict[str, float]:
     from safecrl.metrics import log_path, read_csv
 
     updates = read_csv(log_path(run.path, "updates.csv"))
-    end = run.steps_per_task[0]
-    evals = run.evals if run.evals is not None else pd.DataFrame(columns=["global_step", "eval_task", "return"])
-    at_end = evals[(evals["global_step"] == end) & (evals["eval_task"] == run.tasks[0])]["return"]
-    return {"training": visit_end_returns(run.episodes)[0],
+    return {"training": float(visit_end_returns(run.episodes)[0]),
             "entropy": float(updates[updates["task_index"] == 0]["entropy"].iloc[-1]),
-            "evaluation": float(at_end.mean()) if len(at_end) else float("nan")}
+            "evaluation": (visit_end_evaluations(run) or [float("nan")])[0]}
 
 
 def first_task_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
@@ -301,6 +311,7 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
                 ends = [f"{end:.0f}" for end in visit_end_returns(episodes)]
                 entropy = [f"{updates[updates['task_index'] == k]['entropy'].iloc[-1]:.2f}"
                            for k in sorted(updates["task_index"].unique())]
+                evaluation = [f"{value:.0f}" for value in visit_end_evaluations(run)]
                 overall = run.metrics["overall"]
                 changes = [s for s in _choices_and_overrides(run.path)[1] if not s.startswith(_SHARED)]  # num_envs too
                 rows.append({"set": set_name, "method": DISPLAY.get(algo, algo), "seed": run.seed,
@@ -308,6 +319,7 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
                              "tasks": ", ".join(run.tasks),
                              "return at each task end": ", ".join(ends),
                              "entropy at each task end": ", ".join(entropy),
+                             "evaluation return at each task end": ", ".join(evaluation) or "-",
                              "final reward (paper unit)": f"{overall['final_return_paper_unit']:.0f}",
                              "norm. forgetting: ours / paper unit": _pair(overall, "normalized_forgetting", 3),
                              "total cost: ours / paper unit": _pair(overall, "total_cost", 0)})
