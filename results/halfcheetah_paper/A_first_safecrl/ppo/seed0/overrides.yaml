@@ -1,0 +1,6 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=ppo
+- seed=0
+- task_sequence.tasks=[nominal]
