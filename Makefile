@@ -30,8 +30,8 @@ run: install  ## the paper's protocol: PPO on Damaged HalfCheetah Velocity, 8 ta
 quickstart: install  ## the same 8-task cycle with tiny budgets (about a minute)
 	$(PY) -m safecrl experiment=quickstart $(ARGS)
 
-test: install system-deps
-	$(PY) -m pytest -q
+test: install system-deps  ## the suite, one worker per core (tests sharing a live server stay on one worker)
+	$(PY) -m pytest -q -n auto --dist loadgroup
 
 clean:
 	rm -rf outputs multirun .pytest_cache

@@ -3,6 +3,11 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering in tests; set before mujoco loads
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+if os.environ.get("PYTEST_XDIST_WORKER"):  # one xdist worker per core: torch must not take them all
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
 
 from pathlib import Path
 

@@ -15,6 +15,8 @@ import pytest
 
 from services import LocalPostgres, LocalSlurm
 
+pytestmark = pytest.mark.xdist_group("test_cluster")  # one live Slurm and PostgreSQL: one xdist worker
+
 ROOT = Path(__file__).resolve().parent.parent
 RUN = ["task_sequence.tasks=[nominal,back]", "task_sequence.steps_per_task=12000",
        "algo.steps_per_epoch=500", "algo.update_iters=2", "algo.hidden_sizes=[16,16]", "num_envs=2",

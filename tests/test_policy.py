@@ -14,6 +14,8 @@ from safecrl.runner import Runner
 
 from conftest import TINY
 
+pytestmark = pytest.mark.xdist_group("test_policy")  # the module's one trained run: keep it on one xdist worker
+
 ROOT = Path(__file__).resolve().parent.parent
 RUN = TINY + ["task_sequence.tasks=[nominal,back]", "task_sequence.steps_per_task=1000",
               "env.max_episode_steps=50", "num_envs=2", "eval.enabled=true", "eval.episodes=3",

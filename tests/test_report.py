@@ -12,6 +12,8 @@ import pytest
 
 from safecrl.report.__main__ import build_report
 
+pytestmark = pytest.mark.xdist_group("test_report")  # the module's four tiny runs: keep it on one xdist worker
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
