@@ -45,6 +45,21 @@ METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_e
 SAFE, CONTINUAL = ("cpo", "ppo_lag", "cppo_pid"), ("ppo_ewc", "exp_replay")
 
 
+def method_order(algo: str) -> int:
+    """The paper's order of methods; others after them."""
+    return METHODS.index(algo) if algo in METHODS else len(METHODS)
+
+
+def visit_end_entropies(run: Run) -> list[float]:
+    """The policy's entropy at the last update of each task visit, in order (a frozen policy
+    keeps its entropy)."""
+    from safecrl.metrics import log_path, read_csv
+
+    updates = read_csv(log_path(run.path, "updates.csv"))
+    return [float(updates[updates["task_index"] == k]["entropy"].iloc[-1])
+            for k in sorted(updates["task_index"].unique())]
+
+
 def runs_by_set(results: Path) -> dict[str, dict[str, list[Run]]]:
     """{set: {algo: runs}} of a study's results folder (results/<study>/<set>/<algo>/seed<k>)."""
     found, _ = find_runs([str(results)])
@@ -55,7 +70,7 @@ def runs_by_set(results: Path) -> dict[str, dict[str, list[Run]]]:
     for groups in sets.values():
         for runs in groups.values():
             runs.sort(key=lambda r: r.seed)
-    return {k: dict(sorted(v.items(), key=lambda kv: METHODS.index(kv[0]) if kv[0] in METHODS else 99))
+    return {k: dict(sorted(v.items(), key=lambda kv: method_order(kv[0])))
             for k, v in sorted(sets.items())}
 
 
@@ -258,11 +273,8 @@ def first_task_end(run: Run) -> dict[str, float]:
     """At the first task's end: the mean return of its last 20 training episodes (the stochastic
     policy, as every metric scores it), the policy's entropy, and the periodic evaluation's mean
     return there (the mean action: NaN where no evaluation fell on that step)."""
-    from safecrl.metrics import log_path, read_csv
-
-    updates = read_csv(log_path(run.path, "updates.csv"))
     return {"training": float(visit_end_returns(run.episodes)[0]),
-            "entropy": float(updates[updates["task_index"] == 0]["entropy"].iloc[-1]),
+            "entropy": visit_end_entropies(run)[0],
             "evaluation": (visit_end_evaluations(run) or [float("nan")])[0]}
 
 
@@ -288,17 +300,15 @@ def first_task_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) ->
         return f"(no finished runs yet of {', '.join(names)})\n"
     order = [f"set {n}: {c}" for n in names for c in ("training return (each seed)", "entropy", "evaluation return")]
     rows = [{"method": DISPLAY.get(algo, algo), **{c: cells.get(c, "-") for c in order}}
-            for algo, cells in sorted(columns.items(), key=lambda kv: METHODS.index(kv[0]) if kv[0] in METHODS else 99)]
+            for algo, cells in sorted(columns.items(), key=lambda kv: method_order(kv[0]))]
     return tables.to_markdown(pd.DataFrame(rows))
 
 
 def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
     """One row per run of the named sets: its settings beyond the study's common ones, the mean
-    return of the last 20 episodes of each task visit and the policy's entropy at its end (a
-    frozen policy keeps its entropy), and the run's overall final reward, normalized forgetting
-    and cost (in our unit and the paper's)."""
-    from safecrl.metrics import log_path, read_csv
-
+    return of the last 20 episodes of each task visit, the policy's entropy and the evaluation's
+    return at its end, and the run's overall final reward, normalized forgetting and cost (in our
+    unit and the paper's)."""
     rows = []
     for name in names:
         set_name, _, rest = name.partition("/")  # a set, or SET/algo, or SET/algo/seedK
@@ -307,10 +317,8 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
             for run in runs:
                 if (want_algo and algo != want_algo) or (want_seed and want_seed != f"seed{run.seed}"):
                     continue
-                episodes, updates = run.episodes, read_csv(log_path(run.path, "updates.csv"))
-                ends = [f"{end:.0f}" for end in visit_end_returns(episodes)]
-                entropy = [f"{updates[updates['task_index'] == k]['entropy'].iloc[-1]:.2f}"
-                           for k in sorted(updates["task_index"].unique())]
+                ends = [f"{end:.0f}" for end in visit_end_returns(run.episodes)]
+                entropy = [f"{value:.2f}" for value in visit_end_entropies(run)]
                 evaluation = [f"{value:.0f}" for value in visit_end_evaluations(run)]
                 overall = run.metrics["overall"]
                 changes = [s for s in _choices_and_overrides(run.path)[1] if not s.startswith(_SHARED)]  # num_envs too
@@ -331,8 +339,7 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
 def progress_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
     """One row per method, one column per named set: the seeds with committed results, and a last
     row with each set's number of runs."""
-    algos = sorted({a for n in names for a in sets.get(n, {})},
-                   key=lambda a: METHODS.index(a) if a in METHODS else 99)
+    algos = sorted({a for n in names for a in sets.get(n, {})}, key=method_order)
     if not algos:
         return f"(no finished runs yet of {', '.join(names)})\n"
     rows = [{"method": DISPLAY.get(a, a),
