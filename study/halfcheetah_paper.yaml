@@ -53,6 +53,24 @@ sets:
     seeds: [0]
     algos: [ppo]
     overrides: [algo.action_clip=false, "task_sequence.tasks=[nominal]"]
+  # Set P's Exp. Replay on the first task alone (1M steps, nothing to remember yet), where it
+  # barely learns: each of its replay conventions flipped to safecrl's, one at a time.
+  A_first_replay:  # the released code's conventions
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, "task_sequence.tasks=[nominal]"]
+  A_first_replay_critic:  # ... with the critics fitting current data only
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, continual_mechanism.critic_targets=false, "task_sequence.tasks=[nominal]"]
+  A_first_replay_obs:  # ... with raw observations stored, normalised with the current statistics when replayed
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, continual_mechanism.stored_obs=raw, "task_sequence.tasks=[nominal]"]
+  A_first_replay_draw:  # ... with a fresh replayed draw for every minibatch
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, continual_mechanism.draw=per_minibatch, "task_sequence.tasks=[nominal]"]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []
