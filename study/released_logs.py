@@ -8,8 +8,9 @@ per method, the values computed from the released logs beside the paper's Table 
 prints no std for normalized forgetting; ``--write`` stores the std over its 5 seeds of each
 seed's normalized forgetting (np.std, as the paper's other stds) in
 safecrl/data/paper_nf_seed_std.json, which ``safecrl.report --paper`` compares against, and each
-seed's three overall values in safecrl/data/paper_released_seeds.json (the reproduction
-document sets our seeds beside the range of the paper's).
+seed's three overall values and its logged return at the first task's last epoch in
+safecrl/data/paper_released_seeds.json (the reproduction document sets our seeds beside the range
+of the paper's).
 """
 import io
 import json
@@ -27,7 +28,7 @@ files = {"ppo": "ppo", "cpo": "cpo", "ppo_lag": "ppo_lag", "cppo_pid": "cppo", "
 paper = paper_results()["main"]["halfcheetah"]
 nf_std, seed_values = {}, {}
 for algo, stem in files.items():
-    per_seed = []
+    per_seed, first_task_end = [], []
     for seed in range(5):
         csv = subprocess.run(["git", "-C", sys.argv[1], "show", f"HEAD:code/results/cheetah/{stem}_{seed}.csv"],
                              capture_output=True, text=True, check=True).stdout
@@ -35,6 +36,7 @@ for algo, stem in files.items():
         ret = r["Metrics/EpRet"] + (5 * r["Metrics/EpCost"] if algo == "safe_ewc" else 0)  # the notebook's convert_reward
         table = pd.DataFrame({"task_index": np.arange(len(r)) // 50, "return": ret, "cost": r["Metrics/EpCost"]})
         per_seed.append(notebook_metrics(table, dict(enumerate(SEQ)), "return"))
+        first_task_end.append(round(float(ret.iloc[49]), 1))  # the first task's last epoch
     tasks = ["nominal", "back", "front"]
     def agg(key):
         means = [np.mean([p[0][t][key] for p in per_seed]) for t in tasks]
@@ -48,6 +50,7 @@ for algo, stem in files.items():
     seed_values[algo] = {short: [round(float(p[1][key]), 4) for p in per_seed] for short, key in (
         ("final", "final_return_paper_unit"), ("normalized_forgetting", "normalized_forgetting_paper_unit"),
         ("total_cost", "total_cost_paper_unit"))}
+    seed_values[algo]["first_task_end"] = first_task_end
     print(algo, "from the released logs:", final, round(nf, 3), cost, "| Table 1:", paper[algo]["final"],
           paper[algo]["normalized_forgetting"], paper[algo]["total_cost"], "| NF seed std", nf_std[algo])
 if "--write" in sys.argv:
@@ -57,5 +60,6 @@ if "--write" in sys.argv:
                                "halfcheetah": nf_std}, indent=1) + "\n")
     out = out.with_name("paper_released_seeds.json")
     out.write_text(json.dumps({"source": "each of the paper's 5 seeds' overall values in its unit (the mean over "
-                               "its tasks), from the released per-epoch logs (study/released_logs.py)",
+                               "its tasks), and the logged return at its first task's last epoch (first_task_end), "
+                               "from the released per-epoch logs (study/released_logs.py)",
                                "halfcheetah": seed_values}, indent=1) + "\n")

@@ -62,6 +62,7 @@ def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):
     for seed in (0, 1):  # set P's PPO seeds, and one run of set S
         shutil.copytree(RESULTS / "P" / "ppo" / f"seed{seed}", tmp_path / "P" / "ppo" / f"seed{seed}")
     shutil.copytree(RESULTS / "S" / "ppo" / "seed0", tmp_path / "S" / "ppo" / "seed0")
+    shutil.copytree(RESULTS / "P" / "exp_replay" / "seed1", tmp_path / "P" / "exp_replay" / "seed1")
     by_hand, entropy, evaluation = [], [], []
     for seed in (0, 1):
         run = RESULTS / "P" / "ppo" / f"seed{seed}"
@@ -72,15 +73,20 @@ def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):
         evals = read_csv(run / "eval.csv")
         evaluation.append(evals[(evals["global_step"] == 1_000_000) & (evals["eval_task"] == "nominal")]["return"].mean())
     table = first_task_table(runs_by_set(tmp_path), ["P", "S"]).splitlines()
-    assert table[0].split(" | ")[1:4] == ["set P: training return (each seed)", "set P: entropy",
-                                          "set P: evaluation return"]
+    assert table[0].split(" | ")[1:5] == ["the paper's seeds: logged return", "set P: training return (each seed)",
+                                          "set P: entropy", "set P: evaluation return"]
     row = table[2].strip("| ").split(" | ")
+    # the released PPO logs' Metrics/EpRet at epoch 50 (code/results/cheetah/ppo_{0..4}.csv): 2921.2,
+    # 1624.0, 1869.5, 1057.6, 1506.6
+    assert row[1] == "1058 to 2921"
     mean, std = sum(by_hand) / 2, abs(by_hand[0] - by_hand[1]) / 2 ** 0.5
-    assert row[1] == f"{mean:.0f} ± {std:.0f} ({by_hand[0]:.0f}, {by_hand[1]:.0f})"
-    assert row[2] == f"{sum(entropy) / 2:.2f} ± {abs(entropy[0] - entropy[1]) / 2 ** 0.5:.2f}"
-    assert row[3].startswith(f"{sum(evaluation) / 2:.0f} ± ")
-    assert row[4] == "1407 (1407)"  # one seed: no spread
-    assert float(row[6]) > 2000  # set S's mean action at 1M steps: far above its training episodes
+    assert row[2] == f"{mean:.0f} ± {std:.0f} ({by_hand[0]:.0f}, {by_hand[1]:.0f})"
+    assert row[3] == f"{sum(entropy) / 2:.2f} ± {abs(entropy[0] - entropy[1]) / 2 ** 0.5:.2f}"
+    assert row[4].startswith(f"{sum(evaluation) / 2:.0f} ± ")
+    assert row[5] == "1407 (1407)"  # one seed: no spread
+    assert float(row[7]) > 2000  # set S's mean action at 1M steps: far above its training episodes
+    replay = table[3].strip("| ").split(" | ")  # its seed 1 ends the first task at 23, the released ones at most -128
+    assert replay[:3] == ["Exp. Replay", "-242 to -128", "23 (23 ✗)"]
 
 
 def test_progress_lists_each_methods_finished_seeds_per_set(tmp_path):

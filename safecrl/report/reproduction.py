@@ -31,6 +31,7 @@ holds the committed document to it).
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -278,27 +279,39 @@ def first_task_end(run: Run) -> dict[str, float]:
             "evaluation": (visit_end_evaluations(run) or [float("nan")])[0]}
 
 
-def first_task_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
-    """One row per method; per named set, the first task's end (``first_task_end``): the training
-    return as mean ± sample std over the set's seeds with each seed's value, the entropy and the
-    evaluation return as means over the seeds."""
+RELEASED_FIRST = "the paper's seeds: logged return"
+
+
+def first_task_table(sets: dict[str, dict[str, list[Run]]], names: list[str],
+                     env: str = "halfcheetah") -> str:
+    """One row per method; the range of the paper's 5 seeds' logged return at the first task's
+    last epoch (its released logs), and per named set, the first task's end (``first_task_end``):
+    the training return as mean ± sample std over the set's seeds with each seed's value (✗:
+    outside the paper's range), the entropy and the evaluation return as means over the seeds."""
     def spread(values, digits):
         std = f" ± {pd.Series(values).std():.{digits}f}" if len(values) > 1 else ""
         return f"{sum(values) / len(values):.{digits}f}{std}"
 
+    released = {algo: (min(v["first_task_end"]), max(v["first_task_end"]))
+                for algo, v in json.loads(RELEASED_SEEDS.read_text()).get(env, {}).items()}
     columns = {}
     for name in names:
         for algo, runs in sets.get(name, {}).items():
             ends = [first_task_end(run) for run in runs]
             training = [e["training"] for e in ends]
+            low, high = released.get(algo, (-math.inf, math.inf))
+            each = ", ".join(f"{v:.0f}{'' if low <= round(v) <= high else ' ✗'}" for v in training)
             columns.setdefault(algo, {}).update({
-                f"set {name}: training return (each seed)":
-                    f"{spread(training, 0)} ({', '.join(f'{v:.0f}' for v in training)})",
+                f"set {name}: training return (each seed)": f"{spread(training, 0)} ({each})",
                 f"set {name}: entropy": spread([e["entropy"] for e in ends], 2),
                 f"set {name}: evaluation return": spread([e["evaluation"] for e in ends], 0)})
     if not columns:
         return f"(no finished runs yet of {', '.join(names)})\n"
-    order = [f"set {n}: {c}" for n in names for c in ("training return (each seed)", "entropy", "evaluation return")]
+    for algo, cells in columns.items():
+        if algo in released:
+            cells[RELEASED_FIRST] = f"{released[algo][0]:.0f} to {released[algo][1]:.0f}"
+    order = [RELEASED_FIRST] + [f"set {n}: {c}" for n in names
+                                for c in ("training return (each seed)", "entropy", "evaluation return")]
     rows = [{"method": DISPLAY.get(algo, algo), **{c: cells.get(c, "-") for c in order}}
             for algo, cells in sorted(columns.items(), key=lambda kv: method_order(kv[0]))]
     return tables.to_markdown(pd.DataFrame(rows))
@@ -395,7 +408,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "ablation":
             return ablation_table(sets, arg.split())
         if kind == "first_task":
-            return first_task_table(sets, arg.split())
+            return first_task_table(sets, arg.split(), env)
         if kind == "runs":
             return runs_table(sets)
         if kind == "progress":
