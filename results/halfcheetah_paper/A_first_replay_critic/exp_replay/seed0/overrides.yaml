@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=exp_replay
+- seed=0
+- conventions=paper_code
+- continual_mechanism.critic_targets=false
+- task_sequence.tasks=[nominal]
