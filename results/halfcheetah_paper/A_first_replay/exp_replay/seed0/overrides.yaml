@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=exp_replay
+- seed=0
+- conventions=paper_code
+- task_sequence.tasks=[nominal]
