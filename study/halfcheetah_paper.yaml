@@ -71,6 +71,14 @@ sets:
     seeds: [0]
     algos: [exp_replay]
     overrides: [conventions=paper_code, continual_mechanism.draw=per_minibatch, "task_sequence.tasks=[nominal]"]
+  A_first_replay_none:  # ... with no replayed samples at all (the same preset otherwise)
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, continual_mechanism.replay_fraction=0, "task_sequence.tasks=[nominal]"]
+  A_first_replay_safecrl:  # Exp. Replay under safecrl's defaults, on the first task alone
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: ["task_sequence.tasks=[nominal]"]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []
