@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=exp_replay
+- seed=0
+- conventions=paper_code
+- continual_mechanism.replay_fraction=0
+- task_sequence.tasks=[nominal]
