@@ -196,6 +196,12 @@ def publish(name: str, run: StudyRun, do_commit: bool) -> None:
         commit(paths, f"results: {run.study}/{run.key}")
 
 
+def uncommitted(path: Path) -> bool:
+    """Whether git holds changes under ``path`` that are not committed (new files included)."""
+    status = subprocess.run(["git", "status", "--porcelain", "--", str(path)], capture_output=True, text=True)
+    return status.returncode == 0 and bool(status.stdout.strip())
+
+
 def commit(paths: list[Path], message: str, attempts: int = 20) -> bool:
     """``git add`` + ``git commit`` of just these paths; retried while git's index is locked."""
     for attempt in range(attempts):
@@ -255,8 +261,8 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
     waiting = []
     for run in runs:
         status, _ = state(run)
-        if status == "finished":
-            if not (run.results_dir / "metrics.json").exists():
+        if status == "finished":  # a stop or a crash may have cut its export or its commit
+            if not (run.results_dir / "metrics.json").exists() or (do_commit and uncommitted(run.results_dir)):
                 publish(name, run, do_commit)
         else:
             waiting.append(run)
@@ -265,9 +271,17 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
     active: dict[int, tuple[StudyRun, subprocess.Popen, float, object]] = {}
     failed = []
 
+    publishing = {"now": False, "stop": None}  # a stop waits for an export and its commit to end
+
     def stop(signum, frame):  # forward the stop: the runs checkpoint now and resume from it later
         for _, proc, _, _ in active.values():
             proc.send_signal(signum)
+        if publishing["now"]:
+            publishing["stop"] = signum
+        else:
+            wait_for_checkpoints(signum)
+
+    def wait_for_checkpoints(signum):
         deadline = time.time() + 120  # a run checkpoints at the end of its epoch (stop_grace_s)
         while active and time.time() < deadline:  # record each stretch: its wall time and memory
             pid, status_code, rusage = os.wait4(-1, os.WNOHANG)
@@ -317,10 +331,14 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
         print(f"end    {run.key}: exit {returncode}, {status} at step {reached:,}, "
               f"{(time.time() - started) / 60:.1f} min", flush=True)
         if status == "finished":
+            publishing["now"] = True
             publish(name, run, do_commit)
+            publishing["now"] = False
         else:
             failed.append(run)
         lock.close()
+        if publishing["stop"] is not None:  # stopped while publishing: the runs have the signal
+            wait_for_checkpoints(publishing["stop"])
     if failed:
         print("not finished: " + ", ".join(r.key for r in failed) + " (see their .log next to "
               "each run directory; run the same command again to continue)", flush=True)

@@ -128,3 +128,31 @@ def test_a_stopped_study_records_each_stretch_it_stopped(tmp_path):
     segment = json.loads((tmp_path / "study_runs/tiny/B/ppo_lag/seed0.segments.json").read_text())[-1]
     assert segment["wall_s"] > 0 and segment["peak_rss_mb"] > 50 and segment["returncode"] is not None
     assert "partial" in study(tmp_path, "status", "tiny.yaml").stdout
+
+
+def test_a_finished_run_whose_commit_was_cut_is_committed_at_the_next_start(tmp_path):
+    """A stop or a crash can land between a run's export and its commit (the export and the
+    document's rebuild take seconds): the next start finds the results uncommitted and commits them."""
+    (tmp_path / "tiny.yaml").write_text(TINY_STUDY)
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+
+    git("init", "-q")
+    git("config", "user.email", "study@example.org")
+    git("config", "user.name", "study")
+    git("commit", "-q", "--allow-empty", "-m", "start")
+    first = study(tmp_path, "run", "tiny.yaml", "--only", "P", "--commit")
+    assert first.returncode == 0, first.stdout + first.stderr
+    run = "results/tiny/P/ppo_ewc/seed1"
+    assert "metrics.json" in git("ls-files", run)
+    git("rm", "-q", "-r", "--cached", run)
+    git("commit", "-q", "-m", "as if the runner had been stopped before its commit")
+    assert git("status", "--porcelain", run).startswith("??")
+
+    again = study(tmp_path, "run", "tiny.yaml", "--only", "P", "--commit")
+    assert again.returncode == 0 and "1 of 1 runs finished, 0 to run" in again.stdout, again.stdout
+    assert "metrics.json" in git("ls-files", run) and git("status", "--porcelain", run) == ""
+    assert git("log", "-1", "--format=%s").strip() == "results: tiny/P/ppo_ewc/seed1"
+    unchanged = study(tmp_path, "run", "tiny.yaml", "--only", "P", "--commit")  # committed: left alone
+    assert unchanged.returncode == 0 and git("log", "-1", "--format=%s").strip() == "results: tiny/P/ppo_ewc/seed1"
