@@ -17,7 +17,8 @@ config choices, ``metrics.json``, gzipped ``episodes.csv``, ``eval.csv`` and ``u
 ``run_info.json`` (wall time and peak memory of each stretch it ran); never checkpoints or
 TensorBoard files. ``--commit`` commits each export to git as it lands (only those files); a stop
 (SIGTERM, Ctrl-C) lets an export and its commit finish first, and the next ``run`` commits any
-finished run's results that a crash left uncommitted. Several ``run`` processes may share a study: each run is locked while one of them runs it.
+finished run's results that a crash left uncommitted. Several ``run`` processes may share a
+study: each run is locked while one of them runs it.
 """
 
 from __future__ import annotations

@@ -115,10 +115,15 @@ def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
 RELEASED_SEEDS = Path(__file__).resolve().parent.parent / "data" / "paper_released_seeds.json"
 
 
+def released_seeds(env: str) -> dict[str, dict[str, list[float]]]:
+    """{algo: {value: the paper's 5 seeds}} from its released logs (study/released_logs.py)."""
+    return json.loads(RELEASED_SEEDS.read_text()).get(env, {})
+
+
 def seeds_table(env: str, groups: dict[str, list[Run]]) -> str:
     """Per method and metric: the paper's seeds' range (min to max of its 5) and each of ours, marked
     where it falls outside that range."""
-    released = json.loads(RELEASED_SEEDS.read_text()).get(env, {})
+    released = released_seeds(env)
     rows = []
     for algo, runs in groups.items():
         if algo not in released:
@@ -293,14 +298,14 @@ def first_task_table(sets: dict[str, dict[str, list[Run]]], names: list[str],
         return f"{sum(values) / len(values):.{digits}f}{std}"
 
     released = {algo: (min(v["first_task_end"]), max(v["first_task_end"]))
-                for algo, v in json.loads(RELEASED_SEEDS.read_text()).get(env, {}).items()}
+                for algo, v in released_seeds(env).items()}
     columns = {}
     for name in names:
         for algo, runs in sets.get(name, {}).items():
             ends = [first_task_end(run) for run in runs]
             training = [e["training"] for e in ends]
             low, high = released.get(algo, (-math.inf, math.inf))
-            each = ", ".join(f"{v:.0f}{'' if low <= round(v) <= high else ' ✗'}" for v in training)
+            each = ", ".join(f"{v:.0f}{'' if low <= v <= high else ' ✗'}" for v in training)
             columns.setdefault(algo, {}).update({
                 f"set {name}: training return (each seed)": f"{spread(training, 0)} ({each})",
                 f"set {name}: entropy": spread([e["entropy"] for e in ends], 2),
