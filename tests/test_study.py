@@ -156,3 +156,42 @@ def test_a_finished_run_whose_commit_was_cut_is_committed_at_the_next_start(tmp_
     assert git("log", "-1", "--format=%s").strip() == "results: tiny/P/ppo_ewc/seed1"
     unchanged = study(tmp_path, "run", "tiny.yaml", "--only", "P", "--commit")  # committed: left alone
     assert unchanged.returncode == 0 and git("log", "-1", "--format=%s").strip() == "results: tiny/P/ppo_ewc/seed1"
+
+
+def test_a_stop_during_an_export_lets_the_export_end_then_stops_the_other_run(tmp_path, monkeypatch):
+    """A stop that arrives while a finished run is exported and committed is forwarded to the
+    runs still training at once, but the study process exits only when the export has ended."""
+    import safecrl.study as study_module
+
+    (tmp_path / "two.yaml").write_text(TINY_STUDY.replace("name: tiny", "name: two") + """\
+  SHORT: {seeds: [0], overrides: ["task_sequence.tasks=[nominal]", task_sequence.steps_per_task=1000]}
+  LONG: {seeds: [0], overrides: [task_sequence.steps_per_task=30000]}
+""")
+    monkeypatch.chdir(tmp_path)
+    real_publish, published = study_module.publish, []
+
+    def publish_hit_by_a_stop(name, run, do_commit):
+        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs here, mid-publish
+        real_publish(name, run, do_commit)
+        published.append(run.key)
+
+    monkeypatch.setattr(study_module, "publish", publish_hit_by_a_stop)
+    handlers = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    try:
+        try:
+            study_module.run_study("two.yaml", jobs=2, sets=None, do_commit=False, only=["SHORT", "LONG"])
+            raise AssertionError("the study did not stop")
+        except SystemExit as stopped:
+            assert stopped.code == 128 + signal.SIGTERM
+    finally:
+        signal.signal(signal.SIGTERM, handlers[0])
+        signal.signal(signal.SIGINT, handlers[1])
+    assert published == ["SHORT/ppo_lag/seed0"]  # the export ran to its end
+    assert (tmp_path / "results/two/SHORT/ppo_lag/seed0/metrics.json").exists()
+    short = json.loads((tmp_path / "results/two/SHORT/ppo_lag/seed0/run_info.json").read_text())
+    assert short["segments"][-1]["returncode"] == 0
+    long_run = study_module.load_study("two.yaml", ["LONG"])[1][0]
+    status, reached = study_module.state(long_run)
+    assert status == "partial" and 0 < reached < 90000  # stopped by the forwarded signal, checkpointed
+    segment = json.loads(long_run.beside("segments.json").read_text())[-1]
+    assert segment["wall_s"] > 0 and segment["returncode"] is not None
