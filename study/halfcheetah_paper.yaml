@@ -79,6 +79,19 @@ sets:
     seeds: [0]
     algos: [exp_replay]
     overrides: ["task_sequence.tasks=[nominal]"]
+  # Set S's Exp. Replay on the first two tasks (nominal, back; 2M steps), where it learns what
+  # set P's barely does: one group of its conventions flipped to the released code's at a time.
+  # Its baseline is set S's own run, whose first 2M steps share this config.
+  A_two_replay_raw:  # ... with raw actions
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [algo.action_clip=false, "task_sequence.tasks=[nominal,back]"]
+  A_two_replay_released:  # ... with the released replay's four conventions
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [continual_mechanism.critic_targets=true, continual_mechanism.draw=per_epoch,
+                continual_mechanism.insert=during_collection, continual_mechanism.stored_obs=normalized,
+                "task_sequence.tasks=[nominal,back]"]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []
