@@ -1,0 +1,6 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=cpo
+- seed=2
+- conventions=paper_code
