@@ -6,7 +6,7 @@ import torch
 
 from safecrl.algos.ppo import PPO
 from safecrl.continual.cf_ewc import CostFisherEWC
-from safecrl.continual.ewc import EWC, flat_params, per_sample_fisher
+from safecrl.continual.ewc import EWC, flat_params, log_std_mask, per_sample_fisher
 from safecrl.continual.none import NoContinual
 from safecrl.continual.online_ewc import OnlineEWC
 from safecrl.continual.replay import ExperienceReplay, ReservoirBuffer
@@ -91,6 +91,30 @@ def test_penalty_gradient_is_nonzero_and_points_back_to_the_anchor():
     assert grad.norm() > 0
     torch.testing.assert_close(grad, 5.0 * fisher * displacement)  # descent moves back to theta*
     assert grad @ displacement > 0
+
+
+def test_log_std_fisher_is_two_whatever_the_data_and_can_be_left_out_of_the_penalty():
+    """The log-std's Fisher is E[(z^2 - 1)^2] = 2 for actions drawn from the policy, so on it EWC
+    is a data-blind L2 pull; penalize_log_std=False removes exactly those entries."""
+    learner = FakeLearner(n=20000)
+    with torch.no_grad():  # actions drawn from the policy itself, as at a task's end
+        learner.last_batch["act"] = learner.actor.distribution(learner.last_batch["obs"]).sample()
+    full, without = EWC(lam=1.0), EWC(lam=1.0, penalize_log_std=False)
+    for mechanism in (full, without):
+        mechanism.bind(learner)
+        mechanism.on_task_end(task(0))
+    is_log_std = log_std_mask(learner.actor) == 0
+    fisher_full, fisher_without = full.memory[0][2], without.memory[0][2]
+    assert int(is_log_std.sum()) == 2
+    assert fisher_full[is_log_std].tolist() == pytest.approx([2.0, 2.0], rel=0.05)
+    assert fisher_without[is_log_std].abs().sum() == 0
+    torch.testing.assert_close(fisher_without[~is_log_std], fisher_full[~is_log_std])
+    with torch.no_grad():
+        learner.actor.log_std.add_(0.5)  # only the width moved: no pull back without the log-std
+    theta = flat_params(learner.actor).detach()
+    assert full.actor_penalty(theta)[1][is_log_std].tolist() == pytest.approx([1.0, 1.0], rel=0.05)
+    pull = without.actor_penalty(theta)[1]
+    assert pull[is_log_std].abs().sum() == 0 and pull.abs().max() < 1e-9  # the rest sits at its anchor
 
 
 def test_closed_form_penalty_equals_the_sum_over_visits():

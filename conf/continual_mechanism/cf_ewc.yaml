@@ -6,3 +6,4 @@ fisher_samples: null
 cost_scale: ${oc.select:conventions.cf_ewc.cost_scale,${oc.select:tuned.cf_cost_scale,null}}
 penalty_gradient: ${oc.select:conventions.ewc.penalty_gradient,true}   # false: the penalty is logged but has no gradient (the paper's code)
 memory: ${oc.select:conventions.ewc.memory,per_visit}   # one (anchor, Fisher) pair per task visit | per_task (a revisit overwrites)
+penalize_log_std: true   # false: the policy's log-std is left out of the penalty (its Fisher is 2 whatever the data)

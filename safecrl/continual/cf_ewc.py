@@ -15,10 +15,8 @@ from safecrl.continual.ewc import EWC
 
 
 class CostFisherEWC(EWC):
-    def __init__(self, lam: float = 10.0, fisher_samples: int | None = None,
-                 cost_scale: float | None = None, penalty_gradient: bool = True,
-                 memory: str = "per_visit"):
-        super().__init__(lam, fisher_samples, penalty_gradient, memory)
+    def __init__(self, lam: float = 10.0, cost_scale: float | None = None, **ewc_options):
+        super().__init__(lam, **ewc_options)
         if cost_scale is not None and not cost_scale > 0:
             raise ValueError(f"continual_mechanism.cost_scale={cost_scale!r}: must be > 0 (or null)")
         self.cost_scale = cost_scale

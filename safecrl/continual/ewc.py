@@ -15,6 +15,11 @@ whose anchors were saved without detaching them, so the penalty's gradient was e
 the value is computed and logged, its gradient is not applied. ``memory="per_task"`` keeps one
 (anchor, Fisher) pair per task name, a revisit overwriting it (the paper's code), instead of one
 per visit.
+
+``penalize_log_std=False`` leaves the Gaussian policy's state-independent log-std out of the
+penalty. Its Fisher is 2 for every log-std whatever the data (E[(z^2 - 1)^2], z ~ N(0, 1)), so
+on it EWC is a plain L2 pull toward each anchor that grows by 2 lam with every stored visit and
+can hold the policy's width where the first task left it (docs/reproduction.md).
 """
 
 from __future__ import annotations
@@ -48,6 +53,12 @@ def per_sample_fisher(actor: torch.nn.Module, obs: torch.Tensor, act: torch.Tens
     return total / len(obs)
 
 
+def log_std_mask(actor: torch.nn.Module) -> torch.Tensor:
+    """0 on the actor's ``log_std`` entries of ``flat_params(actor)``, 1 elsewhere."""
+    return torch.cat([torch.full((p.numel(),), float(name != "log_std"))
+                      for name, p in actor.named_parameters()])
+
+
 MEMORIES = ("per_visit", "per_task")
 
 
@@ -55,13 +66,14 @@ class EWC(Mechanism):
     name = "continual"
 
     def __init__(self, lam: float = 10.0, fisher_samples: int | None = None,
-                 penalty_gradient: bool = True, memory: str = "per_visit"):
+                 penalty_gradient: bool = True, memory: str = "per_visit", penalize_log_std: bool = True):
         """``fisher_samples``: None uses the last epoch's samples; N collects N fresh steps of
         the final policy on the finished task (not counted in the task's budget)."""
         if memory not in MEMORIES:
             raise ValueError(f"continual_mechanism.memory={memory!r}: allowed: {', '.join(MEMORIES)}")
         self.lam, self.fisher_samples = float(lam), fisher_samples
         self.penalty_gradient, self.memory_scope = bool(penalty_gradient), memory
+        self.penalize_log_std = bool(penalize_log_std)
         self.memory: list[tuple[str, torch.Tensor, torch.Tensor]] = []  # (task, anchor, Fisher)
         self.importance: torch.Tensor | None = None  # A = sum of Fishers
         self.center: torch.Tensor | None = None  # m: Fisher-weighted mean of the anchors
@@ -96,6 +108,8 @@ class EWC(Mechanism):
         weights = self.sample_weights(samples["cost"])
         # closed form on the learner's flat networks; equal to per_sample_fisher (tested)
         fisher = self.learner.nets.actor_fisher(samples["obs"], samples["act"], weights)
+        if not self.penalize_log_std:
+            fisher = fisher * log_std_mask(self.learner.actor)
         self.last_fisher_mean = float(fisher.mean())
         self.consolidate(task, flat_params(self.learner.actor).detach().clone(), fisher)
         self.visits += 1

@@ -13,9 +13,8 @@ from safecrl.continual.ewc import EWC
 
 
 class OnlineEWC(EWC):
-    def __init__(self, lam: float = 10.0, gamma: float = 1.0, fisher_samples: int | None = None,
-                 penalty_gradient: bool = True, memory: str = "per_visit"):
-        super().__init__(lam, fisher_samples, penalty_gradient, memory)
+    def __init__(self, lam: float = 10.0, gamma: float = 1.0, **ewc_options):
+        super().__init__(lam, **ewc_options)
         self.gamma = float(gamma)
 
     def consolidate(self, task: TaskInfo, anchor: torch.Tensor, fisher: torch.Tensor) -> None:
