@@ -92,6 +92,13 @@ sets:
     overrides: [continual_mechanism.critic_targets=true, continual_mechanism.draw=per_epoch,
                 continual_mechanism.insert=during_collection, continual_mechanism.stored_obs=normalized,
                 "task_sequence.tasks=[nominal,back]"]
+  # Set S's PPO+EWC (the re-tuned lambda) over the whole protocol with the policy's log-std left
+  # out of the penalty: its Fisher is 2 whatever the data, and set S's EWC runs keep the entropy
+  # where the first task left it.
+  A_ewc_free_std:
+    seeds: [0]
+    algos: [ppo_ewc]
+    overrides: [continual_mechanism.lam=0.0326, continual_mechanism.penalize_log_std=false]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []
