@@ -92,6 +92,10 @@ sets:
     overrides: [continual_mechanism.critic_targets=true, continual_mechanism.draw=per_epoch,
                 continual_mechanism.insert=during_collection, continual_mechanism.stored_obs=normalized,
                 "task_sequence.tasks=[nominal,back]"]
+  A_two_replay_shrink:  # ... with the damaged leg shrunk, as the released code did, not removed
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [env.damage_mode=shrink, "task_sequence.tasks=[nominal,back]"]
   # Set S's PPO+EWC (the re-tuned lambda) over the whole protocol with the policy's log-std left
   # out of the penalty: its Fisher is 2 whatever the data, and set S's EWC runs keep the entropy
   # where the first task left it.
