@@ -1,0 +1,10 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=exp_replay
+- seed=0
+- continual_mechanism.critic_targets=true
+- continual_mechanism.draw=per_epoch
+- continual_mechanism.insert=during_collection
+- continual_mechanism.stored_obs=normalized
+- task_sequence.tasks=[nominal,back]
