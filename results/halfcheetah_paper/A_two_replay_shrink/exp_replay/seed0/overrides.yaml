@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=exp_replay
+- seed=0
+- env.damage_mode=shrink
+- task_sequence.tasks=[nominal,back]
