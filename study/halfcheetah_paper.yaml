@@ -96,12 +96,12 @@ sets:
     seeds: [0]
     algos: [exp_replay]
     overrides: [env.damage_mode=shrink, "task_sequence.tasks=[nominal,back]"]
-  # Set S's PPO+EWC (the re-tuned lambda) over the whole protocol with the policy's log-std left
+  # Set S's three EWC methods (the re-tuned lambda), the whole protocol, the log-std left
   # out of the penalty: its Fisher is 2 whatever the data, and set S's EWC runs keep the entropy
   # where the first task left it.
   A_ewc_free_std:
     seeds: [0]
-    algos: [ppo_ewc]
+    algos: [ppo_ewc, safe_ewc, cf_ewc]
     overrides: [continual_mechanism.lam=0.0326, continual_mechanism.penalize_log_std=false]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
