@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=cf_ewc
+- seed=0
+- continual_mechanism.lam=0.0326
+- continual_mechanism.penalize_log_std=false
