@@ -103,6 +103,19 @@ sets:
     seeds: [0]
     algos: [ppo_ewc, safe_ewc, cf_ewc]
     overrides: [continual_mechanism.lam=0.0326, continual_mechanism.penalize_log_std=false]
+  # Set S's CPO on the first three tasks (nominal, back, nominal; 3M steps), where its forgetting
+  # is a seventh of set P's: the trust region's KL, then CPO's own step, flipped to the released code's.
+  # Its baseline is set S's own run, whose first 3M steps share this config.
+  A_three_cpo_kl_mean:  # ... with the KL averaged over action dims
+    seeds: [0]
+    algos: [cpo]
+    overrides: [algo.kl_action_dims=mean, "task_sequence.tasks=[nominal,back,nominal]"]
+  A_three_cpo_released_step:  # ... with the released CPO's constraint units, dual and line search
+    seeds: [0]
+    algos: [cpo]
+    overrides: [safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
+                safety_mechanism.line_search_start=1.0, safety_mechanism.line_search_decay=0.653,
+                safety_mechanism.line_search_steps=15, "task_sequence.tasks=[nominal,back,nominal]"]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []
