@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=cpo
+- seed=0
+- algo.kl_action_dims=mean
+- task_sequence.tasks=[nominal,back,nominal]
