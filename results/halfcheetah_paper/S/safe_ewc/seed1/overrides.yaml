@@ -1,0 +1,6 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=safe_ewc
+- seed=1
+- continual_mechanism.lam=0.0326
