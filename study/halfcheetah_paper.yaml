@@ -98,7 +98,7 @@ sets:
     overrides: [env.damage_mode=shrink, "task_sequence.tasks=[nominal,back]"]
   # Set S's three EWC methods (the re-tuned lambda), the whole protocol, the log-std left
   # out of the penalty: its Fisher is 2 whatever the data, and set S's EWC runs keep the entropy
-  # where the first task left it.
+  # where the second task left it.
   A_ewc_free_std:
     seeds: [0]
     algos: [ppo_ewc, safe_ewc, cf_ewc]

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from safecrl.metrics import main as metrics_main
 from safecrl.report.__main__ import build_report
@@ -178,11 +179,9 @@ def test_a_stop_during_an_export_lets_the_export_end_then_stops_the_other_run(tm
     monkeypatch.setattr(study_module, "publish", publish_hit_by_a_stop)
     handlers = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     try:
-        try:
+        with pytest.raises(SystemExit) as stopped:
             study_module.run_study("two.yaml", jobs=2, sets=None, do_commit=False, only=["SHORT", "LONG"])
-            raise AssertionError("the study did not stop")
-        except SystemExit as stopped:
-            assert stopped.code == 128 + signal.SIGTERM
+        assert stopped.value.code == 128 + signal.SIGTERM
     finally:
         signal.signal(signal.SIGTERM, handlers[0])
         signal.signal(signal.SIGINT, handlers[1])
