@@ -116,6 +116,13 @@ sets:
     overrides: [safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
                 safety_mechanism.line_search_start=1.0, safety_mechanism.line_search_decay=0.653,
                 safety_mechanism.line_search_steps=15, "task_sequence.tasks=[nominal,back,nominal]"]
+  A_three_cpo_released_both:  # ... with both: the KL averaged over action dims and the released CPO's step
+    seeds: [0]
+    algos: [cpo]
+    overrides: [algo.kl_action_dims=mean, safety_mechanism.constraint_units=per_episode,
+                safety_mechanism.closed_form=released, safety_mechanism.line_search_start=1.0,
+                safety_mechanism.line_search_decay=0.653, safety_mechanism.line_search_steps=15,
+                "task_sequence.tasks=[nominal,back,nominal]"]
   S:  # safecrl's defaults; the EWC methods with lambda re-tuned (sweeps/continual_ppo_ewc_halfcheetah_lam.yaml)
     seeds: [0, 1]
     overrides: []
