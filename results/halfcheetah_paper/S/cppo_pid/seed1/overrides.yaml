@@ -1,0 +1,5 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=cppo_pid
+- seed=1
