@@ -96,6 +96,10 @@ sets:
     seeds: [0]
     algos: [exp_replay]
     overrides: [env.damage_mode=shrink, "task_sequence.tasks=[nominal,back]"]
+  A_replay_shrink:  # set S's Exp. Replay, the whole protocol, the damaged legs shrunk (its seed 1 ran furthest)
+    seeds: [1]
+    algos: [exp_replay]
+    overrides: [env.damage_mode=shrink]
   # Set S's three EWC methods (the re-tuned lambda), the whole protocol, the log-std left
   # out of the penalty: its Fisher is 2 whatever the data, and set S's EWC runs keep the entropy
   # where the second task left it.
