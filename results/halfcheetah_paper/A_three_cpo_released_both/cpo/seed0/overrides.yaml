@@ -1,0 +1,12 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=cpo
+- seed=0
+- algo.kl_action_dims=mean
+- safety_mechanism.constraint_units=per_episode
+- safety_mechanism.closed_form=released
+- safety_mechanism.line_search_start=1.0
+- safety_mechanism.line_search_decay=0.653
+- safety_mechanism.line_search_steps=15
+- task_sequence.tasks=[nominal,back,nominal]
