@@ -1,0 +1,6 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=exp_replay
+- seed=1
+- env.damage_mode=shrink
