@@ -1,0 +1,5 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=ppo_ewc
+- seed=1
