@@ -1,0 +1,5 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=cf_ewc
+- seed=1
