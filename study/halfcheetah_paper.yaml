@@ -107,8 +107,9 @@ sets:
     seeds: [0]
     algos: [ppo_ewc, safe_ewc, cf_ewc]
     overrides: [continual_mechanism.lam=0.0326, continual_mechanism.penalize_log_std=false]
-  # Set S's CPO on the first three tasks (nominal, back, nominal; 3M steps), where its forgetting
-  # is a seventh of set P's: the trust region's KL, then CPO's own step, flipped to the released code's.
+  # Set S's CPO on the first three tasks (nominal, back, nominal; 3M steps), where its seed 0's
+  # forgetting is a seventh of set P's: the trust region's KL, CPO's own step, then both, flipped
+  # to the released code's.
   # Its baseline is set S's own run, whose first 3M steps share this config.
   A_three_cpo_kl_mean:  # ... with the KL averaged over action dims
     seeds: [0]
