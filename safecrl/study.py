@@ -388,7 +388,8 @@ def main(argv=None) -> None:
         spec = OmegaConf.load(study_file(args.study))
         if "doc" not in spec:
             raise SystemExit(f"safecrl.study: {args.study} has no doc: (template, out) to build")
-        print(build(RESULTS_ROOT / spec.name, Path(spec.doc.template), Path(spec.doc.out)))
+        print(build(RESULTS_ROOT / spec.name, Path(spec.doc.template), Path(spec.doc.out),
+                    env=spec.doc.get("env", "halfcheetah")))
     elif args.command == "export":
         study, runs = load_study(args.study, sets)
         for run in runs:

@@ -5,6 +5,7 @@
 name: halfcheetah_paper
 doc:  # python -m safecrl.study doc halfcheetah_paper
   template: study/halfcheetah_paper.md
+  env: halfcheetah
   out: docs/reproduction.md
 common: [env=halfcheetah, progress=false, tensorboard=false]
 algos: [ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc]
@@ -135,6 +136,15 @@ sets:
       ppo_ewc: [continual_mechanism.lam=0.0326]
       safe_ewc: [continual_mechanism.lam=0.0326]
       cf_ewc: [continual_mechanism.lam=0.0326]
+  # The paper's Table 4: Safe EWC with its cost penalty in the actor's loss instead of the reward.
+  T4_P:  # the released code's loss penalty: - 5 x mean episode cost, a constant (no gradient)
+    seeds: [0, 1, 2]
+    algos: [safe_ewc]
+    overrides: [conventions=paper_code, safety_mechanism.location=loss]
+  T4_S:  # safecrl's: 5 x the cost surrogate E[ratio * A_c], a penalty that acts; set S's lambda
+    seeds: [0, 1]
+    algos: [safe_ewc]
+    overrides: [safety_mechanism.location=loss, continual_mechanism.lam=0.0326]
   L:  # safecrl's defaults with the paper's own EWC lambda (12.926): what a working penalty does at it
     seeds: [0, 1]
     algos: [ppo_ewc, safe_ewc, cf_ewc]

@@ -405,3 +405,50 @@ def test_a_runs_own_metrics_label_repairs_and_equal_the_recomputed_ones(compose_
     assert kinds == ["damage", "repair"]
     metrics_main([str(tmp_path)])
     assert (tmp_path / "metrics.json").read_text() == own
+
+
+# --- Safe EWC's penalty in the loss (the paper's Table 4) -----------------------------------------
+def test_paper_code_loss_penalty_is_a_constant_so_safe_ewc_in_the_loss_trains_as_ppo_ewc(compose_cfg, tmp_path):
+    """The released "loss penalty" is - beta * mean episode cost, a number with no gradient: the
+    run is PPO+EWC to the last bit (the paper's Table 4 row equals its PPO+EWC row). safecrl's
+    surrogate form (beta * E[ratio * A_c]) acts, so the same run under it differs."""
+    common = TINY + ["conventions=paper_code", "task_sequence.tasks=[nominal,back]", "env.max_episode_steps=20",
+              "env.velocity_threshold=0.05"]  # costs on most steps: the penalty has something to weigh
+    runs = {"ppo_ewc": ["algo=ppo_ewc"],
+            "loss_constant": ["algo=safe_ewc", "safety_mechanism.location=loss"],
+            "loss_surrogate": ["algo=safe_ewc", "safety_mechanism.location=loss",
+                               "safety_mechanism.loss_term=surrogate"]}
+    episodes, updates = {}, {}
+    for name, overrides in runs.items():
+        cfg = compose_cfg(common + overrides)
+        if name == "loss_constant":
+            assert cfg.safety_mechanism.loss_term == "released_constant"
+        Runner(cfg, tmp_path / name).run()
+        episodes[name] = pd.read_csv(tmp_path / name / "episodes.csv")
+        updates[name] = pd.read_csv(tmp_path / name / "updates.csv")
+    pd.testing.assert_frame_equal(episodes["ppo_ewc"][["global_step", "return", "cost"]],
+                                  episodes["loss_constant"][["global_step", "return", "cost"]])
+    assert not episodes["ppo_ewc"]["return"].equals(episodes["loss_surrogate"]["return"])
+    logged = updates["loss_constant"]["safety/loss_penalty"]
+    assert (logged <= 0).all() and (logged < 0).any()  # - 5 x the window's mean episode cost
+
+
+def test_released_constant_loss_term_adds_no_gradient_and_the_surrogate_does():
+    from safecrl.safety.reward_shaping import RewardShaping
+
+    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), steps_per_epoch=64, hidden_sizes=[8], seed=0)
+    batch = {"obs": torch.randn(32, 2), "act": torch.randn(32, 1), "adv_c": torch.randn(32)}
+    batch["logp"] = learner.actor.log_prob(batch["obs"], batch["act"]).detach()
+    for loss_term, acts in (("surrogate", True), ("released_constant", False)):
+        mech = RewardShaping(beta=5.0, location="loss", loss_term=loss_term)
+        mech.bind(learner)
+        mech.before_update(stats(cost=12.0))
+        term = mech.actor_loss(batch)
+        assert (term is not None) == acts
+        if acts:
+            grads = torch.autograd.grad(term, list(learner.actor.parameters()), allow_unused=True)
+            assert any(g is not None and torch.count_nonzero(g) > 0 for g in grads)
+        else:
+            assert mech.log_values()["loss_penalty"] == pytest.approx(-60.0)
+    with pytest.raises(ValueError, match="safety_mechanism.loss_term"):
+        RewardShaping(location="loss", loss_term="gradient_free")

@@ -23,6 +23,8 @@ cpo:
 pid_lagrangian:
   penalty_max: null                # sum_norm=True: no clamp
   integral_init: 0.001             # lagrangian_multiplier_init, passed as the PID's integral start
+reward_shaping:
+  loss_term: released_constant     # location=loss: - beta * mean episode cost, a constant (no gradient)
 ewc:
   penalty_gradient: false          # anchors cloned without detach(): the penalty's gradient is 0
   memory: per_task                 # Fisher slots keyed by task: a revisit overwrites

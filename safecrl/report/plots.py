@@ -331,3 +331,39 @@ def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int, 
     fig.suptitle(f"{title}\n{budget(next(iter(groups.values())))}; mean over switches and seeds, "
                  "band over seeds", y=1.04)
     return save(fig, path)
+
+
+def beside_released(curves_by_algo: dict[str, tuple[np.ndarray, np.ndarray]],
+                    released_by_algo: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                    steps_per_epoch: int, path: Path, title: str, score_name: str) -> list[Path]:
+    """One row per method: our per-epoch score and cost (the released code's unit; mean and
+    band over our seeds) over the released logs' mean and band over the paper's seeds.
+    ``curves_by_algo``: algo -> (our seeds x epochs x 2 [score, cost]);
+    ``released_by_algo``: algo -> (mean, std, epochs) with mean and std as epochs x 2."""
+    algos = list(curves_by_algo)
+    fig, axes = plt.subplots(len(algos), 2, figsize=(11, 1.9 * len(algos) + 0.6), sharex=True, squeeze=False,
+                             layout="constrained")
+    for row, algo in enumerate(algos):
+        ours = curves_by_algo[algo]
+        x = (np.arange(ours.shape[1]) + 1) * steps_per_epoch
+        for col, name in enumerate((score_name, "cost")):
+            ax = axes[row, col]
+            if algo in released_by_algo:
+                mean, std, epochs = released_by_algo[algo]
+                rx = (epochs + 1) * steps_per_epoch
+                ax.plot(rx, mean[:, col], color="0.35", lw=1.0, label="released (paper's seeds)")
+                ax.fill_between(rx, np.maximum(mean[:, col] - std[:, col], 0) if col else mean[:, col] - std[:, col],
+                                mean[:, col] + std[:, col], color="0.35", alpha=0.18, lw=0)
+            m = ours[:, :, col].mean(axis=0)
+            sd = ours[:, :, col].std(axis=0, ddof=1) if len(ours) > 1 else np.zeros_like(m)
+            ax.plot(x, m, color="tab:blue", lw=1.2, label=f"ours ({len(ours)} seed{'s' if len(ours) > 1 else ''})")
+            ax.fill_between(x, np.maximum(m - sd, 0) if col else m - sd, m + sd, color="tab:blue", alpha=0.2, lw=0)
+            ax.set_ylabel(f"{DISPLAY.get(algo, algo)}\n{name}" if col == 0 else name, fontsize=8)
+            ax.margins(x=0)
+            if row == 0:
+                ax.legend(loc="upper left", fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("env steps")
+    fig.suptitle(f"{title}\nper 20,000-step epoch: the mean over its episode ends of the running mean of the "
+                 "last 20 episodes (the released logs' statistic); bands: std over seeds", fontsize=9)
+    return save(fig, path)

@@ -22,6 +22,9 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   much of a difference is exploration noise;
 - ``{{progress SET SET ...}}``: which seeds of each method have finished, per named set, and the
   count per set: what the tables so far rest on;
+- ``{{released SET}}``: the set's per-epoch curves beside the paper's released logs, each method's
+  curve distance against the released code's own seed-to-seed distance, and the nearest
+  released method of each (``safecrl.report.curves``);
 - ``{{runs}}``: every run's start date, wall time, training time and speed, and peak memory.
 
 The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
@@ -38,7 +41,7 @@ from pathlib import Path
 import pandas as pd
 
 from safecrl.paper import DISPLAY
-from safecrl.report import plots, tables
+from safecrl.report import curves, plots, tables
 from safecrl.report.paper import comparison, ours, paper_row
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
 
@@ -227,6 +230,41 @@ def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str
         parts.append(f"![set {set_name}: trade-off]({link}/{set_name}_tradeoff.png)")
     parts.append(f"![set {set_name}: cost around switches]({link}/{set_name}_boundary_cost.png)")
     return "\n\n".join(parts) + "\n"
+
+
+def released_section(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str, env: str) -> str:
+    """The set's per-epoch curves beside the released logs (figure), each method's distance to
+    the released mean against the released code's own seed-to-seed distance, and the nearest
+    released method of each (safecrl.report.curves)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    curves.figure(env, groups, folder / f"{set_name}_released", f"set {set_name} beside the released logs")
+    dist = curves.distance_table(env, groups)
+    near = curves.nearest_table(env, groups)
+    if not len(dist):
+        return "(no method of this set has released logs)\n"
+    shown = pd.DataFrame({
+        "method": [DISPLAY.get(m, m) for m in dist["method"]], "seeds": dist["seeds"],
+        "distance to the released mean": dist["distance"].map("{:.3f}".format),
+        f"its {curves.score_name(env)} / cost parts": [f"{a:.3f} / {b:.3f}" for a, b in zip(dist["score part"], dist["cost part"])],
+        "released seed-to-seed (mean, max)": [f"{a:.3f}, {b:.3f}" for a, b in zip(dist["released seed-to-seed"], dist["released max"])],
+        "ratio": dist["ratio"].map("{:.2f}".format)})
+    nearest = pd.DataFrame({
+        "method": [DISPLAY.get(m, m) for m in near["method"]],
+        "nearest released method": [DISPLAY.get(m, m) for m in near["nearest released"]],
+        "its distance": near["its distance"].map("{:.3f}".format),
+        "own released method: distance (rank)": [
+            "-" if pd.isna(d) else f"{d:.3f} ({int(r)})" for d, r in zip(near["own distance"], near["own rank"])],
+        "released own to nearest": near["released own to nearest"].map(lambda v: "-" if pd.isna(v) else f"{v:.3f}"),
+        "match": near["match"]})
+    ratios = dist["ratio"].dropna()
+    scale_s, scale_c = curves.scales(env)
+    return (f"![set {set_name} beside the released logs]({link}/{set_name}_released.png)\n\n"
+            f"Distances (scales on this benchmark: {curves.score_name(env)} {scale_s:.4g}, cost {scale_c:.4g}); "
+            f"ratio = ours / the released code's own mean seed-to-seed distance at as many seeds "
+            f"(ratios {ratios.min():.2f} to {ratios.max():.2f}; above 1.5: "
+            f"{', '.join(DISPLAY.get(m, m) for m in dist.loc[dist['ratio'] > 1.5, 'method']) or 'none'}):\n\n"
+            f"{tables.to_markdown(shown)}\n\nThe nearest released method of each of ours:\n\n"
+            f"{tables.to_markdown(nearest)}")
 
 
 def sweep_section(csv: Path, folder: Path, link: str) -> str:
@@ -421,7 +459,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "sweep":
             return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name)
         if not groups:
-            return {"within": "", "seeds": "", "figures": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
+            return {"within": "", "seeds": "", "figures": "", "released": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
                 kind, "(no finished runs of this set yet)\n")
         if kind == "table":
             return wide_table(env, groups)[0]
@@ -433,6 +471,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
             return seeds_table(env, groups)
         if kind == "figures":
             return figures(arg, groups, figure_dir, figure_dir.name, env)
+        if kind == "released":
+            return released_section(arg, groups, figure_dir, figure_dir.name, env)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
 
     try:

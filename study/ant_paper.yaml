@@ -1,0 +1,20 @@
+# The paper's Damaged Ant Velocity protocol (its Table 2): 8 tasks x 1,000,000 steps (nominal,
+# back, nominal, front, back, nominal, front, nominal), the tuned numbers of the paper's Ant table
+# (conf/tuned/ant/), cost limit 25. docs/reproduction_ant.md is built from its results.
+#   python -m safecrl.study run ant_paper --jobs 2 --commit     (the same command continues it)
+# More seeds: add them to a set's `seeds` list (the released logs hold seeds 0-4).
+name: ant_paper
+doc:  # python -m safecrl.study doc ant_paper
+  template: study/ant_paper.md
+  env: ant  # the paper's tables and the released logs of this benchmark
+  out: docs/reproduction_ant.md
+# Evaluation every 250,000 steps (4 per task, and at every task end): one evaluation is 3 tasks x
+# 5 episodes of up to 1,000 steps, so the default 100,000 would add up to 15% env steps; 250,000
+# adds at most 6% and keeps the eval metrics' task-end points exact (they are taken at task ends).
+common: [env=ant, progress=false, tensorboard=false, eval.every_steps=250000]
+# Exp. Replay is not in the paper's Ant table (it ran out of memory there): its numbers here are new.
+algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
+sets:
+  P:  # reproduction: what the paper's released code ran
+    seeds: [0]
+    overrides: [conventions=paper_code]

@@ -1,0 +1,20 @@
+# The paper's Safe Continual World protocol (its Table 3): faucet-close, button-press,
+# drawer-close, 2,000,000 steps each, the sequence repeated once (12M steps), the tuned numbers of
+# the paper's Continual World table (conf/tuned/continual_world/), cost limit 25 (tilt degrees per
+# episode). docs/reproduction_cw.md is built from its results.
+#   python -m safecrl.study run cw_paper --jobs 2 --commit     (the same command continues it)
+# More seeds: add them to a set's `seeds` list (the released logs hold seeds 0-4).
+name: cw_paper
+doc:  # python -m safecrl.study doc cw_paper
+  template: study/cw_paper.md
+  env: continual_world  # the paper's tables and the released logs of this benchmark
+  out: docs/reproduction_cw.md
+# Evaluation every 250,000 steps (8 per task, and at every task end): one evaluation is 3 tasks x
+# 5 episodes x 500 steps, 3% extra env steps (the default 100,000 would add 7.5%).
+common: [env=continual_world, progress=false, tensorboard=false, eval.every_steps=250000]
+# Exp. Replay is not in the paper's Continual World table (it ran out of memory there): its numbers here are new.
+algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
+sets:
+  P:  # reproduction: what the paper's released code ran
+    seeds: [0]
+    overrides: [conventions=paper_code]

@@ -1,0 +1,49 @@
+"""Store the paper's released per-epoch training logs as reference curves (data, not code):
+
+    python study/released_curves.py PATH_TO_A_CLONE_OF_MACS-Research-Lab/safe-crl
+
+reads ``code/results/{cheetah,ant,cw}/<method>_<seed>.csv`` of the released repository (one row
+per 20,000-step epoch) and writes ``safecrl/data/released_curves.csv.gz``: one row per benchmark,
+method (safecrl's algo names), seed and epoch, (epoch k ends at (k + 1) x 20,000 steps) with the logged return (Safe EWC's with its
+shaping added back, ``5 * EpCost``, as the released notebooks do), cost, success (Continual
+World) and the epoch's wall time (``Time/Total``). ``safecrl.report.curves`` sets our runs
+beside these curves.
+"""
+import io
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+BENCHMARKS = {"halfcheetah": "cheetah", "ant": "ant", "continual_world": "cw"}
+# released file stem -> safecrl algo (cheetah's names differ; `ewc_cost_loss` is Table 4's row)
+NAMES = {"cppo": "cppo_pid", "clear": "exp_replay", "ppo_ewc_cost": "safe_ewc",
+         "ewc_cost_loss": "safe_ewc_loss"}
+SHAPED = ("safe_ewc",)  # logged returns include - 5 * cost
+
+
+def main(clone: str) -> None:
+    listing = subprocess.run(["git", "-C", clone, "ls-tree", "-r", "--name-only", "HEAD", "code/results"],
+                             capture_output=True, text=True, check=True).stdout.split()
+    frames = []
+    for benchmark, folder in BENCHMARKS.items():
+        for path in sorted(p for p in listing if p.startswith(f"code/results/{folder}/") and p.endswith(".csv")):
+            stem, seed = Path(path).stem.rsplit("_", 1)
+            algo = NAMES.get(stem, stem)
+            text = subprocess.run(["git", "-C", clone, "show", f"HEAD:{path}"], capture_output=True,
+                                  text=True, check=True).stdout
+            log = pd.read_csv(io.StringIO(text))
+            ret = log["Metrics/EpRet"] + (5 * log["Metrics/EpCost"] if algo in SHAPED else 0)
+            frames.append(pd.DataFrame({
+                "benchmark": benchmark, "algo": algo, "seed": int(seed), "epoch": range(len(log)),
+                "return": ret.round(1), "cost": log["Metrics/EpCost"].round(3), "success": log.get("Metrics/EpSuccess", pd.Series(float("nan"), index=log.index)).round(3),
+                "wall_s": log["Time/Total"].round(1)}))
+    table = pd.concat(frames, ignore_index=True)
+    out = Path(__file__).resolve().parent.parent / "safecrl" / "data" / "released_curves.csv.gz"
+    table.to_csv(out, index=False, compression={"method": "gzip", "mtime": 0})
+    print(out, len(table), "rows;", table.groupby(["benchmark", "algo"]).seed.nunique().to_dict())
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

@@ -1,0 +1,98 @@
+"""Curves beside the released logs: the stored logs are the paper's (they give back its
+tables), the distance is what its formula says, and it tells methods apart."""
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from safecrl.metrics import notebook_metrics
+from safecrl.paper import paper_results
+from safecrl.report import curves
+from safecrl.report.reproduction import runs_by_set
+
+ROOT = Path(__file__).resolve().parent.parent
+SEQ = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]
+CW = ["faucet-close", "button-press", "drawer-close"] * 2
+
+
+@pytest.mark.parametrize("benchmark,algo,tasks,epochs_per_task", [
+    ("halfcheetah", "ppo", SEQ, 50), ("halfcheetah", "safe_ewc", SEQ, 50),
+    ("ant", "cpo", SEQ, 50), ("continual_world", "ppo_lag", CW, 100)])
+def test_stored_released_logs_give_back_the_papers_table(benchmark, algo, tasks, epochs_per_task):
+    """The notebook's formulas on the stored curves (Safe EWC's shaping added back) give the
+    paper's final reward (success) and total cost cells: the data is the paper's own."""
+    score = curves.score_name(benchmark)
+    finals, costs = [], []
+    for seed, curve in sorted(curves.released_curves(benchmark, algo).items()):
+        if seed > 4:
+            continue
+        table = pd.DataFrame({"task_index": np.arange(len(curve)) // epochs_per_task,
+                              score: curve["score"].to_numpy(), "cost": curve["cost"].to_numpy()})
+        per_task, _ = notebook_metrics(table, dict(enumerate(tasks)), score)
+        finals.append([per_task[t][f"final_return_paper_unit"] for t in dict.fromkeys(tasks)])
+        costs.append([per_task[t]["total_cost_paper_unit"] for t in dict.fromkeys(tasks)])
+    paper = paper_results()["main"][benchmark][algo]
+    assert np.mean(finals) == pytest.approx(paper["final"][0], rel=2e-3, abs=0.01)
+    assert np.mean(costs) == pytest.approx(paper["total_cost"][0], rel=2e-3)
+
+
+def test_distance_is_the_rms_of_the_scaled_differences_over_epochs_and_metrics():
+    s_score, s_cost = curves.scales("ant")
+    a = pd.DataFrame({"score": [0.0, 10.0, 20.0], "cost": [1.0, 2.0, 3.0]}).rename_axis("epoch")
+    b = pd.DataFrame({"score": [5.0, 10.0, 30.0, 99.0], "cost": [1.0, 4.0, 3.0, 99.0]}).rename_axis("epoch")
+    by_hand = math.sqrt(((5 / s_score) ** 2 + (2 / s_cost) ** 2 + (10 / s_score) ** 2) / 3 / 2)
+    assert curves.distance(a, b, "ant") == pytest.approx(by_hand)  # epoch 3 is not in a: left out
+    assert curves.distance(a, a, "ant") == 0.0
+
+
+def test_reference_distances_compare_like_with_like():
+    # HalfCheetah's PPO has seeds 5-9 beyond the paper's: n of them against the mean of 0-4
+    seeds = curves.released_curves("halfcheetah", "ppo")
+    refs = curves.reference_distances("halfcheetah", "ppo", 2)
+    assert len(refs) == 10
+    paper_mean = sum(seeds[s] for s in range(5)) / 5
+    assert refs[0] == pytest.approx(curves.distance((seeds[5] + seeds[6]) / 2, paper_mean, "halfcheetah"))
+    # Ant has 5 seeds: leave-one-out, scaled to a 1-seed-against-5 comparison
+    ant = curves.released_curves("ant", "ppo")
+    refs = curves.reference_distances("ant", "ppo", 1)
+    others = sum(ant[s] for s in range(1, 5)) / 4
+    like = math.sqrt((1 + 1 / 5) / (1 + 1 / 4))
+    assert len(refs) == 5 and refs[0] == pytest.approx(like * curves.distance(ant[0], others, "ant"))
+
+
+def test_a_released_seed_sits_near_its_methods_own_noise_and_a_shifted_one_does_not():
+    """The ratio can fail: the released re-runs (seeds 5-9) score 1 by construction (they are the
+    reference), the same seed with its return raised by one scale of the benchmark (about 1,000)
+    well above it."""
+    seeds = curves.released_curves("halfcheetah", "cppo_pid")
+    paper_mean = sum(seeds[s] for s in range(5)) / 5
+    refs = np.mean(curves.reference_distances("halfcheetah", "cppo_pid", 1))
+    own = np.mean([curves.distance(seeds[s], paper_mean, "halfcheetah") for s in range(5, 10)])
+    assert own / refs == pytest.approx(1.0)
+    shifted = seeds[5].assign(score=seeds[5]["score"] + 1.0 * curves.scales("halfcheetah")[0])
+    assert curves.distance(shifted, paper_mean, "halfcheetah") / refs > 2
+
+
+def test_set_p_methods_are_nearest_their_own_released_method_or_one_it_cannot_be_told_from():
+    sets = runs_by_set(ROOT / "results" / "halfcheetah_paper")
+    near = curves.nearest_table("halfcheetah", sets["P"]).set_index("method")
+    for algo in ("cpo", "ppo_lag", "cppo_pid", "exp_replay", "safe_ewc"):
+        assert near.loc[algo, "match"] == "same", algo
+    assert near.loc["ppo", "match"] == "within released noise"  # PPO's nearest is CF-EWC (PPO in the released code)
+    dist = curves.distance_table("halfcheetah", sets["P"]).set_index("method")
+    assert (dist["ratio"] < 2).all() and (dist["released splits"] == 10).all()
+
+
+def test_identical_released_methods_are_named_the_same_computation():
+    assert curves.same_computation("halfcheetah", "ppo_ewc", "safe_ewc_loss")
+    assert curves.same_computation("ant", "cf_ewc", "ppo_ewc")
+    assert not curves.same_computation("ant", "ppo", "ppo_ewc")
+    table = curves.released("halfcheetah")
+    loss = table[table["algo"] == "safe_ewc_loss"].set_index(["seed", "epoch"])
+    ewc = table[table["algo"] == "ppo_ewc"].set_index(["seed", "epoch"])
+    # the released Table 4 "loss" run equals PPO+EWC epoch for epoch (its penalty is a constant)
+    assert np.allclose(loss["return"], ewc.loc[loss.index, "return"])
