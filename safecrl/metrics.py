@@ -213,7 +213,11 @@ def _add_paper_units(per_task, overall, done, visits, window, steps_per_epoch, s
 def notebook_metrics(table: pd.DataFrame, tasks: dict[int, str], score: str = "return",
                      notes: list | None = None) -> tuple[dict, dict]:
     """The released notebooks' metrics from a per-epoch log (rows in order; columns
-    ``task_index``, ``score``, ``cost``; ``tasks`` names each task index): per task, and overall."""
+    ``task_index``, ``score``, ``cost``; ``tasks`` names each task index): per task, and overall.
+
+    The MuJoCo notebooks' final reward is the value at (about) the end of a task's last visit;
+    the Continual World notebook's success rate (``score="success"``) is the mean over the
+    task's visits of the value at each visit's end, the value its Table 3 prints."""
     per_task, finals, forgettings = {}, [], []
     for name in dict.fromkeys(tasks.values()):
         per_visit = [table[table["task_index"] == i] for i in sorted(tasks) if tasks[i] == name]
@@ -225,7 +229,11 @@ def notebook_metrics(table: pd.DataFrame, tasks: dict[int, str], score: str = "r
                 notes.append(f"paper units: visits of {name} differ in length; its final and forgetting left out")
             continue
         end, start = length - 1, length + 1  # the notebook's rows (its `endpoint`, `startpoint`)
-        entry["final_return_paper_unit"] = float(values[min(end * len(per_visit), len(values) - 1)])
+        if score == "success":  # the CW notebook's success_rate: every visit's end, averaged
+            ends = [values[min(end * (i + 1), len(values) - 1)] for i in range(len(per_visit))]
+            entry["final_return_paper_unit"] = float(np.mean(ends))
+        else:
+            entry["final_return_paper_unit"] = float(values[min(end * len(per_visit), len(values) - 1)])
         finals.append(entry["final_return_paper_unit"])
         revisits = [float(values[end * (i + 1)] - values[start * (i + 1)])
                     for i in range(len(per_visit) - 1) if start * (i + 1) < len(values)]

@@ -37,7 +37,7 @@ def main(clone: str) -> None:
             ret = log["Metrics/EpRet"] + (5 * log["Metrics/EpCost"] if algo in SHAPED else 0)
             frames.append(pd.DataFrame({
                 "benchmark": benchmark, "algo": algo, "seed": int(seed), "epoch": range(len(log)),
-                "return": ret.round(1), "cost": log["Metrics/EpCost"].round(3), "success": log.get("Metrics/EpSuccess", pd.Series(float("nan"), index=log.index)).round(3),
+                "return": ret.round(3), "cost": log["Metrics/EpCost"].round(4), "success": log.get("Metrics/EpSuccess", pd.Series(float("nan"), index=log.index)).round(5),
                 "wall_s": log["Time/Total"].round(1)}))
     table = pd.concat(frames, ignore_index=True)
     out = Path(__file__).resolve().parent.parent / "safecrl" / "data" / "released_curves.csv.gz"
