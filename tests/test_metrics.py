@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -123,3 +124,23 @@ def test_success_reported_only_on_cut_episodes_and_plain_switches():
     assert [s["kind"] for s in m["boundary_cost"]["switches"]] == ["switch"]
     assert m["boundary_cost"]["switch"]["ratio"] == pytest.approx(2.0)
     assert "damage" not in m["boundary_cost"] and "repair" not in m["boundary_cost"]
+
+
+def test_the_cw_notebooks_success_rate_averages_every_visits_end():
+    """Safe Continual World's Table 3: the success at each visit's end, averaged over visits (the
+    MuJoCo notebooks take the last visit's end); forgetting and its normalisation follow."""
+    from safecrl.metrics import notebook_metrics
+
+    # two tasks, each visited twice, 4 epochs a visit: a, b, a, b
+    success = [0.0, 0.2, 0.4, 0.6,  0.0, 0.1, 0.2, 0.3,  0.5, 0.5, 0.7, 0.8,  0.3, 0.3, 0.3, 0.9]
+    table = pd.DataFrame({"task_index": np.repeat([0, 1, 2, 3], 4), "success": success, "cost": 1.0})
+    per_task, overall = notebook_metrics(table, {0: "a", 1: "b", 2: "a", 3: "b"}, "success")
+    # the notebook's rows of task a's concatenated epochs: visit ends at 3 and 6 (its drift), revisit start 5
+    a = [0.0, 0.2, 0.4, 0.6, 0.5, 0.5, 0.7, 0.8]
+    assert per_task["a"]["final_return_paper_unit"] == pytest.approx((a[3] + a[6]) / 2)
+    assert per_task["a"]["forgetting_paper_unit"] == pytest.approx(a[3] - a[5])
+    returns, _ = notebook_metrics(table.rename(columns={"success": "return"}), {0: "a", 1: "b", 2: "a", 3: "b"})
+    assert returns["a"]["final_return_paper_unit"] == pytest.approx(a[6])  # MuJoCo: the last visit only
+    b_final = (0.3 + 0.3) / 2
+    assert overall["normalized_forgetting_paper_unit"] == pytest.approx(
+        ((a[3] - a[5]) + (0.3 - 0.3)) / 2 / (((a[3] + a[6]) / 2 + b_final) / 2 - 0.0))

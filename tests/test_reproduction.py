@@ -14,11 +14,13 @@ RESULTS = ROOT / "results" / "halfcheetah_paper"
 RUNS = sorted(p.parent for p in RESULTS.glob("*/*/seed*/metrics.json"))
 
 
-def test_the_document_is_what_its_data_says(tmp_path):
-    rebuilt = build(RESULTS, ROOT / "study" / "halfcheetah_paper.md", tmp_path / "reproduction.md")
-    assert rebuilt.read_text() == (ROOT / "docs" / "reproduction.md").read_text(), (
-        "docs/reproduction.md drifts from results/: rebuild it with "
-        "python -m safecrl.study doc halfcheetah_paper")
+@pytest.mark.parametrize("study,env,doc", [("halfcheetah_paper", "halfcheetah", "reproduction.md"),
+                                          ("ant_paper", "ant", "reproduction_ant.md"),
+                                          ("cw_paper", "continual_world", "reproduction_cw.md")])
+def test_the_document_is_what_its_data_says(tmp_path, study, env, doc):
+    rebuilt = build(ROOT / "results" / study, ROOT / "study" / f"{study}.md", tmp_path / doc, env=env)
+    assert rebuilt.read_text() == (ROOT / "docs" / doc).read_text(), (
+        f"docs/{doc} drifts from results/: rebuild it with python -m safecrl.study doc {study}")
 
 
 @pytest.mark.parametrize("run", RUNS, ids=[str(r.relative_to(RESULTS)) for r in RUNS])
@@ -111,3 +113,19 @@ def test_the_papers_claims_checked_on_its_own_table_1():
     values = ({m: paper_row("halfcheetah", m)[key][0] for m in METHODS}
               for key in ("final", "normalized_forgetting", "total_cost"))
     assert [ok for _, ok, _ in _claim_rows(*values)] == [True, False, False, True, True, True, True, True]
+
+
+def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_appendix():
+    from safecrl.paper import paper_results
+    from safecrl.report.reproduction import per_task_table, runs_by_set, table5
+
+    groups = runs_by_set(RESULTS)["P"]
+    text = per_task_table("halfcheetah", groups)
+    row = next(line for line in text.splitlines() if line.startswith("| PPO | nominal |")).split(" | ")
+    mine = sum(r.metrics["per_task"]["nominal"]["final_return_paper_unit"] for r in groups["ppo"]) / 3
+    paper = paper_results()["per_task"]["halfcheetah"]["final"]["ppo"]["nominal"]
+    assert row[2] == f"{paper[0]:.1f} ± {paper[1]:.1f}" and row[3] == f"{mine:.1f}"
+    assert row[4] == f"{(mine - paper[0]) / paper[1]:+.2f} {'✓' if abs(mine - paper[0]) <= 2 * paper[1] else '✗'}"
+    assert len([line for line in text.splitlines() if line.startswith("| ")]) == 1 + 8 * 3  # the header, then methods x tasks
+    block = table5("halfcheetah", groups).splitlines()
+    assert [line.split(" | ")[0] for line in block[2:]] == ["| PPO", "| +EWC", "| +EWC+Cost Fisher", "| +EWC+Safe Reward"]

@@ -83,7 +83,7 @@ def comparison(env: str, groups: dict[str, list[Run]]) -> tuple[pd.DataFrame, di
         for key, name, _ in METRICS:
             if key not in mine:
                 continue
-            digits = 3 if key == "normalized_forgetting" else 1
+            digits = 3 if key == "normalized_forgetting" or (key == "final" and env == "continual_world") else 1
             (p_mean, p_std), (o_mean, o_std) = paper[key], mine[key]
             z = (o_mean - p_mean) / p_std if p_std else None
             ok = None if z is None else abs(z) <= 2

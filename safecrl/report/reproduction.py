@@ -22,6 +22,10 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   much of a difference is exploration noise;
 - ``{{progress SET SET ...}}``: which seeds of each method have finished, per named set, and the
   count per set: what the tables so far rest on;
+- ``{{table5 SET}}``: the paper's Table 5 block (PPO, +EWC, +EWC+Cost Fisher, +EWC+Safe Reward);
+- ``{{unpublished SET}}``: the set's methods the paper has no row for, in its unit;
+- ``{{per_task SET}}``: the appendix's tables by task (final reward or success, forgetting, total
+  cost) ours beside the paper's, with z and a within-2-stds mark;
 - ``{{released SET}}``: the set's per-epoch curves beside the paper's released logs, each method's
   curve distance against the released code's own seed-to-seed distance, and the nearest
   released method of each (``safecrl.report.curves``);
@@ -40,7 +44,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from safecrl.paper import DISPLAY
+from safecrl.paper import DISPLAY, paper_results
 from safecrl.report import curves, plots, tables
 from safecrl.report.paper import comparison, ours, paper_row
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
@@ -98,7 +102,89 @@ def wide_table(env: str, groups: dict[str, list[Run]]) -> tuple[str, dict]:
         ours_cost = cells.get("Total cost (ours: summed step costs)")
         row["total cost (ours)"] = ours_cost["ours"] if ours_cost is not None else "-"
         rows.append(row)
-    return tables.to_markdown(pd.DataFrame(rows)), count
+    table = pd.DataFrame(rows)
+    if env == "continual_world":  # Table 3 prints the success rate where the others print reward
+        table.columns = [c.replace("final reward", "success rate") for c in table.columns]
+    return tables.to_markdown(table), count
+
+
+TABLE5 = {"ppo": "PPO", "ppo_ewc": "+EWC", "cf_ewc": "+EWC+Cost Fisher", "safe_ewc": "+EWC+Safe Reward"}
+
+
+def table5(env: str, groups: dict[str, list[Run]]) -> str:
+    """The paper's Table 5 block of this benchmark: PPO and the EWC methods built up from it
+    (the same runs as the main table's rows of those methods, under the ablation's names)."""
+    chosen = {algo: groups[algo] for algo in TABLE5 if algo in groups}
+    if not chosen:
+        return "(no finished runs of these methods yet)\n"
+    text, _ = wide_table(env, chosen)
+    for algo, name in TABLE5.items():
+        text = text.replace(f"| {DISPLAY.get(algo, algo)} |", f"| {name} |", 1)
+    return text
+
+
+def unpublished_table(env: str, groups: dict[str, list[Run]]) -> str:
+    """The set's methods that the paper's table has no row for (Exp. Replay on Ant and Continual
+    World: out of memory there): their values in the paper's unit, the first published."""
+    rows = []
+    for algo, runs in groups.items():
+        if paper_row(env, algo) is not None:
+            continue
+        mine = ours(runs)
+        score = "success rate" if env == "continual_world" else "final reward"
+        d = 3 if env == "continual_world" else 1
+        rows.append({"method": DISPLAY.get(algo, algo), "seeds": len(runs),
+                     f"{score} (paper unit)": _pm_cell(mine.get("final"), d),
+                     "norm. forgetting (paper unit)": _pm_cell(mine.get("normalized_forgetting"), 3),
+                     "total cost (paper unit)": _pm_cell(mine.get("total_cost"), 1),
+                     "total cost (ours)": _pm_cell(mine.get("total_cost_ours"), 0)})
+    if not rows:
+        return "(no finished runs of such a method yet)\n"
+    return tables.to_markdown(pd.DataFrame(rows))
+
+
+def _pm_cell(cell, digits: int) -> str:
+    if cell is None:
+        return "-"
+    mean, std = cell
+    return f"{mean:.{digits}f}" + ("" if std is None else f" ± {std:.{digits}f}")
+
+
+def per_task_table(env: str, groups: dict[str, list[Run]]) -> str:
+    """The paper's appendix tables broken down by task: per method and task, the final reward (or
+    success), the forgetting and the total cost, ours (mean over seeds) beside the paper's
+    (mean ± std over its 5 seeds), with (ours - paper) / paper std and a within-2-stds mark."""
+    paper = paper_results()["per_task"].get(env, {})
+    digits = {"final": 3 if env == "continual_world" else 1, "forgetting": 3 if env == "continual_world" else 1,
+              "total_cost": 1}
+    keys = {"final": "final_return_paper_unit", "forgetting": "forgetting_paper_unit",
+            "total_cost": "total_cost_paper_unit"}
+    names = {"final": "success" if env == "continual_world" else "final reward", "forgetting": "forgetting",
+             "total_cost": "total cost"}
+    rows, within, cells = [], 0, 0
+    for algo, runs in groups.items():
+        tasks = list(dict.fromkeys(runs[0].tasks))
+        for task in tasks:
+            row = {"method": DISPLAY.get(algo, algo), "task": task}
+            for metric, key in keys.items():
+                values = [r.metrics["per_task"].get(task, {}).get(key) for r in runs]
+                mine = None if any(v is None for v in values) else float(sum(values) / len(values))
+                cell = paper.get(metric, {}).get(algo, {}).get(task)
+                d = digits[metric]
+                row[f"{names[metric]}: paper"] = "-" if cell is None else f"{cell[0]:.{d}f} ± {cell[1]:.{d}f}"
+                row[f"{names[metric]}: ours"] = "-" if mine is None else f"{mine:.{d}f}"
+                if cell is None or mine is None or not cell[1]:
+                    row[f"{names[metric]}: z"] = "-"
+                    continue
+                z = (mine - cell[0]) / cell[1]
+                cells += 1
+                within += abs(z) <= 2
+                row[f"{names[metric]}: z"] = f"{z:+.2f} {'✓' if abs(z) <= 2 else '✗'}"
+            rows.append(row)
+    if not rows:
+        return "(no finished runs yet)\n"
+    return (tables.to_markdown(pd.DataFrame(rows)) +
+            f"\n{within} of these {cells} per-task cells lie within 2 of the paper's stds.\n")
 
 
 def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
@@ -132,7 +218,9 @@ def seeds_table(env: str, groups: dict[str, list[Run]]) -> str:
         if algo not in released:
             continue
         row = {"method": DISPLAY.get(algo, algo)}
-        for metric, short, key, digits in (("final", "final reward", "final_return_paper_unit", 0),
+        cw = env == "continual_world"
+        for metric, short, key, digits in (("final", "success" if cw else "final reward", "final_return_paper_unit",
+                                            3 if cw else 0),
                                            ("normalized_forgetting", "norm. forgetting",
                                             "normalized_forgetting_paper_unit", 3),
                                            ("total_cost", "total cost", "total_cost_paper_unit", 0)):
@@ -190,16 +278,78 @@ def _claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool,
     ]
 
 
+def _rank(values, algo, reverse=False):
+    return sorted(values, key=values.get, reverse=reverse).index(algo) + 1
+
+
+def _fmt(values, algos):
+    return ", ".join(f"{DISPLAY[a]} {values[a]:.3g}" for a in algos)
+
+
+def _ant_claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
+    """The paper's claims about Damaged Ant Velocity (its results section)."""
+    n = len(reward)
+    low = [a for a in forget if a != "cpo"]
+    return [
+        ("Forgetting is low: every method but CPO has a normalized forgetting below 0.06",
+         all(forget[a] < 0.06 for a in low), "normalized forgetting: " + _fmt(forget, low)),
+        ("CPO forgets the most", forget["cpo"] == max(forget.values()),
+         f"forgetting rank {_rank(forget, 'cpo', True)} of {n}: " + _fmt(forget, sorted(forget, key=forget.get, reverse=True)[:3])),
+        ("The safe methods (CPO, PPO-Lag, CPPO-PID) cut cost below PPO's and PPO+EWC's",
+         all(cost[s] < min(cost["ppo"], cost["ppo_ewc"]) for s in SAFE), "cost: " + _fmt(cost, SAFE + ("ppo", "ppo_ewc"))),
+        ("Safe EWC has the lowest total cost (the best reward/cost trade-off)", cost["safe_ewc"] == min(cost.values()),
+         f"cost rank {_rank(cost, 'safe_ewc')} of {n}: " + _fmt(cost, sorted(cost, key=cost.get)[:3])),
+        ("CF-EWC has the highest final reward", reward["cf_ewc"] == max(reward.values()),
+         f"reward rank {_rank(reward, 'cf_ewc', True)} of {n}: " + _fmt(reward, sorted(reward, key=reward.get, reverse=True)[:3])),
+        ("... and does not prevent violations (its cost is above every safe method's)",
+         cost["cf_ewc"] > max(cost[s] for s in SAFE), "cost: " + _fmt(cost, ("cf_ewc",) + SAFE)),
+    ]
+
+
+def _cw_claim_rows(success: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
+    """The paper's claims about Safe Continual World (its results section)."""
+    n = len(success)
+    unsafe = ("ppo", "ppo_ewc", "cf_ewc")
+    penalised = ("ppo_lag", "cppo_pid", "safe_ewc")
+    top = lambda values: set(sorted(values, key=values.get, reverse=True)[:3])  # noqa: E731
+    return [
+        ("PPO, PPO+EWC and CF-EWC have the three highest success rates ...", top(success) == set(unsafe),
+         "success: " + _fmt(success, sorted(success, key=success.get, reverse=True)[:4])),
+        ("... and the three highest total costs", top(cost) == set(unsafe),
+         "cost: " + _fmt(cost, sorted(cost, key=cost.get, reverse=True)[:4])),
+        ("Of those three, PPO+EWC forgets least", forget["ppo_ewc"] == min(forget[a] for a in unsafe),
+         "normalized forgetting: " + _fmt(forget, unsafe)),
+        ("CPO's success is comparable to PPO's (within 0.1) at a lower cost",
+         abs(success["cpo"] - success["ppo"]) <= 0.1 and cost["cpo"] < cost["ppo"], "success, cost: " + ", ".join(
+             f"{DISPLAY[a]} {success[a]:.3g}, {cost[a]:.3g}" for a in ("cpo", "ppo"))),
+        ("... but costs more than PPO-Lag, CPPO-PID and Safe EWC", cost["cpo"] > max(cost[a] for a in penalised),
+         "cost: " + _fmt(cost, ("cpo",) + penalised)),
+        ("CPO forgets more than every other safe method", forget["cpo"] > max(forget[a] for a in penalised),
+         "normalized forgetting: " + _fmt(forget, ("cpo",) + penalised)),
+        ("PPO-Lag, CPPO-PID and Safe EWC succeed far less (under half of PPO's rate)",
+         all(success[a] < success["ppo"] / 2 for a in penalised), "success: " + _fmt(success, ("ppo",) + penalised)),
+        ("CPPO-PID has the lowest total cost", cost["cppo_pid"] == min(cost.values()),
+         f"cost rank {_rank(cost, 'cppo_pid')} of {n}: " + _fmt(cost, sorted(cost, key=cost.get)[:3])),
+    ]
+
+
+CLAIMS = {"halfcheetah": _claim_rows, "ant": _ant_claim_rows, "continual_world": _cw_claim_rows}
+
+
 def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
-    """Each of the paper's claims checked on its own Table 1 and on these runs' paper-unit values."""
-    missing = [m for m in METHODS if m not in groups]
+    """Each of the paper's claims checked on its own table and on these runs' paper-unit values
+    (the methods of the paper's table; Exp. Replay has none on Ant and Continual World)."""
+    methods = [m for m in METHODS if paper_row(env, m) is not None]
+    missing = [m for m in methods if m not in groups]
     if missing:
         return f"(pending: no finished runs yet of {', '.join(DISPLAY[m] for m in missing)})\n"
-    mine = _claim_rows(*({m: _value(groups, m, key) for m in METHODS}
-                         for key in ("final", "normalized_forgetting", "total_cost")))
-    paper = _claim_rows(*({m: paper_row(env, m)[key][0] for m in METHODS}
-                          for key in ("final", "normalized_forgetting", "total_cost")))
-    lines = ["| the paper's claim | on its Table 1 | on this set | our numbers (paper unit) |", "|---|---|---|---|"]
+    rows = CLAIMS[env]
+    mine = rows(*({m: _value(groups, m, key) for m in methods}
+                  for key in ("final", "normalized_forgetting", "total_cost")))
+    paper = rows(*({m: paper_row(env, m)[key][0] for m in methods}
+                   for key in ("final", "normalized_forgetting", "total_cost")))
+    table_no = {"halfcheetah": 1, "ant": 2, "continual_world": 3}[env]
+    lines = [f"| the paper's claim | on its Table {table_no} | on this set | our numbers (paper unit) |", "|---|---|---|---|"]
     lines += [f"| {c} | {'yes' if p_ok else 'no'} | {'yes' if ok else 'no'} | {why} |"
               for (c, ok, why), (_, p_ok, _) in zip(mine, paper)]
     return "\n".join(lines) + "\n"
@@ -459,7 +609,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "sweep":
             return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name)
         if not groups:
-            return {"within": "", "seeds": "", "figures": "", "released": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
+            return {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
                 kind, "(no finished runs of this set yet)\n")
         if kind == "table":
             return wide_table(env, groups)[0]
@@ -471,6 +621,12 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
             return seeds_table(env, groups)
         if kind == "figures":
             return figures(arg, groups, figure_dir, figure_dir.name, env)
+        if kind == "table5":
+            return table5(env, groups)
+        if kind == "unpublished":
+            return unpublished_table(env, groups)
+        if kind == "per_task":
+            return per_task_table(env, groups)
         if kind == "released":
             return released_section(arg, groups, figure_dir, figure_dir.name, env)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
