@@ -1,4 +1,4 @@
-"""The paper's reported results (its Tables 1-3 and the appendix's per-task tables) as data.
+"""The paper's reported results (its Tables 1-4 and the appendix's per-task tables) as data.
 
 ``safecrl/data/paper_results.json`` was transcribed once from the paper's LaTeX by
 
@@ -32,6 +32,8 @@ TASK_NAMES = {"Nominal": "nominal", "Front": "front", "Back": "back", "Faucet": 
 SECTIONS = {"Rewards": "final", "Success": "final", "Reward Forgetting": "forgetting",
             "Success Forgetting": "forgetting", "Total Costs": "total_cost"}
 MAIN_COLUMNS = ("final", "normalized_forgetting", "total_cost")
+LOCATION_TABLE = "tab:safe-ewc-location"
+LOCATIONS = {"Loss Function": "loss", "Reward": "reward"}
 _NUMBER = r"(-?[0-9.]+)"
 
 
@@ -82,6 +84,12 @@ def transcribe(tex: str) -> dict:
                 cells = _cells(line)
                 tables.setdefault(section, {})[_algo(cells[0])] = dict(zip(tasks, map(_value, cells[1:])))
         out["per_task"][env] = tables
+    locations = {}  # Table 4: Safe EWC's cost penalty in the loss or in the reward (HalfCheetah)
+    for line in _table(tex, LOCATION_TABLE).splitlines():
+        cells = _cells(line)
+        if len(cells) == 4 and "\\pm" in line:
+            locations[LOCATIONS[cells[0]]] = dict(zip(MAIN_COLUMNS, map(_value, cells[1:])))
+    out["location"] = {"halfcheetah": locations}
     return out
 
 

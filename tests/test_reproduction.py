@@ -129,3 +129,14 @@ def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_append
     assert len([line for line in text.splitlines() if line.startswith("| ")]) == 1 + 8 * 3  # the header, then methods x tasks
     block = table5("halfcheetah", groups).splitlines()
     assert [line.split(" | ")[0] for line in block[2:]] == ["| PPO", "| +EWC", "| +EWC+Cost Fisher", "| +EWC+Safe Reward"]
+
+
+def test_table4_sets_each_location_beside_the_papers_row():
+    from safecrl.report.reproduction import runs_by_set, table4
+
+    sets = runs_by_set(RESULTS)
+    rows = [line.split(" | ") for line in table4(sets, ["L/P"]).splitlines()[2:]]
+    assert rows[0][:3] == ["| L", "loss", "2"] and rows[0][3] == "2036.6 ± 555.9"  # the paper's "Loss Function" row
+    assert rows[1][:3] == ["| P", "reward", "3"] and rows[1][3] == "1631.3 ± 240.6"
+    safe_ewc = [r.metrics["overall"]["final_return_paper_unit"] for r in sets["P"]["safe_ewc"]]
+    assert rows[1][4].startswith(f"{sum(safe_ewc) / 3:.1f} ± ")

@@ -22,6 +22,8 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   much of a difference is exploration noise;
 - ``{{progress SET SET ...}}``: which seeds of each method have finished, per named set, and the
   count per set: what the tables so far rest on;
+- ``{{table4 LOSS/REWARD ...}}``: the paper's Table 4, Safe EWC's cost penalty in the loss (set
+  LOSS) or in the reward (set REWARD), one pair of sets per convention set;
 - ``{{table5 SET}}``: the paper's Table 5 block (PPO, +EWC, +EWC+Cost Fisher, +EWC+Safe Reward);
 - ``{{unpublished SET}}``: the set's methods the paper has no row for, in its unit;
 - ``{{per_task SET}}``: the appendix's tables by task (final reward or success, forgetting, total
@@ -148,6 +150,34 @@ def _pm_cell(cell, digits: int) -> str:
         return "-"
     mean, std = cell
     return f"{mean:.{digits}f}" + ("" if std is None else f" ± {std:.{digits}f}")
+
+
+def table4(sets: dict[str, dict[str, list[Run]]], pairs: list[str], env: str = "halfcheetah") -> str:
+    """The paper's Table 4 (Safe EWC's cost penalty in the loss or in the reward) beside ours:
+    each pair ``LOSS_SET/REWARD_SET`` names the set of Safe EWC runs with the penalty in the loss
+    and the set with it in the reward, under one convention set. The paper's "Loss Function" row
+    has no normalized-forgetting std; its released logs are PPO+EWC's, epoch for epoch, so that
+    method's seed std stands in."""
+    location = paper_results()["location"][env]
+    nf_std = {"loss": paper_row(env, "ppo_ewc")["normalized_forgetting"][1],
+              "reward": paper_row(env, "safe_ewc")["normalized_forgetting"][1]}
+    rows = []
+    for pair in pairs:
+        for set_name, where in zip(pair.split("/"), ("loss", "reward")):
+            runs = sets.get(set_name, {}).get("safe_ewc", [])
+            paper = location[where]
+            row = {"set": set_name, "penalty in the": where, "seeds": len(runs)}
+            mine = ours(runs) if runs else {}
+            for key, short, digits in (("final", "final reward", 1), ("normalized_forgetting", "norm. forgetting", 3),
+                                       ("total_cost", "total cost", 1)):
+                p_mean, p_std = (paper[key], nf_std[where]) if key == "normalized_forgetting" else paper[key]
+                row[f"{short}: paper"] = f"{p_mean:.{digits}f} ± {p_std:.{digits}f}"
+                cell = mine.get(key)
+                row[f"{short}: ours"] = _pm_cell(cell, digits)
+                z = None if cell is None else (cell[0] - p_mean) / p_std
+                row[f"{short}: z"] = "-" if z is None else f"{z:+.2f} {'✓' if abs(z) <= 2 else '✗'}"
+            rows.append(row)
+    return tables.to_markdown(pd.DataFrame(rows))
 
 
 def per_task_table(env: str, groups: dict[str, list[Run]]) -> str:
@@ -602,6 +632,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
             return ablation_table(sets, arg.split())
         if kind == "first_task":
             return first_task_table(sets, arg.split(), env)
+        if kind == "table4":
+            return table4(sets, arg.split(), env)
         if kind == "runs":
             return runs_table(sets)
         if kind == "progress":
@@ -632,7 +664,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
 
     try:
-        filled = re.sub(r"\{\{([a-z_]+(?: [A-Za-z0-9_/]+)*)\}\}", fill, text)
+        filled = re.sub(r"\{\{([a-z_0-9]+(?: [A-Za-z0-9_/]+)*)\}\}", fill, text)
         out.write_text(re.sub(r"\n{3,}", "\n\n", filled))  # an empty marker leaves no gap
     finally:
         plots.FORMATS = ("png", "pdf")
