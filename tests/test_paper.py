@@ -21,6 +21,7 @@ def test_the_package_data_is_the_papers_tables():
     (("per_task", "halfcheetah", "total_cost", "ppo", "nominal"), [20006.78, 7114.96]),
     (("per_task", "ant", "forgetting", "ppo", "front"), [602.20, 310.25]),
     (("per_task", "continual_world", "final", "cppo_pid", "faucet-close"), [0.0, 0.0]),  # "CPPO-PPID"
+    (("location", "halfcheetah", "loss", "total_cost"), [6422.6, 3476.4]),  # Table 4: PPO+EWC's row
 ])
 def test_cells_read_by_hand(path, expected):
     value = paper_results()
