@@ -2,6 +2,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+TEST_STAMP := $(VENV)/.installed-test
 
 .PHONY: install system-deps run quickstart test clean
 
@@ -14,13 +15,18 @@ system-deps:
 	  && (apt-get install -y -q $$missing >/dev/null 2>&1 || (apt-get update -q >/dev/null && apt-get install -y -q $$missing >/dev/null)) \
 	  || echo "note: not installed: $$missing; the tests that need them will be skipped"; }
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml  ## what running needs (no test tools), and the compiled update step
 	[ -x $(PY) ] || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	# the CPU wheel of torch first: a bare `torch` requirement may pull a multi-GB CUDA build
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -e .
+	$(PY) -m safecrl.build || true
 	touch $(STAMP)
+
+$(TEST_STAMP): $(STAMP)  ## the test tools on top
+	$(PY) -m pip install -q -e ".[test]"
+	touch $(TEST_STAMP)
 
 install: $(STAMP)
 
@@ -30,7 +36,7 @@ run: install  ## the paper's protocol: PPO on Damaged HalfCheetah Velocity, 8 ta
 quickstart: install  ## the same 8-task cycle with tiny budgets (about a minute)
 	$(PY) -m safecrl experiment=quickstart $(ARGS)
 
-test: install system-deps  ## the suite, one worker per core (tests sharing a live server stay on one worker)
+test: $(TEST_STAMP) system-deps  ## the suite, one worker per core (tests sharing a live server stay on one worker)
 	$(PY) -m pytest -q -n auto --dist loadgroup
 
 clean:

@@ -65,25 +65,19 @@ _STARTED = time.time()  # files Hydra wrote for this launch are newer than this
 
 
 def _remove_if_empty_run(run_dir: Path, job_name: str) -> None:
-    """A run refused before training leaves no directory behind (Hydra already made one).
-
-    Only the files Hydra wrote for this launch go (its .hydra/ records and the job's log, all
-    newer than this process), then the directory if that left it empty: never anything else."""
+    """A run refused before training leaves nothing behind: the files Hydra wrote for this
+    launch go (its .hydra/ records and the job's log, all newer than this process), and so do
+    .hydra/ and the directory if that left them empty. Nothing else is touched: a refused
+    ``resume=`` of a folder that holds no run keeps that folder's own files as they were."""
     def ours(path: Path) -> bool:
         return path.is_file() and path.stat().st_mtime >= _STARTED - 1
     hydra_files = [run_dir / ".hydra" / n for n in ("config.yaml", "hydra.yaml", "overrides.yaml")]
-    log = run_dir / f"{job_name}.log"
-    if not run_dir.is_dir() or {p.name for p in run_dir.iterdir()} - {".hydra", log.name}:
-        return
-    if {p.name for p in (run_dir / ".hydra").iterdir()} - {p.name for p in hydra_files}:
-        return
-    if not all(ours(p) for p in [*hydra_files, log] if p.exists()):
-        return
-    for path in [*hydra_files, log]:
-        path.unlink(missing_ok=True)
+    for path in [*hydra_files, run_dir / f"{job_name}.log"]:
+        if ours(path):
+            path.unlink()
     for folder in (run_dir / ".hydra", run_dir):
         try:
-            folder.rmdir()
+            folder.rmdir()  # only when empty
         except OSError:
             return
 
@@ -107,6 +101,19 @@ def main(cfg: DictConfig) -> float | None:
         if HydraConfig.get().mode == RunMode.MULTIRUN:
             raise JobFailed(str(err.code)) from None
         raise
+
+
+def _announce(run_dir: Path, hydra_cfg, resume: bool) -> None:
+    """Where the run writes and what it is, before the first step (a long run's first line)."""
+    import logging
+
+    saved = run_dir / SAVED_CONFIG / "hydra.yaml"
+    choices = (OmegaConf.load(saved).hydra.runtime.choices if resume and saved.exists()
+               else hydra_cfg.runtime.choices)
+    logging.getLogger("safecrl").info(
+        "run directory: %s (%s on %s, conventions=%s%s); watch it with: tensorboard --logdir %s",
+        run_dir, choices.get("algo"), choices.get("env"), choices.get("conventions"),
+        "; resuming" if resume else "", run_dir)
 
 
 def _main(cfg: DictConfig) -> float | None:
@@ -146,6 +153,7 @@ def _main(cfg: DictConfig) -> float | None:
         raise SafecrlExit(f"safecrl: invalid config: {err}") from None
     except UnsafeCheckpoint as err:
         raise SafecrlExit(f"safecrl: {err}") from None
+    _announce(run_dir, hydra_cfg, resume)
     try:
         runner.run()
     except RunStopped as err:  # already logged, with the command that continues the run

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import difflib
+import importlib
+import inspect
+
 from omegaconf import DictConfig, ListConfig
 
 from safecrl.algos.networks import ACTIVATIONS
@@ -19,7 +23,49 @@ def _positive_int(cfg: DictConfig, key: str) -> None:
         raise ConfigError(f"{key}={value!r}: must be a positive integer")
 
 
+def constructor_keys(target: str) -> set[str] | None:
+    """The keyword arguments a ``_target_`` class accepts, through its base classes' __init__
+    (``**kwargs`` passes on to the next); None when it takes any keyword at all."""
+    module, _, name = target.rpartition(".")
+    cls = getattr(importlib.import_module(module), name)
+    keys: set[str] = set()
+    for klass in cls.__mro__:
+        if "__init__" not in klass.__dict__:
+            continue
+        params = inspect.signature(klass.__dict__["__init__"]).parameters.values()
+        keys |= {p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)} - {"self"}
+        if not any(p.kind == p.VAR_KEYWORD for p in params):
+            return keys
+    return None
+
+
+def _known_keys(cfg: DictConfig, group: str, passed: set[str]) -> None:
+    """Every key of a group names an argument of its class (safecrl's own classes only): a typo
+    is refused here, with the nearest names, not by the constructor after the envs are built."""
+    target = cfg[group].get("_target_")
+    if not isinstance(target, str) or not target.startswith("safecrl."):
+        return
+    allowed = constructor_keys(target)
+    if allowed is None:
+        return
+    allowed -= passed  # what the runner passes itself (obs_dim, mechanisms, seed, ...)
+    for key in cfg[group]:
+        if key != "_target_" and key not in allowed:
+            near = [a for a in sorted(allowed) if key in a.split("_")]  # lr -> actor_lr, critic_lr
+            near += [a for a in difflib.get_close_matches(key, sorted(allowed), n=3, cutoff=0.6) if a not in near]
+            hint = f"did you mean {' or '.join(near)}? " if near else ""
+            raise ConfigError(f"{group}.{key}: not a key of {target.rsplit('.', 1)[1]}; {hint}"
+                              f"(python -m safecrl --cfg job lists every key of {group})")
+
+
+# what the runner passes to each group's class itself: never a config key
+PASSED = {"algo": {"obs_dim", "act_dim", "act_low", "act_high", "mechanisms", "total_steps", "seed"},
+          "safety_mechanism": set(), "continual_mechanism": set()}
+
+
 def check_config(cfg: DictConfig) -> None:
+    for group, passed in PASSED.items():
+        _known_keys(cfg, group, passed)
     for key in ("metrics.window", "metrics.boundary_episodes", "num_envs", "torch_threads",
                 "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters", "algo.batch_size",
                 "checkpoint.every_steps", "checkpoint.keep", "eval.every_steps", "eval.episodes"):

@@ -175,6 +175,7 @@ class RunLog:
         self.episode_count = resume["episode_count"] if resume else 0
         self._recent: list[tuple[float, float]] = [tuple(r) for r in resume["recent"]] if resume else []
         self._start = time.perf_counter()
+        self._start_step = resume["global_step"] if resume else 0  # this process's steps time the ETA
         self._progress = None
         if progress and sys.stderr.isatty():
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -184,7 +185,8 @@ class RunLog:
                 TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
                 TextColumn("{task.fields[stats]}"), TimeRemainingColumn(),
             )
-            self._bar = self._progress.add_task("train", total=total_steps, task="", stats="")
+            self._bar = self._progress.add_task("train", total=total_steps, completed=self._start_step,
+                                                task="", stats="")
             self._progress.start()
 
     def say(self, message: str) -> None:
@@ -226,7 +228,7 @@ class RunLog:
         stats = (f"ep {self.episode_count}  {recent}"
                  + ("" if multiplier is None else f"  lambda {multiplier:.3g}") + f"  {sps:6.0f} steps/s")
         elapsed = time.perf_counter() - self._start
-        eta = elapsed / max(global_step, 1) * (self.total_steps - global_step)
+        eta = elapsed / max(global_step - self._start_step, 1) * (self.total_steps - global_step)
         line = (f"task {task.index} {task.name:<10} step {global_step:>10,}/{self.total_steps:,}  "
                 f"{stats}  eta {eta / 60:5.1f} min")
         if self._progress is not None:

@@ -382,7 +382,7 @@ class Runner:
             over = " over" if limit is not None and mean_cost > limit else ""
             value = entry.get(score)
             lines.append(f"  {task:<14}{'-' if value is None else f'{value:13.2f}':>13}  "
-                         f"{entry['total_cost']:12.0f}  {mean_cost:20.1f}{over}")
+                         f"{entry['total_cost']:12,.1f}  {mean_cost:20.1f}{over}")
         overall = metrics["overall"]
 
         def num(key):

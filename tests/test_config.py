@@ -103,3 +103,21 @@ def test_command_line_beats_tuned_numbers_and_other_mechanisms_still_compose(com
     # the tuned EWC lambda and beta do not get in the way of other mechanism choices
     cfg = compose_cfg(["algo=safe_ewc", "safety_mechanism=lagrangian", "continual_mechanism=replay"])
     assert "beta" not in cfg.safety_mechanism and "lam" not in cfg.continual_mechanism
+
+
+def test_an_unknown_key_is_refused_before_training_with_the_nearest_names(compose_cfg):
+    from safecrl.config_check import ConfigError, check_config
+
+    with pytest.raises(ConfigError, match=r"algo\.lr: not a key of PPO; did you mean actor_lr or critic_lr or lr_schedule\?"):
+        check_config(compose_cfg(["+algo.lr=1"]))
+    with pytest.raises(ConfigError, match=r"safety_mechanism\.multiplier_rate: .*did you mean multiplier_lr"):
+        check_config(compose_cfg(["algo=ppo_lag", "+safety_mechanism.multiplier_rate=0.1"]))
+
+
+@pytest.mark.parametrize("env", ["halfcheetah", "ant", "continual_world"])
+def test_every_preset_and_convention_set_passes_the_key_check(compose_cfg, env):
+    from safecrl.config_check import check_config
+
+    for algo in ["ppo", "trpo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]:
+        for conventions in ("safecrl", "paper_code"):
+            check_config(compose_cfg([f"env={env}", f"algo={algo}", f"conventions={conventions}"]))

@@ -247,3 +247,25 @@ def test_sigterm_checkpoints_at_the_epoch_end_writes_metrics_and_resumes_exactly
     resumed = cli(f"resume={run}")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert_same_outputs(tmp_path / "whole", run)
+
+
+def test_the_eta_after_a_resume_counts_only_this_processs_steps(tmp_path, monkeypatch, caplog):
+    """90 of 100 steps were done before the resume; this process did 5 more in 50 s, so 5 steps
+    remain at 10 s each: 50 s, not 50 s / 95 steps x 5 (the old rule, 2.6 s)."""
+    import logging
+
+    from safecrl.envs.task_sequence import TaskInfo
+    from safecrl.run_log import RunLog
+
+    first = RunLog(tmp_path, 100, tensorboard=False, progress=False)
+    first.flush()
+    state = first.state_dict(90)
+    first.close()
+    clock = iter([1000.0, 1050.0])
+    monkeypatch.setattr("safecrl.run_log.time.perf_counter", lambda: next(clock))
+    resumed = RunLog(tmp_path, 100, tensorboard=False, progress=False, resume=state)
+    task = TaskInfo(index=0, name="nominal", visit=0, start_step=0, steps=100)
+    with caplog.at_level(logging.INFO, logger="safecrl"):
+        resumed.update(95, task, {}, sps=0.1)
+    resumed.close()
+    assert "eta   0.8 min" in caplog.text  # 50 s

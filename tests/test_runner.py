@@ -111,6 +111,10 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
     proc = cli("algo=ppo", "env=ant", "task_sequence.steps_per_task=200", "algo.steps_per_epoch=100",
                "algo.update_iters=2", "num_envs=2", "env.max_episode_steps=60", f"hydra.run.dir={out}")
     assert proc.returncode == 0, proc.stderr[-2000:]
+    said = (proc.stdout + proc.stderr).splitlines()
+    first = next(i for i, line in enumerate(said) if "run directory:" in line)
+    assert f"run directory: {out} (ppo on ant, conventions=safecrl); watch it with: tensorboard --logdir {out}" in said[first]
+    assert first < next(i for i, line in enumerate(said) if "step " in line and "/1,600" in line)  # before training
     episodes = pd.read_csv(out / "episodes.csv")
     assert list(episodes.columns[:8]) == ["global_step", "task_index", "task", "visit", "return",
                                           "cost", "length", "success"]
@@ -274,3 +278,13 @@ def test_report_says_when_a_path_does_not_exist(tmp_path):
                            str(tmp_path / "r")], capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0
     assert proc.stderr.strip().splitlines()[-1] == f"safecrl.report: no such directory: {tmp_path / 'nope'}"
+
+
+def test_resume_of_a_folder_that_holds_no_run_is_refused_and_leaves_it_as_it_was(tmp_path):
+    folder = tmp_path / "notes"
+    folder.mkdir()
+    (folder / "mine.txt").write_text("keep me")
+    proc = cli(f"resume={folder}")
+    assert proc.returncode != 0
+    assert proc.stderr.strip().splitlines()[-1].startswith(f"safecrl: invalid config: resume={folder}: not a safecrl run")
+    assert sorted(p.name for p in folder.iterdir()) == ["mine.txt"]  # no stray __main__.log or .hydra/

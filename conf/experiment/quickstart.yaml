@@ -8,7 +8,7 @@ algo:
   update_iters: 10
 hydra:
   run:
-    dir: outputs/quickstart/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/quickstart/${hydra:runtime.choices.algo}/${now:%Y-%m-%d_%H-%M-%S}
 metrics:                 # 8 finished episodes per task visit: windows to match
   window: 8
   boundary_episodes: 4
