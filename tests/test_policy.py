@@ -78,8 +78,53 @@ def test_evaluate_prints_per_task_results_and_films_a_playable_video(run_dir, tm
     assert out.returncode == 0, out.stderr[-2000:]
     assert "policy at step 2,000" in out.stdout and "\nback " in out.stdout and "nominal" not in out.stdout
     reader = imageio.get_reader(video)
-    assert reader.count_frames() == 50  # one 50-step episode of the one task
-    assert reader.get_data(0).shape == (480, 480, 3)
+    assert reader.count_frames() == 25  # one 50-step episode of the one task, every 2nd step
+    frames = [reader.get_data(i) for i in range(25)]
+    assert frames[0].shape == (480, 480, 3)
+    assert all(robot_pixels(f) > 500 for f in frames)  # the tracking camera keeps the cheetah in view
+    assert "frames/s)" in out.stdout
+
+
+def robot_pixels(frame: np.ndarray) -> int:
+    """Pixels of the robots' orange-brown body: red well above blue (the floor is grey-green, the sky dark)."""
+    f = frame.astype(int)
+    return int(((f[..., 0] - f[..., 2]) > 40).sum())
+
+
+@pytest.mark.parametrize("env_id,damage", [("safecrl/DamagedHalfCheetahVelocity-v0", "nominal"),
+                                           ("safecrl/DamagedHalfCheetahVelocity-v0", "back"),
+                                           ("safecrl/DamagedAntVelocity-v0", "front")])
+def test_the_robots_camera_follows_it_where_gymnasiums_free_camera_loses_it(env_id, damage):
+    import ctypes.util
+
+    import gymnasium as gym
+    import mujoco
+
+    if ctypes.util.find_library("OSMesa") is None:
+        pytest.skip("offscreen rendering needs libOSMesa (apt-get install libosmesa6)")
+    seen = {}
+    for camera, kwargs in (("track", {}), ("free", {"camera_id": -1})):
+        env = gym.make(env_id, damage=damage, render_mode="rgb_array", width=160, height=160, **kwargs)
+        env.reset(seed=0)
+        before = robot_pixels(env.render())
+        sim = env.unwrapped
+        sim.data.qpos[0] += 20.0  # the robot 20 m down the track
+        mujoco.mj_forward(sim.model, sim.data)
+        seen[camera] = (before, robot_pixels(env.render()))
+        env.close()
+    assert seen["free"][0] > 100 and seen["free"][1] == 0  # Gymnasium's default camera: gone
+    assert seen["track"][1] > 100 and seen["track"][1] > 0.5 * seen["track"][0]
+
+
+def test_filming_without_the_offscreen_library_fails_in_one_line_naming_the_package(monkeypatch):
+    import ctypes.util
+
+    from safecrl.evaluate import check_offscreen_rendering
+
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
+    with pytest.raises(SystemExit, match="needs the OSMesa library, which is not installed: apt-get install libosmesa6"):
+        check_offscreen_rendering()
 
 
 def test_evaluate_refuses_what_the_run_does_not_have(run_dir):

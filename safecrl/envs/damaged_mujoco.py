@@ -147,6 +147,10 @@ class _DamagedVelocityMixin:
         if damage_mode not in DAMAGE_MODES:
             raise ValueError(f"damage_mode={damage_mode!r}: allowed: {', '.join(DAMAGE_MODES)}")
         self.damage, self.damage_mode = damage, damage_mode
+        if kwargs.get("camera_id") is None and kwargs.get("camera_name") is None:
+            # Gymnasium's default free camera stays put while the robot runs out of the picture:
+            # its models' own "track" camera follows the torso's subtree (damaged bodies too)
+            kwargs["camera_name"] = "track"
         self.velocity_threshold = float(
             self.DEFAULT_THRESHOLD if velocity_threshold is None else velocity_threshold
         )
