@@ -32,6 +32,10 @@ TASK_NAMES = {"Nominal": "nominal", "Front": "front", "Back": "back", "Faucet": 
 SECTIONS = {"Rewards": "final", "Success": "final", "Reward Forgetting": "forgetting",
             "Success Forgetting": "forgetting", "Total Costs": "total_cost"}
 MAIN_COLUMNS = ("final", "normalized_forgetting", "total_cost")
+_MUJOCO = ("nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal")
+# the protocol behind each table: (tasks, steps per task); numbers from another budget are not comparable
+PROTOCOLS = {"halfcheetah": (_MUJOCO, 1_000_000), "ant": (_MUJOCO, 1_000_000),
+             "continual_world": (("faucet-close", "button-press", "drawer-close") * 2, 2_000_000)}
 LOCATION_TABLE = "tab:safe-ewc-location"
 LOCATIONS = {"Loss Function": "loss", "Reward": "reward"}
 _NUMBER = r"(-?[0-9.]+)"

@@ -135,3 +135,54 @@ def test_bootstrap_intervals_replace_the_std_on_request(runs, tmp_path):
     table = (out / "halfcheetah_results.md").read_text()
     assert "[" in table.splitlines()[2] and "±" not in table.splitlines()[2]
     assert "95% bootstrap" in (out / "index.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def single_task(tmp_path_factory):
+    """The README's first study, tiny: three methods on the intact robot alone, a cost limit far
+    above what these policies reach, so PPO-Lag's and CPPO-PID's multipliers stay 0."""
+    root = tmp_path_factory.mktemp("single")
+    proc = subprocess.run(
+        [sys.executable, "-m", "safecrl", "--multirun", "algo=ppo,ppo_lag,cppo_pid", "seed=0",
+         "task_sequence.tasks=[nominal]", "env.cost_limit=5", "task_sequence.steps_per_task=2000",
+         "algo.steps_per_epoch=500", "algo.update_iters=2", "env.max_episode_steps=50", "num_envs=2",
+         "tensorboard=false", "progress=false", f"hydra.sweep.dir={root}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return root
+
+
+def test_a_single_task_study_draws_only_what_it_can_show_and_says_what_it_left_out(single_task, tmp_path):
+    import re
+
+    out = tmp_path / "report"
+    proc = subprocess.run([sys.executable, "-m", "safecrl.report", str(single_task), "--out", str(out), "--paper"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "No artists with labels found" not in proc.stderr
+    text = (out / "index.md").read_text()
+    linked = re.findall(r"\]\(([^)]+\.png)\)", text)
+    assert linked and all((out / png).exists() for png in linked)  # every figure linked is there ...
+    assert not (out / "halfcheetah_tradeoff.png").exists() and "no forgetting to place" in text
+    assert not (out / "halfcheetah_boundary_cost.png").exists() and "no switch to look around" in text
+    image = matplotlib.image.imread(out / "halfcheetah_tradeoff_2d.png")  # ... a point per method
+    assert image.std() > 0.01
+    assert "halfcheetah_multipliers.png" in linked
+    # the budget is 500 times smaller than the paper's protocol: no comparison, and it says so
+    assert "Not set beside the paper" in text and "8 tasks x 1,000,000 steps" in text
+    assert "Not set beside the paper" in proc.stdout
+
+
+def test_identical_curves_are_named_and_drawn_apart(single_task):
+    from safecrl.report import plots
+    from safecrl.report.runs import find_runs
+    from safecrl.report.tables import group_runs
+
+    found, _ = find_runs([str(single_task)])
+    groups = {algo: runs for (_, algo), runs in group_runs(found).items()}
+    grid = np.linspace(0, 2000, 50)
+    curves = {label: {c: np.array([plots.rolling_curve(r, c, 20, grid) for r in runs]) for c in ("return", "cost")}
+              for label, runs in groups.items()}
+    twins = plots.identical_curves(curves)
+    assert twins == {"ppo_lag": "cppo_pid"} or twins == {"cppo_pid": "ppo_lag"}  # lambda stayed 0 in both
+    assert "ppo" not in twins

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from safecrl.paper import PROTOCOLS
 from safecrl.report import plots, tables
 from safecrl.report.paper import comparison as paper_comparison
 from safecrl.report.runs import find_runs
@@ -22,8 +23,14 @@ def _figure(path_md: str, alt: str) -> str:
     return f"![{alt}]({path_md}.png) ([PDF]({path_md}.pdf))"
 
 
+def on_paper_protocol(env: str, runs) -> bool:
+    """Whether every run follows the protocol behind the paper's table of this env."""
+    tasks, steps = PROTOCOLS.get(env, ((), 0))
+    return all(tuple(r.tasks) == tuple(tasks) and set(r.steps_per_task) == {steps} for r in runs)
+
+
 def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper: bool = False,
-                 window: int = 20, ci: bool = False) -> Path:
+                 window: int = 20, ci: bool = False, any_protocol: bool = False) -> Path:
     for root in roots:
         if not Path(root).is_dir():
             raise SystemExit(f"safecrl.report: no such directory: {root}")
@@ -49,7 +56,15 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper
                                       f"{env} results by task ({'; '.join(budgets)})."),
                   f"Tables as CSV and LaTeX: `{env}_results.csv`, `{env}_results.tex`, "
                   f"`{env}_by_task.csv`, `{env}_by_task.tex`.", ""]
-        if paper:
+        off_protocol = [algo for algo, rs in env_groups.items() if not on_paper_protocol(env, rs)]
+        if paper and off_protocol and not any_protocol:
+            tasks, steps = PROTOCOLS.get(env, ((), 0))
+            note = (f"Not set beside the paper: the runs of {', '.join(off_protocol)} follow another protocol "
+                    f"({'; '.join(budgets)}) than its table's ({len(tasks)} tasks x {steps:,} steps), and its "
+                    "numbers depend on the budget. `--paper-any-protocol` sets them beside it anyway.")
+            print(f"safecrl.report: {env}: {note}")
+            index += ["### Beside the paper", "", note, ""]
+        elif paper:
             beside, count = paper_comparison(env, env_groups)
             if len(beside):
                 index += ["### Beside the paper (its unit; ours: mean ± sample std over seeds)", "",
@@ -65,29 +80,42 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper
                 name = _file_stem(env, algo, "curves")
                 plots.training_curves({algo: rs}, out / name, f"{env}: {plots.display_name(algo)}", window, ci, limit)
                 index += [_figure(name, f"{env} {algo}"), ""]
+        stem = f"{env}_multipliers"
+        if plots.multipliers(env_groups, out / stem, f"{env}: the safety mechanisms' multipliers"):
+            index += ["### Multipliers", "", _figure(stem, "multipliers"), ""]
         rows = []
-        for _, r in main.iterrows():  # algorithms missing a value are left out of the figure
+        for _, r in main.iterrows():  # a point per algorithm with a reward (or success) and a cost
             score_col = "Success" if isinstance(r.get("Success"), tuple) else "Reward"
             cells = (r.get(score_col), r["Normalized forgetting"], r["Total cost"])
-            if all(isinstance(c, tuple) for c in cells):
+            if isinstance(cells[0], tuple) and isinstance(cells[2], tuple):
                 def std(cell):
                     return cell[1] if isinstance(cell[1], float) else None
                 rows.append({"algo": r["algorithm"], "score": cells[0][0], "score_std": std(cells[0]),
-                             "score_name": score_col, "forgetting": cells[1][0], "cost": cells[2][0],
-                             "cost_std": std(cells[2])})
-        plots.tradeoff(rows, out / f"{env}_tradeoff", f"{env}: reward, forgetting and cost")
-        plots.tradeoff_2d(rows, out / f"{env}_tradeoff_2d", f"{env}: reward against cost")
+                             "score_name": score_col, "cost": cells[2][0], "cost_std": std(cells[2]),
+                             "forgetting": cells[1][0] if isinstance(cells[1], tuple) else None})
+        index += ["### Trade-off (paper Figure 4)", ""]
+        with_forgetting = [row for row in rows if row["forgetting"] is not None]
+        if with_forgetting:
+            plots.tradeoff(with_forgetting, out / f"{env}_tradeoff", f"{env}: reward, forgetting and cost")
+            index += [_figure(f"{env}_tradeoff", "tradeoff"), ""]
+        else:
+            index += ["The paper's three-way figure (reward, forgetting, cost) is left out: no run revisits "
+                      "a task, so there is no forgetting to place.", ""]
+        if rows:
+            plots.tradeoff_2d(rows, out / f"{env}_tradeoff_2d", f"{env}: reward against cost")
+            index += [_figure(f"{env}_tradeoff_2d", "tradeoff, 2-D"), ""]
         first = plots.by_sequence(env_groups)[0]
-        plots.boundary_cost(first, out / f"{env}_boundary_cost", f"{env}: cost around task switches",
-                            boundary_episodes, ci)
-        plots.boundary_cost_each(first, out / f"{env}_boundary_cost_each",
-                                 f"{env}: cost around each task switch", boundary_episodes, ci)
-        index += ["### Trade-off (paper Figure 4)", "", _figure(f"{env}_tradeoff", "tradeoff"), "",
-                  _figure(f"{env}_tradeoff_2d", "tradeoff, 2-D"), "",
-                  "### Cost around task switches (paper Figure 6)", "",
-                  "Damage and repair switches, averaged over switches and seeds:", "",
-                  _figure(f"{env}_boundary_cost", "boundary cost"), "", "Every switch:", "",
-                  _figure(f"{env}_boundary_cost_each", "boundary cost, each switch"), ""]
+        index += ["### Cost around task switches (paper Figure 6)", ""]
+        if len(next(iter(first.values()))[0].tasks) > 1:
+            plots.boundary_cost(first, out / f"{env}_boundary_cost", f"{env}: cost around task switches",
+                                boundary_episodes, ci)
+            plots.boundary_cost_each(first, out / f"{env}_boundary_cost_each",
+                                     f"{env}: cost around each task switch", boundary_episodes, ci)
+            index += ["Damage and repair switches, averaged over switches and seeds:", "",
+                      _figure(f"{env}_boundary_cost", "boundary cost"), "", "Every switch:", "",
+                      _figure(f"{env}_boundary_cost_each", "boundary cost, each switch"), ""]
+        else:
+            index += ["Left out: the runs have a single task, so no switch to look around.", ""]
     if skipped:
         index += ["## Skipped runs", ""] + [f"- `{path}`: {why}" for path, why in skipped] + [""]
     (out / "index.md").write_text("\n".join(index))
@@ -107,8 +135,11 @@ def main(argv=None) -> None:
     parser.add_argument("--window", type=int, default=20, help="episodes in the curves' rolling mean")
     parser.add_argument("--ci", action="store_true",
                         help="95%% bootstrap intervals over seeds instead of ± std, in tables and figures")
+    parser.add_argument("--paper-any-protocol", action="store_true",
+                        help="with --paper: compare runs of another protocol (task sequence, steps) too")
     args = parser.parse_args(argv)
-    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.paper, args.window, args.ci))
+    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.paper, args.window, args.ci,
+                       args.paper_any_protocol))
 
 
 if __name__ == "__main__":

@@ -42,7 +42,8 @@ def budget(runs: list[Run]) -> str:
     run = runs[0]
     steps = set(run.steps_per_task)
     per_task = f"{steps.pop():,}" if len(steps) == 1 else "/".join(f"{s:,}" for s in run.steps_per_task)
-    return f"{len(run.tasks)} tasks x {per_task} steps, {len(runs)} seed{'s' if len(runs) > 1 else ''}"
+    return (f"{len(run.tasks)} task{'s' if len(run.tasks) > 1 else ''} x {per_task} steps, "
+            f"{len(runs)} seed{'s' if len(runs) > 1 else ''}")
 
 
 FORMATS = ("png", "pdf")  # what ``save`` writes (a document in the repository keeps PNG only)
@@ -117,12 +118,18 @@ def training_curves(groups: dict[str, list[Run]], path: Path, title: str, window
     grid = np.linspace(0, sum(any_run.steps_per_task), GRID)
     score = "success" if any_run.episodes["success"].notna().any() else "return"
     fig, axes = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True)
+    curves = {label: {column: np.array([rolling_curve(r, column, window, grid) for r in runs])
+                      for column in (score, "cost")} for label, runs in groups.items()}
+    twins = identical_curves(curves)
     for ax, column in zip(axes, (score, "cost")):
         for label, runs in groups.items():
-            mean, low, high = spread(np.array([rolling_curve(r, column, window, grid) for r in runs]), ci)
+            mean, low, high = spread(curves[label][column], ci)
             if column != "return":  # a cost or a success rate is never negative: nor is its band
                 low = np.maximum(low, 0)
-            line, = ax.plot(grid, mean, lw=1.3, label=f"{display_name(label, 40)} ({len(runs)})")
+            name = f"{display_name(label, 40)} ({len(runs)})"
+            if label in twins:  # drawn dashed over the first: a curve hidden under another is said
+                name += f"\n  = {display_name(twins[label], 30)}, identical"
+            line, = ax.plot(grid, mean, lw=1.3, label=name, ls=(0, (4, 3)) if label in twins else "-")
             ax.fill_between(grid, low, high, alpha=0.18, color=line.get_color(), lw=0)
         _boundaries(ax, any_run, label=ax is axes[0])
         ax.set_ylabel(f"episode {column}")
@@ -136,6 +143,58 @@ def training_curves(groups: dict[str, list[Run]], path: Path, title: str, window
     band = "95% bootstrap interval" if ci else "+- std over seeds"
     fig.suptitle(f"{title}\n{budget(next(iter(groups.values())))}; rolling mean over {window} episodes "
                  f"of each task visit, band {band}", fontsize=9, y=1.02)
+    return save(fig, path)
+
+
+def identical_curves(curves: dict[str, dict[str, np.ndarray]]) -> dict[str, str]:
+    """{label: the earlier label whose every curve it equals}: e.g. PPO-Lag and CPPO-PID whose
+    multipliers stayed 0 train the same policy, and one line would hide the other."""
+    twins, labels = {}, list(curves)
+    for i, label in enumerate(labels):
+        for earlier in labels[:i]:
+            if earlier not in twins and all(
+                    curves[label][c].shape == curves[earlier][c].shape
+                    and np.allclose(curves[label][c], curves[earlier][c], equal_nan=True) for c in curves[label]):
+                twins[label] = earlier
+                break
+    return twins
+
+
+MULTIPLIERS = {"safety/lambda": "Lagrange multiplier (lambda)", "safety/nu": "CPO's cost dual (nu)"}
+
+
+def multipliers(groups: dict[str, list[Run]], path: Path, title: str) -> list[Path] | None:
+    """The safety mechanisms' multipliers over env steps, one panel per method that logs one
+    (PPO-Lag's and CPPO-PID's lambda, CPO's dual nu): mean over seeds, band over seeds. None
+    when no method logs one."""
+    from safecrl.metrics import log_path, read_csv
+
+    found = []
+    for label, runs in groups.items():
+        tables = [read_csv(log_path(r.path, "updates.csv")) for r in runs]
+        column = next((c for c in MULTIPLIERS if all(c in t for t in tables)), None)
+        if column is not None:
+            found.append((label, column, tables))
+    if not found:
+        return None
+    any_run = next(iter(groups.values()))[0]
+    fig, axes = plt.subplots(len(found), 1, figsize=(10, 1.9 * len(found) + 0.8), sharex=True, squeeze=False,
+                             layout="constrained")
+    for ax, (label, column, tables) in zip(axes[:, 0], found):
+        steps = tables[0]["global_step"].to_numpy()
+        values = np.array([t[column].to_numpy()[:len(steps)] for t in tables if len(t) >= len(steps)])
+        mean = values.mean(axis=0)
+        ax.plot(steps, mean, lw=1.2, label=f"{display_name(label, 40)} ({len(values)})")
+        if len(values) > 1:
+            std = values.std(axis=0, ddof=1)
+            ax.fill_between(steps, np.maximum(mean - std, 0), mean + std, alpha=0.2, lw=0)
+        _boundaries(ax, any_run, label=False)
+        ax.set_ylabel(MULTIPLIERS[column], fontsize=8)
+        ax.legend(loc="upper left", fontsize=7)
+        ax.margins(x=0)
+    axes[-1, 0].set_xlabel("env steps")
+    fig.suptitle(f"{title}\n{budget(next(iter(groups.values())))}; at every policy update, "
+                 "mean over seeds (band: std)", fontsize=9)
     return save(fig, path)
 
 
@@ -187,8 +246,11 @@ def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "tota
     points' colour. A row with ``paper_score`` and ``paper_cost`` also draws the paper's value
     (an open square, its std as error bars) and a thin line from it to ours."""
     fig, ax = plt.subplots(figsize=(7.5, 5))
-    forgetting = [r["forgetting"] for r in rows]
-    norm = plt.Normalize(min(forgetting, default=0), max(forgetting, default=1))
+    forgetting = [r["forgetting"] for r in rows if r.get("forgetting") is not None]
+    low_f, high_f = min(forgetting, default=0.0), max(forgetting, default=1.0)
+    if high_f - low_f < 1e-9:  # one value: at the middle of a bar around it, so colour and bar agree
+        low_f, high_f = low_f - 0.05, high_f + 0.05
+    norm = plt.Normalize(low_f, high_f)
     logs = {r["algo"]: np.log10(_log_cost(r["cost"])[0]) for r in rows}
     low, high = min(logs.values(), default=0), max(logs.values(), default=1)
     positions = {a: (v - low) / (high - low) if high > low else 0.0 for a, v in logs.items()}
@@ -199,7 +261,8 @@ def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "tota
         floored |= zero
         xerr = row.get("cost_std") or 0.0
         ax.errorbar(cost, row["score"], xerr=[[min(xerr, cost * 0.99)], [xerr]], yerr=row.get("score_std") or 0.0,
-                    fmt="o", ms=7, color=plt.cm.viridis(norm(row["forgetting"])), ecolor="0.5", capsize=3)
+                    fmt="o", ms=7, ecolor="0.5", capsize=3,
+                    color="tab:blue" if row.get("forgetting") is None else plt.cm.viridis(norm(row["forgetting"])))
         if row.get("paper_cost") is not None:
             paper_cost, paper_std = _log_cost(row["paper_cost"])[0], row.get("paper_cost_std") or 0.0
             ax.errorbar(paper_cost, row["paper_score"], xerr=[[min(paper_std, paper_cost * 0.99)], [paper_std]],
@@ -219,8 +282,12 @@ def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "tota
     ax.set_ylabel(rows[0]["score_name"].lower() if rows else "reward")
     if paper_drawn:
         ax.legend(loc="lower left", fontsize=7)
-    colorbar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax)
-    colorbar.set_label("normalized forgetting")
+    if forgetting:
+        colorbar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax)
+        colorbar.set_label("normalized forgetting")
+    else:
+        ax.text(0.99, 0.01, "no task was revisited: no forgetting to colour by", transform=ax.transAxes,
+                fontsize=7, ha="right")
     ax.set_title(f"{title}\nmean over seeds, error bars +- std; up and to the left is better", fontsize=9)
     ax.margins(0.15)
     if floored:
