@@ -108,7 +108,7 @@ def film(policy, tasks: list[str], path: Path, seed: int, deterministic: bool = 
             while not done:
                 if t % every == 0:
                     writer.append_data(_caption(env.render(), [
-                        f"task {task}   policy at step {policy.global_step:,}",
+                        f"task: {task}   policy at step {policy.global_step:,}",
                         f"t {t}   return {ret:9.1f}   cost {cost:6.1f}"]))
                     frames += 1
                 obs, reward, terminated, truncated, info = env.step(policy.act(obs, deterministic))
