@@ -132,3 +132,20 @@ def test_a_compiled_learner_copies_and_round_trips_its_state():
     clone = copy.deepcopy(compiled)  # nothing unpicklable hangs off the learner
     assert clone.nets.compiled
     torch.testing.assert_close(clone.nets.params, compiled.nets.params)
+
+
+def test_the_build_is_keyed_by_what_makes_two_builds_differ_and_loads_without_writing(monkeypatch):
+    import sys
+
+    from safecrl.algos import fused
+
+    key = fused.extension_key()
+    assert key == fused.extension_key()  # stable
+    monkeypatch.setattr(sys, "prefix", sys.prefix + "-another-venv")
+    assert fused.extension_key() != key  # another environment: another folder, no mutual rebuilds
+    monkeypatch.undo()
+    folder = fused.extension_dir()
+    assert folder.name == f"safecrl_fused_step_{key}" and (folder / f"{folder.name}.so").exists()
+    before = {p: p.stat().st_mtime_ns for p in folder.rglob("*")}
+    assert fused._load_built(folder) is not None
+    assert {p: p.stat().st_mtime_ns for p in folder.rglob("*")} == before  # no lock file, nothing touched
