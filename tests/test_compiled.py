@@ -113,7 +113,9 @@ def test_without_a_compiler_the_eager_step_runs_after_one_warning_line(tmp_path)
             "a = PPO(3, 2, -np.ones(2), np.ones(2), compile='auto'); "
             "b = PPO(3, 2, -np.ones(2), np.ones(2), compile=True); "
             "print('compiled', a.nets.compiled, b.nets.compiled)")
-    env = {**os.environ, "CXX": str(tmp_path / "no-such-c++")}
+    # no build yet (an empty extension folder) and no compiler to make one; a build already there
+    # would load without a compiler, which is what a prebuilt image relies on
+    env = {**os.environ, "CXX": str(tmp_path / "no-such-c++"), "SAFECRL_EXTENSION_DIR": str(tmp_path / "ext")}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "compiled False False" in out.stdout
