@@ -16,7 +16,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+from safecrl.paths import CONFIG_DIR  # re-exported: tests and tools import it from here
 # ${safecrl.or:a,b}: a unless it is null (oc.select returns a null that exists, since OmegaConf 2.4)
 if not OmegaConf.has_resolver("safecrl.or"):
     _register = getattr(OmegaConf, "register_resolver", None) or OmegaConf.register_new_resolver  # 2.4 | 2.3

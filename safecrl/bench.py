@@ -41,7 +41,7 @@ def run_safecrl(env: str, preset: str, steps: int, num_envs: int, compile: str =
 
     from hydra import compose, initialize_config_dir
 
-    from safecrl.__main__ import CONFIG_DIR
+    from safecrl.paths import CONFIG_DIR
     from safecrl.runner import Runner
 
     tasks = ENV_IDS[env][2]

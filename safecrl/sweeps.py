@@ -26,6 +26,7 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 
 from safecrl.metrics import read_csv
+from safecrl.paths import CONFIG_PATH, SWEEPS_DIR
 
 KINDS = ("return", "return_minus_cost", "continual")
 
@@ -93,7 +94,7 @@ class PrepareStudyStorage(Callback):
 def _sweep_config(name: str):
     from hydra import compose, initialize_config_dir
 
-    from safecrl.__main__ import CONFIG_DIR
+    from safecrl.paths import CONFIG_DIR
 
     with initialize_config_dir(config_dir=CONFIG_DIR):
         return compose(config_name="config", overrides=[f"sweep={name}"], return_hydra_config=True)
@@ -148,7 +149,7 @@ def best(name: str, storage: str | None, out: str | None) -> Path:
     if out == "-":  # print it only
         print(text, end="")
         return None
-    path = Path(out) if out else Path(__file__).resolve().parent.parent / "conf" / "tuned" / env / f"{algo}.yaml"
+    path = Path(out) if out else CONFIG_PATH / "tuned" / env / f"{algo}.yaml"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
     print(f"wrote {path}")
@@ -164,7 +165,7 @@ def main(argv: list[str] | None = None) -> None:
     best_cmd.add_argument("--out", help="where to write the tuned file (default: conf/tuned/<env>/<algo>.yaml; "
                                         "'-': print it only)")
     args = parser.parse_args(argv)
-    if not (Path(__file__).resolve().parent.parent / "sweeps" / f"{args.name}.yaml").exists():
+    if not (SWEEPS_DIR / f"{args.name}.yaml").exists():
         raise SystemExit(f"safecrl.sweeps: no sweep {args.name!r} in sweeps/")
     best(args.name, args.storage, args.out)
 
