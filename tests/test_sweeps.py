@@ -155,17 +155,16 @@ def test_the_tuned_file_sets_what_the_trial_searched():
     assert cfg.tuned.ewc_lam == 3.5
 
 
-def _run_lines(text: str) -> list[str]:
-    return [line.strip() for line in re.findall(r"^RUN (.*)$", text, flags=re.M)]
-
-
-def test_the_container_installs_with_the_readme_commands_as_a_non_root_user():
-    dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
-    readme = (ROOT / "README.md").read_text()
+def test_the_containerfile_builds_in_one_stage_and_runs_from_another_as_a_non_root_user():
+    """Its structure (make test-container builds and runs it): the compiler and headers only in
+    the build stage, the runtime stage non-root with the prebuilt compiled step and a volume."""
+    text = (ROOT / "docker" / "Containerfile").read_text()
+    build, runtime = text.split("\nFROM ${BASE}\n", 1)
+    assert "FROM ${BASE} AS build" in build and "g++" in build and "python3-dev" in build
+    assert "g++" not in runtime and "python3-dev" not in runtime
+    assert "pip install --no-cache-dir -q /src" in build  # a wheel of this checkout: configs inside
+    assert "python -m safecrl.build" in build and "COPY --from=build /opt/safecrl-ext" in runtime
+    assert re.search(r"^USER (?!root)\S+", runtime, re.M) and re.search(r"^VOLUME ", runtime, re.M)
     makefile = (ROOT / "Makefile").read_text()
-    assert "make run" in readme and "make test" in readme  # the README's two commands ...
-    assert re.search(r"^run: install", makefile, re.M) and re.search(r"^test: install", makefile, re.M)
-    assert any(line.startswith("make install") for line in _run_lines(dockerfile))  # ... and the image's
-    assert re.search(r"^USER (?!root)\S+", dockerfile, re.M)
-    assert 'CMD ["python", "-m", "safecrl"]' in dockerfile
-    assert re.search(r"^VOLUME ", dockerfile, re.M)
+    assert re.search(r"^run: install", makefile, re.M) and re.search(r"^test: \$\(TEST_STAMP\)", makefile, re.M)
+    assert re.search(r"^test-container:", makefile, re.M) and re.search(r"^image:", makefile, re.M)

@@ -31,6 +31,7 @@ import logging
 import math
 import os
 import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -54,7 +55,6 @@ def extension_key() -> str:
     environment (sys.prefix). Two virtual environments on one machine get two builds, and
     neither forces the other to rebuild."""
     import hashlib
-    import sys
 
     parts = [_SOURCE.read_bytes(), " ".join(_CFLAGS).encode(), torch.__version__.encode(),
              str(torch.version.git_version).encode(), sys.version.encode(), sys.prefix.encode()]
@@ -104,8 +104,15 @@ def build_extension(verbose: bool = False):
              "minute, once (python -m safecrl.build does it ahead of a run); into %s", folder)
     t0 = time.perf_counter()
     folder.mkdir(parents=True, exist_ok=True)
-    module = load(_module_name(), [str(_SOURCE)], extra_cflags=_CFLAGS, build_directory=str(folder),
-                  verbose=verbose)
+    # ninja (a dependency) sits beside this interpreter, which need not be on PATH (.venv/bin/python
+    # called without activating the venv): torch looks for it on PATH
+    path = os.environ.get("PATH", "")
+    os.environ["PATH"] = os.pathsep.join([os.path.dirname(sys.executable), path])
+    try:
+        module = load(_module_name(), [str(_SOURCE)], extra_cflags=_CFLAGS, build_directory=str(folder),
+                      verbose=verbose)
+    finally:
+        os.environ["PATH"] = path
     log.info("compiled update step built in %.0f s", time.perf_counter() - t0)
     return module
 
