@@ -42,7 +42,7 @@ test: $(TEST_STAMP) system-deps  ## the suite, one worker per core (tests sharin
 image:  ## the container image with podman, its base made with debootstrap where no registry is reachable
 	bash docker/build_image.sh
 
-test-container:  ## build the image, then the quickstart, report, video and a read-only non-root run inside it
+test-container: $(TEST_STAMP)  ## build the image, then the quickstart, report, video and a read-only non-root run inside it
 	bash docker/test_container.sh
 
 clean:

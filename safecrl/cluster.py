@@ -19,9 +19,13 @@ import functools
 import logging
 import subprocess
 from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Optional
 
+from hydra.core.config_store import ConfigStore
 from hydra.core.utils import JobReturn, JobStatus
 from hydra_plugins.hydra_submitit_launcher import submitit_launcher
+from hydra_plugins.hydra_submitit_launcher.config import SlurmQueueConf
 from submitit.core.utils import UncompletedJobError
 from submitit.slurm.slurm import SlurmInfoWatcher, SlurmJob
 
@@ -77,12 +81,52 @@ def _failed_jobs_fail_alone():
         SlurmJob.results = original
 
 
+@contextmanager
+def _jobs_start_python_with(command: str | None):
+    """Within the block, submitit's executors start each job's Python with ``command`` (e.g.
+    ``apptainer exec safecrl.sif python``, or ``podman run ... IMAGE python``): its ``python``
+    option, which Hydra's launcher does not pass on."""
+    if not command:
+        yield
+        return
+    import submitit
+
+    original = submitit.AutoExecutor
+
+    def executor(*args, **kwargs):
+        return original(*args, slurm_python=command, **kwargs)
+
+    submitit.AutoExecutor = executor
+    try:
+        yield
+    finally:
+        submitit.AutoExecutor = original
+
+
+@dataclass
+class SafecrlSlurmConf(SlurmQueueConf):
+    """Hydra's Slurm launcher options, plus ``python``: the command that starts Python in each
+    job (null: the submitting interpreter), so a job can run inside a container image."""
+
+    _target_: str = "safecrl.cluster.SlurmLauncher"
+    python: Optional[str] = None
+
+
+ConfigStore.instance().store(group="hydra/launcher", name="safecrl_slurm_schema", node=SafecrlSlurmConf,
+                             provider="safecrl")
+
+
 class SlurmLauncher(submitit_launcher.SlurmLauncher):
     """Hydra's submitit Slurm launcher, with job states from squeue where sacct has no
-    accounting, and failed jobs recorded as failed instead of ending the sweep."""
+    accounting, failed jobs recorded as failed instead of ending the sweep, and each job's
+    Python started by ``hydra.launcher.python`` where it is set (a container)."""
+
+    def __init__(self, python: str | None = None, **params) -> None:
+        super().__init__(**params)
+        self.python = python
 
     def launch(self, job_overrides, initial_job_idx):
         if not isinstance(SlurmJob.watcher, QueueInfoWatcher):
             SlurmJob.watcher = QueueInfoWatcher(delay_s=SlurmJob.watcher._delay_s)
-        with _failed_jobs_fail_alone():
+        with _failed_jobs_fail_alone(), _jobs_start_python_with(self.python):
             return super().launch(job_overrides, initial_job_idx)

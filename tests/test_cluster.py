@@ -178,3 +178,40 @@ def test_two_machines_share_one_study_through_postgresql(postgres, request, tmp_
                           timeout=120)
     assert best.returncode == 0, best.stderr[-2000:]
     assert (tmp_path / "best.yaml").exists()
+
+
+def test_a_slurm_multirun_runs_inside_the_container_image_and_resumes_exactly_after_a_cancel(slurm, tmp_path):
+    """hydra.launcher.python starts each job's Python inside the image (docker/test_container.sh
+    runs this with SAFECRL_TEST_IMAGE set, after building the image from this checkout)."""
+    import os
+
+    image = os.environ.get("SAFECRL_TEST_IMAGE")
+    if not image or shutil.which("podman") is None:
+        pytest.skip("no image to run jobs in: make test-container runs this with SAFECRL_TEST_IMAGE set")
+    # the sweep, submitit's folder and the submitting side's configs (Hydra's pickled context names
+    # their path) at the same paths inside; the script passes Slurm's signals to the container
+    python = (f"bash {ROOT / 'docker' / 'podman_python.sh'} {image} {tmp_path} {ROOT / 'conf'} "
+              f"{ROOT / 'sweeps'} --")
+    sweep = tmp_path / "sweep"
+    args = ["--multirun", *SLURM, f"hydra.launcher.python='{python}'", *RUN, "seed=0", f"hydra.sweep.dir={sweep}"]
+    proc = safecrl(*args, env=slurm.env, wait=False)
+    run = sweep / "0_ppo_seed0"
+    wait_for_checkpoint(run, 2000, proc, timeout=240)
+    [job] = slurm.jobs()
+    subprocess.run(["scancel", job.split()[0]], env=slurm.env, check=True, timeout=20)
+    output = proc.communicate(timeout=180)[0]
+    # the job's own word, or (when its container's result lands after Slurm's) the launcher's
+    assert "command again to continue it" in output, output[-3000:]
+    deadline = time.monotonic() + 60  # the container checkpoints at its epoch's end, then exits
+    while time.monotonic() < deadline and subprocess.run(["podman", "ps", "-q"], capture_output=True,
+                                                          text=True, timeout=30).stdout.strip():
+        time.sleep(0.5)
+    assert "stopped by SIGTERM" in (run / "__main__.log").read_text()
+    again = safecrl(*args, env=slurm.env, timeout=600)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "resuming from" in (run / "__main__.log").read_text()
+    scripts = "".join(p.read_text() for p in sweep.glob(".submitit/*/*_submission.sh"))
+    assert f"podman_python.sh {image} " in scripts and "-u -m submitit.core._submit" in scripts  # inside the image
+    job_logs = "".join(p.read_text() for p in sweep.glob(".submitit/*/*_log.err"))
+    assert "compiled update step is unavailable" not in job_logs
+    assert_same_results(reference(tmp_path), run)

@@ -162,7 +162,7 @@ def test_the_containerfile_builds_in_one_stage_and_runs_from_another_as_a_non_ro
     build, runtime = text.split("\nFROM ${BASE}\n", 1)
     assert "FROM ${BASE} AS build" in build and "g++" in build and "python3-dev" in build
     assert "g++" not in runtime and "python3-dev" not in runtime
-    assert "pip install --no-cache-dir -q /src" in build  # a wheel of this checkout: configs inside
+    assert "pip install --no-cache-dir -q --no-deps /src" in build  # a wheel of this checkout: configs inside
     assert "python -m safecrl.build" in build and "COPY --from=build /opt/safecrl-ext" in runtime
     assert re.search(r"^USER (?!root)\S+", runtime, re.M) and re.search(r"^VOLUME ", runtime, re.M)
     makefile = (ROOT / "Makefile").read_text()

@@ -4,7 +4,7 @@
 # for one run and can be overridden per sweep (hydra.launcher.partition=gpu ...). docs/clusters.md
 # says what happens on cancel, time-out and pre-emption, and how to resume a whole matrix.
 defaults:
-  - submitit_slurm
+  - safecrl_slurm_schema   # submitit_slurm's options plus python (safecrl/cluster.py)
 
 # safecrl's launcher: job states from squeue where sacct has no accounting (else a cancelled job
 # is never seen to end), and a job that ends without a result fails alone (safecrl/cluster.py)
@@ -22,3 +22,6 @@ max_num_timeout: 3       # requeues after pre-emption or time-out (each resumes 
 signal_delay_s: 120      # SIGUSR2 this long before the time limit: checkpoint, then requeue
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j   # the jobs' logs: <job id>_0_log.out / .err
 setup: []                # shell lines run before each job, e.g. ["module load apptainer"]
+# the command that starts Python in each job: null, this interpreter; inside the image, e.g.
+# "apptainer exec --bind $PWD safecrl.sif python" (docs/clusters.md, "Jobs inside the container")
+python: null
