@@ -193,7 +193,9 @@ def test_a_slurm_multirun_runs_inside_the_container_image_and_resumes_exactly_af
     python = (f"bash {ROOT / 'docker' / 'podman_python.sh'} {image} {tmp_path} {ROOT / 'conf'} "
               f"{ROOT / 'sweeps'} --")
     sweep = tmp_path / "sweep"
-    args = ["--multirun", *SLURM, f"hydra.launcher.python='{python}'", *RUN, "seed=0", f"hydra.sweep.dir={sweep}"]
+    # 5 times the other tests' budget: a container starts slower, and the cancel must land mid-run
+    long_run = [a.replace("steps_per_task=12000", "steps_per_task=60000") for a in RUN]
+    args = ["--multirun", *SLURM, f"hydra.launcher.python='{python}'", *long_run, "seed=0", f"hydra.sweep.dir={sweep}"]
     proc = safecrl(*args, env=slurm.env, wait=False)
     run = sweep / "0_ppo_seed0"
     wait_for_checkpoint(run, 2000, proc, timeout=240)
@@ -214,4 +216,7 @@ def test_a_slurm_multirun_runs_inside_the_container_image_and_resumes_exactly_af
     assert f"podman_python.sh {image} " in scripts and "-u -m submitit.core._submit" in scripts  # inside the image
     job_logs = "".join(p.read_text() for p in sweep.glob(".submitit/*/*_log.err"))
     assert "compiled update step is unavailable" not in job_logs
-    assert_same_results(reference(tmp_path), run)
+    uninterrupted = tmp_path / "reference"
+    done = safecrl(*long_run, "seed=0", f"hydra.run.dir={uninterrupted}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert_same_results(uninterrupted, run)
