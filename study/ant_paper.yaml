@@ -18,3 +18,9 @@ sets:
   P:  # reproduction: what the paper's released code ran
     seeds: [0]
     overrides: [conventions=paper_code]
+  # Ablation: set P's PPO learns faster than the released runs from the second task on (the
+  # doc). The first suspect: the env copies stepped per epoch (8 here, 1 in the released code).
+  A_1env:  # set P's PPO stepping one env copy, the first four tasks (nominal, back, nominal, front)
+    seeds: [0]
+    algos: [ppo]
+    overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[nominal,back,nominal,front]"]
