@@ -320,6 +320,17 @@ def compute_eval_metrics(evals: pd.DataFrame, episodes: pd.DataFrame | None = No
     return out
 
 
+def training_seconds(run_dir: Path) -> float | None:
+    """Time spent collecting and updating, from updates.csv (each epoch's steps / steps_per_s):
+    known even for stretches whose study process was killed; evaluations and checkpoints aside."""
+    path = log_path(run_dir, "updates.csv")  # a committed result holds it gzipped
+    if not path.exists():
+        return None
+    updates = read_csv(path)
+    steps = updates["global_step"].diff().fillna(updates["global_step"].iloc[0])
+    return float((steps / updates["steps_per_s"]).sum())
+
+
 def write_metrics(run_dir: str | Path, reference_runs=(), **kwargs) -> dict:
     run_dir = Path(run_dir)
     episodes = read_csv(run_dir / "episodes.csv")

@@ -40,6 +40,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from safecrl import checkpoint
+from safecrl.metrics import training_seconds
 
 STUDY_DIR = Path(__file__).resolve().parent.parent / "study"
 RUNS_ROOT = Path("study_runs")
@@ -232,19 +233,6 @@ def _record_segment(run: StudyRun, started: float, rusage=None, returncode: int 
                      "peak_rss_mb": None if rusage is None else round(rusage.ru_maxrss / 1024, 1),
                      "returncode": returncode})
     path.write_text(json.dumps(segments, indent=2) + "\n")
-
-
-def training_seconds(run_dir: Path) -> float | None:
-    """Time spent collecting and updating, from updates.csv (each epoch's steps / steps_per_s):
-    known even for stretches whose study process was killed; evaluations and checkpoints aside."""
-    from safecrl.metrics import log_path, read_csv
-
-    path = log_path(run_dir, "updates.csv")  # a committed result holds it gzipped
-    if not path.exists():
-        return None
-    updates = read_csv(path)
-    steps = updates["global_step"].diff().fillna(updates["global_step"].iloc[0])
-    return float((steps / updates["steps_per_s"]).sum())
 
 
 def select(runs: list[StudyRun], only: list[str]) -> list[StudyRun]:

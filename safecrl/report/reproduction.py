@@ -591,7 +591,7 @@ def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     not seen, its study process killed), its training time and median training speed (from its
     own updates.csv, always known) and its peak memory."""
     from safecrl.metrics import log_path, read_csv
-    from safecrl.study import training_seconds
+    from safecrl.metrics import training_seconds
 
     rows = []
     for set_name, groups in sets.items():
