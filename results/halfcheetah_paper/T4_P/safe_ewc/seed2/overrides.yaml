@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=safe_ewc
+- seed=2
+- conventions=paper_code
+- safety_mechanism.location=loss
