@@ -67,7 +67,7 @@ hydra:
         algo                 ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc, trpo;
                              beyond the paper: focops, cup, ppo_saute, clear
         safety_mechanism     none, reward_shaping, lagrangian, pid_lagrangian, cpo, focops, cup, saute
-        continual_mechanism  none, ewc, cf_ewc, online_ewc, replay, l2, mas
+        continual_mechanism  none, ewc, cf_ewc, online_ewc, replay, l2, mas, packnet
         conventions          safecrl, paper_code
         experiment           quickstart
         logger               tensorboard, wandb

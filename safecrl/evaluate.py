@@ -33,7 +33,7 @@ def evaluate(policy, tasks: list[str], episodes: int, seed: int, deterministic: 
     evaluator = Evaluator(lambda task: make_run_env(policy.config, task), tasks, episodes,
                           every_steps=1, seed=seed, path=None)
     try:
-        return {task: evaluator.episodes(lambda obs: policy.act(obs, deterministic), task) for task in tasks}
+        return {task: evaluator.episodes(lambda obs: policy.act(obs, deterministic, task), task) for task in tasks}
     finally:
         evaluator.close()
 
@@ -111,7 +111,7 @@ def film(policy, tasks: list[str], path: Path, seed: int, deterministic: bool = 
                         f"task: {task}   policy at step {policy.global_step:,}",
                         f"t {t}   return {ret:9.1f}   cost {cost:6.1f}"]))
                     frames += 1
-                obs, reward, terminated, truncated, info = env.step(policy.act(obs, deterministic))
+                obs, reward, terminated, truncated, info = env.step(policy.act(obs, deterministic, task))
                 ret, cost, t = ret + float(reward), cost + float(info.get("cost", 0.0)), t + 1
                 done = terminated or truncated
             env.close()

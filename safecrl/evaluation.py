@@ -1,5 +1,6 @@
 """Periodic evaluation of the current policy on every task of the sequence (Continual
-World's protocol): a few episodes per task, deterministic actions, no learning."""
+World's protocol): a few episodes per task, deterministic actions, no learning; with task
+identity (the policy is told which task it acts on, as Continual World's evaluation does)."""
 
 from __future__ import annotations
 
@@ -48,7 +49,7 @@ class Evaluator:
             self.next_step += self.every_steps
         means = {}
         for task in self.tasks:
-            records = self.episodes(lambda obs: learner.act(obs, deterministic=self.deterministic), task)
+            records = self.episodes(lambda obs: learner.act(obs, deterministic=self.deterministic, task=task), task)
             for rec in records:
                 success = "" if rec.success is None else int(rec.success)
                 self._csv.write([global_step, current_task, task, f"{rec.ret:.6g}",

@@ -3,11 +3,13 @@
     policy = safecrl.load_policy("outputs/halfcheetah/ppo/2026-12-15_10-00-00_seed0")
     env = policy.make_env("back")                 # the run's own env settings, that damage
     obs, _ = env.reset(seed=0)
-    obs, reward, terminated, truncated, info = env.step(policy.act(obs))
+    obs, reward, terminated, truncated, info = env.step(policy.act(obs))    # or act(obs, task="back")
 
 ``checkpoint`` picks which policy: None for the newest, a name (``step_000001000000``), a path,
 or ``task_end=K`` for the one at the end of the run's task K (0-based; kept by
-``checkpoint.keep_task_ends``). Only the actor and the observation normaliser are read (with
+``checkpoint.keep_task_ends``). ``act(obs, task=...)`` acts with task identity: a run whose
+mechanism keeps a view of the actor per task (PackNet) uses that task's. Only the actor, the
+observation normaliser and those views are read (with
 torch's weights-only loader); nothing is trained, and no Hydra machinery runs.
 """
 
@@ -82,19 +84,23 @@ class Policy:
     checkpoint: Path
     global_step: int
     generator: torch.Generator = field(default_factory=lambda: torch.Generator().manual_seed(0))
+    # task name -> the actor's parameters kept when acting on it (a mechanism's view, e.g. PackNet)
+    actor_views: dict[str, torch.Tensor] = field(default_factory=dict)
 
     @property
     def tasks(self) -> list[str]:
         return list(dict.fromkeys(self.config.task_sequence.tasks))
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+    def act(self, obs: np.ndarray, deterministic: bool = True, task: str | None = None) -> np.ndarray:
         """Env-ready actions for raw observations, one or a batch: the mean action (or a
-        sample, ``deterministic=False``), clipped as the run clipped them."""
+        sample, ``deterministic=False``), clipped as the run clipped them; ``task``: the task
+        acted on, with task identity (the run's view of the actor for it, if it has one)."""
         batch = np.atleast_2d(obs)
         normalized = batch if self.normalizer is None else self.normalizer(batch)
         obs_t = torch.as_tensor(normalized, dtype=torch.float32)
-        mean = self.actor.mean(obs_t)
+        view = self.actor_views.get(task)
+        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view)
         act = mean if deterministic else mean + self.actor.log_std.exp() * torch.randn(
             mean.shape, generator=self.generator)
         act = act.numpy()
@@ -136,5 +142,6 @@ def load_policy(run_dir: str | Path, checkpoint: str | Path | None = None,
     if algo.get("obs_normalize", True) and learner.get("normalizer"):
         normalizer = RunningNormalizer(obs_dim, algo.get("obs_clip", 5.0))
         normalizer.load_state_dict(learner["normalizer"])
+    views = {task: torch.as_tensor(view, dtype=torch.float32) for task, view in learner.get("actor_views", {}).items()}
     return Policy(actor, normalizer, space.low, space.high, bool(algo.get("action_clip", True)), cfg, path,
-                  int(state["global_step"]), torch.Generator().manual_seed(seed))
+                  int(state["global_step"]), torch.Generator().manual_seed(seed), views)

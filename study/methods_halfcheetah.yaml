@@ -28,3 +28,7 @@ sets:
     seeds: [0, 1]
     algos: [ppo, ppo_lag]
     overrides: [continual_mechanism=mas, "task_sequence.tasks=[nominal,back,nominal]"]
+  PackNet:  # PackNet (retrain_steps 200, untuned), evaluated with task identity
+    seeds: [0, 1]
+    algos: [ppo, ppo_lag]
+    overrides: [continual_mechanism=packnet, "task_sequence.tasks=[nominal,back,nominal]"]

@@ -53,6 +53,7 @@ def assert_same_state(a, b):
     ({"hidden_sizes": [32, 32]}, "replay"),                          # extra actor samples
     ({"hidden_sizes": [32, 32]}, "replay_targets"),                  # ... the critics fit them too
     ({"hidden_sizes": [32, 32]}, "penalty"),                         # EWC's closed-form term
+    ({"hidden_sizes": [32, 32], "max_grad_norm": 0.3}, "frozen"),    # PackNet's frozen entries
 ])
 def test_compiled_steps_equal_eager_steps(kw, case):
     entropy = kw.pop("entropy_coef", 0.0)
@@ -64,11 +65,19 @@ def test_compiled_steps_equal_eager_steps(kw, case):
         if case.startswith("replay"):
             extra = batch(100 + i, 48, eager, targets=case == "replay_targets")
         penalty = 0.1 * torch.randn(eager.nets.segment) if case == "penalty" else None
+        if case == "frozen":  # half the actor's entries masked; the clip sees only the others
+            mask = (torch.arange(eager.nets.segment) % 2).float()
+            compiled.nets.actor_grad_mask = eager.nets.actor_grad_mask = mask
+            frozen = compiled.nets.actor_params[mask == 0].clone()
+            compiled.nets.clear_actor_moments(mask == 0)
+            eager.nets.clear_actor_moments(mask == 0)
         out_c, ok_c = compiled.nets.train_step(mb, 0.2, entropy, extra, penalty)
         out_e, ok_e = eager.nets.train_step(mb, 0.2, entropy, extra, penalty)
         assert ok_c and ok_e
         torch.testing.assert_close(out_c, out_e, rtol=1e-4, atol=1e-5)
         assert_same_state(compiled, eager)
+        if case == "frozen":
+            assert torch.equal(compiled.nets.actor_params[mask == 0], frozen)
 
 
 def test_compiled_critic_steps_equal_eager_and_leave_the_actor_alone():

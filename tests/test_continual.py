@@ -1,4 +1,4 @@
-"""Continual mechanisms: EWC's penalty and Fisher, its variants, and the replay reservoir."""
+"""Continual mechanisms: EWC's penalty and Fisher, its variants, L2, MAS, PackNet and the replay reservoir."""
 
 import numpy as np
 import pytest
@@ -11,6 +11,7 @@ from safecrl.continual.l2 import L2
 from safecrl.continual.mas import MAS, output_sensitivity
 from safecrl.continual.none import NoContinual
 from safecrl.continual.online_ewc import OnlineEWC
+from safecrl.continual.packnet import PackNet
 from safecrl.continual.replay import ExperienceReplay, ReservoirBuffer
 from safecrl.envs.task_sequence import TaskInfo
 from safecrl.envs.vector import TaskVectorEnv
@@ -317,3 +318,80 @@ def test_clear_policy_cloning_is_the_behaviour_kl_and_value_cloning_replays_the_
 def test_clear_refuses_two_kinds_of_replayed_critic_targets():
     with pytest.raises(ValueError, match="continual_mechanism.value_cloning=true"):
         ExperienceReplay(critic_targets=True, value_cloning=True)
+
+
+def packnet_learner(base, mechanism, compile=False):
+    from safecrl.algos.trpo import TRPO
+    kwargs = {} if base == "trpo" else {"update_iters": 10, "batch_size": 64, "compile": compile}
+    cls = TRPO if base == "trpo" else PPO
+    return cls(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism], steps_per_epoch=500,
+               hidden_sizes=[16, 16], log_std_init=-0.5, total_steps=20_000, seed=0, **kwargs)
+
+
+def three_visits(name):
+    return TaskInfo(name, {"A": 0, "B": 1}[name], 0, 7500, 0, sequence_length=3)
+
+
+@pytest.mark.parametrize("base,compile", [("ppo", False), ("ppo", "auto"), ("trpo", False)])
+def test_packnet_freezes_a_finished_tasks_share_exactly_and_its_view_forgets_nothing(base, compile):
+    packnet = PackNet(retrain_steps=50)
+    learner = packnet_learner(base, packnet, compile)
+    vec = TaskVectorEnv(lambda t: Target(0.7 if t == "A" else -0.7), num_envs=4, seed=0)
+    states = torch.linspace(-1, 1, 64)[:, None].repeat(1, 2)
+    vec.set_task("A")
+    learner.on_task_start(three_visits("A"))
+    fit(learner, vec, 15)
+    weights = packnet.owner >= 0
+    learner.on_task_end(three_visits("A"))
+    # two visits to come: in each weight matrix, the first keeps a third, the rest go to the second
+    for start, end in packnet.matrices:
+        n = end - start
+        assert int((packnet.owner[start:end] == 0).sum()) == n - int(n * 2 / 3)
+    assert len(packnet.matrices) == 3 and int(weights.sum()) == sum(e - s for s, e in packnet.matrices)
+    assert float(learner.nets.actor_params[packnet.owner == 1].abs().max()) == 0.0  # pruned to 0
+    frozen = learner.nets.actor_params.clone()
+    obs_a = learner.normalize(states.numpy())  # the normaliser moves later: compare on fixed inputs
+    with torch.no_grad():
+        mean_a = learner.actor.mean(torch.from_numpy(obs_a)).clone()
+    learned_a = policy_mean(learner)
+    assert learned_a > 0.4  # task A was learned, and survives its prune and retrain
+    vec.set_task("B")
+    learner.on_task_start(three_visits("B"))
+    fit(learner, vec, 15)
+    theta = learner.nets.actor_params
+    kept = packnet.owner != 1  # slot 0's weights, biases and the log-std
+    assert torch.equal(theta[kept], frozen[kept])  # not one bit moved
+    assert not torch.equal(theta[~kept], frozen[~kept])
+    assert policy_mean(learner) < learned_a - 0.25  # B is being learned (toward -0.7) with the freed weights
+    with torch.no_grad():  # with task identity, task A reads exactly the weights it ended with
+        torch.testing.assert_close(learner.actor.masked_mean(torch.from_numpy(obs_a), packnet.actor_view("A")),
+                                   mean_a, rtol=0, atol=0)
+        assert not torch.equal(learner.actor.mean(torch.from_numpy(obs_a)), mean_a)
+
+
+def test_packnet_retraining_brings_the_pruned_policy_back_toward_the_unpruned_one():
+    kl = {}
+    for steps in (0, 200):
+        packnet = PackNet(retrain_steps=steps)
+        learner = packnet_learner("ppo", packnet)
+        vec = TaskVectorEnv(lambda t: Target(0.7), num_envs=4, seed=0)
+        vec.set_task("A")
+        fit(learner, vec, 10)
+        learner.on_task_end(three_visits("A"))
+        kl[steps] = packnet.last_retrain_kl
+    assert kl[0] > 0 and kl[200] < 0.5 * kl[0], kl
+
+
+def test_packnet_leaves_the_last_visit_unpruned_and_keys_views_by_the_latest_visit():
+    packnet = PackNet(retrain_steps=0)
+    learner = packnet_learner("ppo", packnet)
+    learner.last_batch = {"obs": torch.randn(100, 2)}
+    sequence = [TaskInfo(name, i, 0, 100, 100 * i, 3) for i, name in enumerate(["A", "B", "A"])]
+    for entry in sequence:
+        packnet.on_task_start(entry)
+        assert packnet.actor_view(entry.name) is None  # the task training now: the whole actor
+        packnet.on_task_end(entry)
+    assert packnet.views == {"A": 2, "B": 1}
+    assert packnet.actor_view("A").min() == 1.0  # A's latest visit is the last: every weight
+    assert 0.0 < float(packnet.actor_view("B").mean()) < 1.0
+    assert packnet.actor_view("C") is None  # never seen

@@ -138,3 +138,35 @@ def test_evaluate_refuses_what_the_run_does_not_have(run_dir):
     assert bad_end.returncode != 0 and "task_end=5: the run has tasks 0 to 1" in bad_end.stderr
     bad_checkpoint = run("--checkpoint", "step_000000000300")
     assert bad_checkpoint.returncode != 0 and "not found; kept: step_000000001000" in bad_checkpoint.stderr
+
+
+def test_a_loaded_packnet_policy_acts_on_a_finished_task_with_the_weights_that_task_kept(tmp_path):
+    import torch
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+    from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
+    from safecrl import checkpoint as checkpoints
+    from conftest import CONF_DIR
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
+        cfg = compose(config_name="config", overrides=TINY + [
+            "continual_mechanism=packnet", "continual_mechanism.retrain_steps=5",
+            "task_sequence.tasks=[nominal,back,front]"])
+    Runner(cfg, tmp_path).run()
+    (tmp_path / "run_config").mkdir()
+    OmegaConf.save(cfg, tmp_path / "run_config" / "config.yaml")
+    policy = safecrl.load_policy(tmp_path)
+    owner = torch.as_tensor(checkpoints.load(policy.checkpoint)["learner"]["mechanisms"]["continual"]["owner"])
+    obs = np.random.default_rng(0).normal(size=(5, policy.actor.mean[0].in_features))
+    # by hand: nominal's slot is 0, so every weight handed to a later visit reads as 0
+    nominal_actor = type(policy.actor)(obs.shape[1], policy.actor.act_dim, [16, 16], "tanh")
+    nominal_actor.load_state_dict(policy.actor.state_dict())
+    vector_to_parameters(parameters_to_vector(nominal_actor.parameters()) * (owner <= 0).float(),
+                         nominal_actor.parameters())
+    with torch.no_grad():
+        normalized = torch.as_tensor(policy.normalizer(obs), dtype=torch.float32)
+        by_hand = np.clip(nominal_actor.mean(normalized).numpy(), policy.act_low, policy.act_high)
+    np.testing.assert_array_equal(policy.act(obs, task="nominal"), by_hand)
+    assert not np.array_equal(policy.act(obs, task="nominal"), policy.act(obs))
+    np.testing.assert_array_equal(policy.act(obs, task="front"), policy.act(obs))  # the last visit: all of it

@@ -63,6 +63,8 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     (["algo=cup", "continual_mechanism=l2"], "step_000000003000.pt"),
     # Saute's budget entry (a wrapper's state, mid-episode) with a replay reservoir storing it
     (["algo=ppo_saute", "continual_mechanism=replay"], "step_000000004000.pt"),
+    # PackNet's owners, views and frozen entries (the compiled step's mask), just after a prune
+    (["algo=ppo_lag", "continual_mechanism=packnet"], "step_000000003000.pt"),
     # the eager update step (the compiled one, algo.compile=auto, is the default above)
     (["algo=ppo_lag", "algo.compile=false"], "step_000000004000.pt"),
 ])

@@ -113,6 +113,7 @@ class OnPolicyBase:
         self.epoch = 0
         self.global_step = 0
         self.last_batch: dict[str, torch.Tensor] | None = None
+        self.seen_tasks: list[str] = []  # task names begun so far, in order
         self.on_nan = "stop"  # or "skip": drop the faulty step or update, count it, go on
         self.skipped = 0  # steps or updates dropped for non-finite values, this epoch
 
@@ -161,12 +162,25 @@ class OnPolicyBase:
         return np.clip(act, self.act_low, self.act_high) if self.action_clip else act
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
-        """Env-ready actions for raw observations (no learning, no normaliser update)."""
+    def act(self, obs: np.ndarray, deterministic: bool = False, task: str | None = None) -> np.ndarray:
+        """Env-ready actions for raw observations (no learning, no normaliser update); ``task``:
+        the task acted on, with task identity (a mechanism's ``actor_view`` of it, if any)."""
         obs_t = torch.from_numpy(self.normalize(np.atleast_2d(obs)))
-        dist = self.actor.distribution(obs_t)
-        act = dist.mean if deterministic else dist.sample()
+        view = None if task is None else self.actor_view(task)
+        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view)
+        act = mean if deterministic else torch.distributions.Normal(
+            mean, self.actor.log_std.exp(), validate_args=False).sample()
         return self.env_action(act.numpy())
+
+    def actor_view(self, task: str) -> torch.Tensor | None:
+        """The mechanisms' mask of the actor's parameters kept when acting on ``task`` (or None)."""
+        views = [v for v in (m.actor_view(task) for m in self.mechanisms) if v is not None]
+        return None if not views else torch.stack(views).prod(0)
+
+    def gradient_mask(self) -> torch.Tensor | None:
+        """The mechanisms' mask of the actor's trainable parameters (or None: all train)."""
+        masks = [g for g in (m.actor_gradient_mask() for m in self.mechanisms) if g is not None]
+        return None if not masks else torch.stack(masks).prod(0).contiguous()
 
     def collect(self, vec_env, n_steps: int, learning: bool = True):
         """Run the policy for exactly ``n_steps`` env steps (summed over the parallel envs).
@@ -269,6 +283,7 @@ class OnPolicyBase:
         batch["adv"] = adv
 
         self.skipped = 0
+        self.nets.actor_grad_mask = self.gradient_mask()
         finite = all(torch.isfinite(batch[k]).all() for k in ("adv", "adv_c", "ret_r", "ret_c"))
         if not finite:  # e.g. a NaN multiplier: the update would spread it into every parameter
             self.fault("non-finite advantages or returns (after the mechanisms' hooks)")
@@ -355,6 +370,7 @@ class OnPolicyBase:
     def gradient_step(self, loss: torch.Tensor, networks: slice = slice(0, 3)) -> None:
         """One Adam step on ``loss`` for the chosen networks (0 actor, 1-2 critics; the others
         are left untouched); gradients clipped per network, as the reference does."""
+        self.nets.actor_grad_mask = self.gradient_mask()
         self.nets.zero_grad()
         loss.backward()
         if self.gradients_finite(loss):
@@ -373,6 +389,8 @@ class OnPolicyBase:
         # (episode_window_scope=run keeps it across switches, as the paper's code did)
         if self.episode_window_scope == "task":
             self.recent_episodes.clear()
+        if task.name not in self.seen_tasks:
+            self.seen_tasks.append(task.name)
         for mechanism in self.mechanisms:
             mechanism.on_task_start(task)
 
@@ -394,6 +412,9 @@ class OnPolicyBase:
             "rng": self.rng.bit_generator.state,
             "recent_episodes": [list(e) for e in self.recent_episodes],
             "epoch_window_means": [list(m) for m in self.epoch_window_means],
+            "seen_tasks": list(self.seen_tasks),
+            # what a loaded policy needs to act with task identity (evaluate, videos)
+            "actor_views": {t: v for t in self.seen_tasks if (v := self.actor_view(t)) is not None},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -410,3 +431,4 @@ class OnPolicyBase:
         self.recent_episodes.clear()
         self.recent_episodes.extend(tuple(e) for e in state["recent_episodes"])
         self.epoch_window_means = [list(m) for m in state.get("epoch_window_means", [])]
+        self.seen_tasks = list(state.get("seen_tasks", []))

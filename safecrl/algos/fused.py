@@ -217,6 +217,9 @@ class FlatNetworks:
                        [w for w, _ in self.layer_grads], [b for _, b in self.layer_grads])
         self._weight_decay = self.weight_decay.view(-1).tolist()
         self._no_penalty = torch.empty(0)
+        # 0/1 over the actor's segment (None: all trainable): frozen entries' gradient is zeroed
+        # before clipping and Adam, in every step (the mechanisms' actor_gradient_mask)
+        self.actor_grad_mask: torch.Tensor | None = None
         self._stat_scales: dict[int, torch.Tensor] = {}
         self._grad_out: dict[int, torch.Tensor] = {}  # per minibatch size; critics' padding stays 0
 
@@ -366,6 +369,7 @@ class FlatNetworks:
             self.act_dim, self.activation == "tanh",
             *(samples[k].contiguous() for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")), n,
             self._no_penalty if penalty_grad is None else penalty_grad.contiguous(),
+            self._no_penalty if self.actor_grad_mask is None else self.actor_grad_mask,
             clip, entropy_coef, self.max_grad_norm, self.grad_clip == "joint", self.lr,
             self._weight_decay, *self.betas, self.eps, self.steps, critics_only)
         ok = result[4] == 1.0
@@ -451,6 +455,8 @@ class FlatNetworks:
         critic, 2 cost critic); others are left untouched, as torch's Adam leaves parameters
         without a gradient."""
         c = self.const
+        if self.actor_grad_mask is not None and 0 in range(3)[networks]:
+            self.actor_grads.mul_(self.actor_grad_mask)
         params = self.params.view(3, self.segment)[networks]
         grads = self.grads.view(3, self.segment)[networks]
         if self.grad_clip == "joint":
@@ -473,6 +479,13 @@ class FlatNetworks:
         m.lerp_(grad, 1.0 - beta1)
         v.lerp_(grad * grad, 1.0 - beta2)
         params.addcdiv_(m * coefs[:, :1], v.sqrt().add_(coefs[:, 1:]), value=-1.0)
+
+    @torch.no_grad()
+    def clear_actor_moments(self, where: torch.Tensor) -> None:
+        """Zero Adam's moments of the actor's entries where ``where`` is true: with their gradient
+        masked to 0 from now on, they stay exactly where they are."""
+        self.exp_avg[0].masked_fill_(where, 0.0)
+        self.exp_avg_sq[0].masked_fill_(where, 0.0)
 
     def state_dict(self) -> dict:
         return {"exp_avg": self.exp_avg.clone(), "exp_avg_sq": self.exp_avg_sq.clone(),

@@ -2,8 +2,8 @@
 //
 // The same computation as the eager path (ppo_gradients, then FlatNetworks.step): the actor and
 // both critics as one batched MLP over one flat parameter buffer, the hand-written backward of
-// PPO's clipped surrogate and the critics' squared errors, a closed-form actor penalty, the
-// finite check, per-network (or joint) gradient clipping and Adam. Written against ATen for the
+// PPO's clipped surrogate and the critics' squared errors, a closed-form actor penalty, a mask of
+// frozen actor entries, the finite check, per-network (or joint) gradient clipping and Adam. Written against ATen for the
 // matrix products and as plain loops for everything elementwise, so a step costs a handful of
 // BLAS calls instead of ~60 dispatched torch operations. Shapes are runtime arguments: one build
 // serves every network size and minibatch, the last partial one included.
@@ -23,7 +23,7 @@ std::vector<double> ppo_step(
     std::vector<at::Tensor> weight_grads, std::vector<at::Tensor> bias_grads,
     int64_t segment, int64_t act_dim, bool tanh_activation, at::Tensor obs, at::Tensor act,
     at::Tensor logp, at::Tensor adv, at::Tensor ret_r, at::Tensor ret_c, int64_t n_own,
-    at::Tensor penalty, double clip, double entropy_coef,
+    at::Tensor penalty, at::Tensor actor_mask, double clip, double entropy_coef,
     double max_grad_norm, bool joint_clip, std::vector<double> lr, std::vector<double> weight_decay,
     double beta1, double beta2, double eps, std::vector<int64_t> steps, bool critics_only) {
   at::NoGradGuard no_grad;
@@ -119,6 +119,10 @@ std::vector<double> ppo_step(
   if (!critics_only && penalty.defined() && penalty.numel() == S) {  // a closed-form actor term
     const float* pen = penalty.data_ptr<float>();
     for (int64_t j = 0; j < S; ++j) grad[j] += pen[j];
+  }
+  if (!critics_only && actor_mask.defined() && actor_mask.numel() == S) {  // frozen actor entries
+    const float* mask = actor_mask.data_ptr<float>();
+    for (int64_t j = 0; j < S; ++j) grad[j] *= mask[j];
   }
 
   double loss_pi = critics_only ? 0.0 : -surrogate / n_own;

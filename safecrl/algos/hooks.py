@@ -7,6 +7,8 @@ base never knows which mechanisms it carries, and mechanisms never know about ea
 
 Before training: ``wrap_env(env)`` wraps every env copy the policy will ever step (training,
 evaluation, a loaded policy's videos), for a mechanism that changes what the policy sees (Saute).
+When acting on a named task with task identity (evaluation): ``actor_view(task)``, the actor's
+parameters to keep for that task (PackNet).
 
 Order of calls during one epoch of training:
 
@@ -14,6 +16,8 @@ Order of calls during one epoch of training:
     ... rollout ...
     shape_rewards(rewards, costs)         before advantages are computed
     before_update(stats)                  once per epoch, before the policy update
+    actor_gradient_mask()                 before every epoch's update (and every step a mechanism
+                                          takes itself): the actor's parameters left frozen
     surrogate_advantage(adv_r, adv_c)     once per epoch: the advantage the actor maximises
     surrogate_samples(batch)              every actor gradient step: extra samples for the
                                           actor's surrogate (replay)
@@ -135,6 +139,14 @@ class Mechanism:
     def before_update(self, stats: UpdateStats) -> None:
         pass
 
+    def actor_gradient_mask(self) -> torch.Tensor | None:
+        """A flat 0/1 tensor over the actor's parameters (``actor.parameters()`` order): where it
+        is 0 the parameter is frozen. Its gradient is zeroed before clipping and Adam (PPO), and
+        a trust-region base solves in the remaining subspace, so no step moves a frozen entry.
+        Adam's moments of an entry keep moving it after its gradient stops: a mechanism that
+        freezes entries that have trained clears their moments (``nets.clear_actor_moments``)."""
+        return None
+
     def surrogate_advantage(self, adv_r: torch.Tensor, adv_c: torch.Tensor) -> torch.Tensor:
         return adv_r
 
@@ -173,6 +185,11 @@ class Mechanism:
 
     def after_update(self, stats: UpdateStats) -> None:
         pass
+
+    def actor_view(self, task: str) -> torch.Tensor | None:
+        """A flat 0/1 mask over the actor's parameters: those to keep (the others read as 0)
+        when acting on ``task`` with task identity, as evaluation does. None: the actor as it is."""
+        return None
 
     # --- bookkeeping -----------------------------------------------------------------
     def log_values(self) -> dict[str, float]:

@@ -52,6 +52,15 @@ class GaussianActor(nn.Module):
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
         return torch.distributions.Normal(self.mean(obs), self.log_std.exp(), validate_args=False)
 
+    def masked_mean(self, obs: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+        """The mean action with every parameter where the flat 0/1 ``keep`` (``parameters()``
+        order) is 0 read as 0: a task's view of the actor (PackNet); the module is left as it is."""
+        sizes = [p.numel() for p in self.parameters()]
+        params = {name: (p.reshape(-1) * k).view_as(p)
+                  for (name, p), k in zip(self.named_parameters(), keep.split(sizes))}
+        mean_params = {name[len("mean."):]: v for name, v in params.items() if name.startswith("mean.")}
+        return torch.func.functional_call(self.mean, mean_params, (obs,))
+
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """log pi(act | obs), summed over action dims (written out: ~2x fewer ops than Normal)."""
         z = (act - self.mean(obs)) * torch.exp(-self.log_std)

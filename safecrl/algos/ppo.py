@@ -7,6 +7,13 @@ import torch
 from safecrl.algos.base import OnPolicyBase
 
 
+def critic_samples(mb: dict[str, torch.Tensor], extra: dict[str, torch.Tensor] | None) -> dict[str, torch.Tensor]:
+    """What the critics regress on: the minibatch, and replayed samples that carry targets."""
+    if extra is None or "ret_r" not in extra:
+        return mb
+    return {k: torch.cat([mb[k], extra[k]]) for k in ("obs", "ret_r", "ret_c")}
+
+
 def ppo_loss(learner: OnPolicyBase, mb: dict[str, torch.Tensor], clip: float,
              entropy_coef: float = 0.0, extra: dict[str, torch.Tensor] | None = None
              ) -> tuple[torch.Tensor, ...]:
@@ -15,10 +22,7 @@ def ppo_loss(learner: OnPolicyBase, mb: dict[str, torch.Tensor], clip: float,
     surrogate samples (replay), each counting like one of the minibatch's; when they carry
     ``ret_r`` and ``ret_c`` the critics also regress on them (means over both). Returns
     (loss_pi, loss_v, loss_c); the total loss is their sum."""
-    critic_mb = mb
-    if extra is not None and "ret_r" in extra:
-        critic_mb = {k: torch.cat([mb[k], extra[k]]) for k in ("obs", "ret_r", "ret_c")}
-    loss_v, loss_c = learner.critic_losses(critic_mb)
+    loss_v, loss_c = learner.critic_losses(critic_samples(mb, extra))
 
     def surrogate_sum(samples):
         log_prob = learner.actor.log_prob(samples["obs"], samples["act"])
@@ -84,10 +88,7 @@ class PPO(OnPolicyBase):
     def _replaced_step(self, mb, extra, loss_pi, extra_loss, penalty) -> tuple[torch.Tensor, bool]:
         """One step on a mechanism's actor loss plus the critics' regression (on replayed
         targets too, as ``ppo_loss``), by autograd; (loss_pi, loss_v, loss_c, 0) and whether it was taken."""
-        critic_mb = mb
-        if extra is not None and "ret_r" in extra:
-            critic_mb = {k: torch.cat([mb[k], extra[k]]) for k in ("obs", "ret_r", "ret_c")}
-        loss_v, loss_c = self.critic_losses(critic_mb)
+        loss_v, loss_c = self.critic_losses(critic_samples(mb, extra))
         total = loss_pi + loss_v + loss_c + (0.0 if extra_loss is None else extra_loss)
         self.nets.zero_grad()
         total.backward()

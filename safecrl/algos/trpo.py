@@ -113,14 +113,20 @@ class TRPO(OnPolicyBase):
         penalty_old, penalty_grad = self._penalty()
         if penalty_grad is not None:
             g = g - penalty_grad
+        mask = self.nets.actor_grad_mask  # frozen entries (a mechanism's): solve in the others' subspace
+        if mask is not None:
+            g, b = g * mask, b * mask
         objective_old, cost_old = objective.item() - penalty_old, cost_sur.item()
         if not bool(torch.isfinite(g).all() and torch.isfinite(b).all()):
             self.fault("non-finite actor gradient")  # raises, or skips the actor's step
             return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra
 
         def hvp(v: torch.Tensor) -> torch.Tensor:
+            if mask is not None:  # M H M v: conjugate gradient from a masked vector stays masked
+                v = v * mask
             grads = parameters_to_vector(torch.autograd.grad(self._kl(batch), params, create_graph=True))
-            return parameters_to_vector(torch.autograd.grad(grads @ v, params)) + self.cg_damping * v
+            product = parameters_to_vector(torch.autograd.grad(grads @ v, params)) + self.cg_damping * v
+            return product if mask is None else product * mask
 
         def evaluate(step: torch.Tensor) -> tuple[float, float, float]:
             assign_parameters(old + step, params)
@@ -140,6 +146,8 @@ class TRPO(OnPolicyBase):
             step = step if step is not None else mechanism.trust_region_step(region)
         if step is None:
             step = self._trpo_step(region)
+        if mask is not None:  # whatever chose the step, frozen entries stay put
+            step = step * mask
         if not bool(torch.isfinite(step).all()):
             self.fault("non-finite actor step")
             return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra

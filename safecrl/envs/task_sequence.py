@@ -15,6 +15,7 @@ class TaskInfo:
     visit: int  # how many times this task name was visited before, from 0
     steps: int  # env-step budget of this entry
     start_step: int  # global env step at which it begins
+    sequence_length: int = 1  # entries in the whole sequence
 
 
 class TaskSequence:
@@ -41,6 +42,6 @@ class TaskSequence:
         visits: dict[str, int] = {}
         start = 0
         for index, (name, steps) in enumerate(zip(self.tasks, self.steps)):
-            yield TaskInfo(name, index, visits.get(name, 0), steps, start)
+            yield TaskInfo(name, index, visits.get(name, 0), steps, start, len(self.tasks))
             visits[name] = visits.get(name, 0) + 1
             start += steps
