@@ -105,6 +105,29 @@ def test_progress_lists_each_methods_finished_seeds_per_set(tmp_path):
     assert lines[4] == "| runs finished | 2 | 1 | 0 |"
 
 
+def test_end_of_training_cells_are_each_seeds_last_20_episodes_and_last_evaluation(tmp_path):
+    from safecrl.metrics import read_csv
+    from safecrl.report.reproduction import end_of_training_table, runs_by_set
+
+    for seed in (0, 1):
+        shutil.copytree(RESULTS / "P" / "ppo_lag" / f"seed{seed}", tmp_path / "O" / "ppo_lag" / f"seed{seed}")
+    rets, costs, eval_costs = [], [], []
+    for seed in (0, 1):
+        run = RESULTS / "P" / "ppo_lag" / f"seed{seed}"
+        tail = read_csv(run / "episodes.csv").sort_values("global_step").tail(20)
+        rets.append(tail["return"].mean())
+        costs.append(tail["cost"].mean())
+        evals = read_csv(run / "eval.csv")
+        eval_costs.append(evals[evals["global_step"] == evals["global_step"].max()]["cost"].mean())
+    lines = end_of_training_table(runs_by_set(tmp_path), ["O"]).splitlines()
+    row = lines[2].strip("| ").split(" | ")
+    spread = lambda v: abs(v[0] - v[1]) / 2 ** 0.5  # noqa: E731  (two seeds' sample std)
+    assert row[:2] == ["O/PPO-Lag", "2"]
+    assert row[2] == f"{sum(rets) / 2:.1f} ± {spread(rets):.1f}"
+    assert row[3] == f"{sum(costs) / 2:.1f} ± {spread(costs):.1f}"
+    assert row[5] == f"{sum(eval_costs) / 2:.1f} ± {spread(eval_costs):.1f}"
+
+
 def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""

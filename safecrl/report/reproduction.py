@@ -597,6 +597,38 @@ def progress_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
     return tables.to_markdown(pd.DataFrame(rows))
 
 
+def end_of_training_table(sets: dict[str, dict[str, list[Run]]], names: list[str], last: int = 20) -> str:
+    """Where each method's runs ended, in the units safe-RL benchmarks report (OmniSafe's): the
+    mean return and cost per episode over each run's last ``last`` training episodes, and its last
+    evaluation's (deterministic actions, fresh env copies); mean ± std over seeds."""
+    rows = []
+    for name in names:
+        for algo in sorted(sets.get(name, {}), key=method_order):
+            runs = sets[name][algo]
+            cells: dict[str, list[float]] = {}
+            for run in runs:
+                tail = run.episodes.sort_values("global_step").tail(last)
+                cells.setdefault("ret", []).append(float(tail["return"].mean()))
+                cells.setdefault("cost", []).append(float(tail["cost"].mean()))
+                if run.evals is not None and len(run.evals):
+                    final = run.evals[run.evals["global_step"] == run.evals["global_step"].max()]
+                    cells.setdefault("eval_ret", []).append(float(final["return"].mean()))
+                    cells.setdefault("eval_cost", []).append(float(final["cost"].mean()))
+
+            def cell(key: str, digits: int) -> str:
+                values = cells.get(key)
+                if not values:
+                    return "-"
+                std = float(pd.Series(values).std()) if len(values) > 1 else None
+                return _pm_cell((float(pd.Series(values).mean()), std), digits)
+
+            rows.append({"method": f"{name}/{DISPLAY.get(algo, algo)}", "seeds": len(runs),
+                         f"return, last {last} training episodes": cell("ret", 1),
+                         "cost per episode, same": cell("cost", 1),
+                         "return, last evaluation": cell("eval_ret", 1), "cost, last evaluation": cell("eval_cost", 1)})
+    return tables.to_markdown(pd.DataFrame(rows)) if rows else f"(no finished runs yet of {', '.join(names)})\n"
+
+
 def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     """Every run's start date, wall clock (the sum of its stretches; "≥" where a stretch's end was
     not seen, its study process killed), its training time and median training speed (from its
@@ -649,6 +681,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
             return comparison_table(env, sets, arg.split())
         if kind == "runs":
             return runs_table(sets)
+        if kind == "end_of_training":
+            return end_of_training_table(sets, arg.split())
         if kind == "progress":
             return progress_table(sets, arg.split())
         if kind == "sweep":
