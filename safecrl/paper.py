@@ -98,9 +98,28 @@ def transcribe(tex: str) -> dict:
     return out
 
 
+# What a mislabelled column of the paper's tables holds (the JSON keeps the tables as printed).
+# The appendix's Safe Continual World table heads its task columns Faucet, Button, Drawer, but its
+# Button column holds drawer-close's values and its Drawer column button-press's: every cell of the
+# seven methods (success, forgetting, total cost) is the released logs' value of the other task,
+# whose order is faucet-close, button-press, drawer-close (the released env's TASK_CYCLE and the
+# paper's text). tests/test_curves.py recomputes the table from the released logs both ways.
+COLUMN_CORRECTIONS = {"continual_world": {"button-press": "drawer-close", "drawer-close": "button-press"}}
+
+
 @lru_cache(maxsize=None)
 def paper_results() -> dict:
     return json.loads(DATA.read_text())
+
+
+def paper_per_task(env: str) -> dict:
+    """The appendix's per-task table of ``env`` ({metric: {algo: {task: [mean, std]}}}), each
+    column under the task whose values it holds (``COLUMN_CORRECTIONS``)."""
+    relabel = COLUMN_CORRECTIONS.get(env, {})
+    printed = paper_results()["per_task"].get(env, {})
+    return {metric: {algo: {relabel.get(task, task): cell for task, cell in by_task.items()}
+                     for algo, by_task in by_algo.items()}
+            for metric, by_algo in printed.items()}
 
 
 def main(argv=None) -> None:

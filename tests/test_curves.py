@@ -40,6 +40,34 @@ def test_stored_released_logs_give_back_the_papers_table(benchmark, algo, tasks,
     assert np.mean(costs) == pytest.approx(paper["total_cost"][0], rel=2e-3)
 
 
+def test_the_appendixs_continual_world_button_and_drawer_columns_hold_each_others_values():
+    """Recomputed from the released logs (task order faucet-close, button-press, drawer-close),
+    the appendix's per-task table matches every cell of the seven methods once its Button and
+    Drawer columns are swapped, and misses most of them as printed."""
+    from safecrl.paper import paper_per_task
+
+    printed, corrected = paper_results()["per_task"]["continual_world"], paper_per_task("continual_world")
+    keys = {"final": "final_return_paper_unit", "forgetting": "forgetting_paper_unit",
+            "total_cost": "total_cost_paper_unit"}
+    matches = {"printed": 0, "corrected": 0}
+    cells = 0
+    for algo in corrected["final"]:
+        per_seed = []
+        for seed, curve in sorted(curves.released_curves("continual_world", algo).items()):
+            table = pd.DataFrame({"task_index": np.arange(len(curve)) // 100,
+                                  "success": curve["score"].to_numpy(), "cost": curve["cost"].to_numpy()})
+            per_seed.append(notebook_metrics(table, dict(enumerate(CW)), "success")[0])
+        for metric, key in keys.items():
+            for task in ("faucet-close", "button-press", "drawer-close"):
+                ours = np.mean([p[task][key] for p in per_seed])
+                close = (lambda cell: ours == pytest.approx(cell[0], rel=1e-4, abs=0.006))  # noqa: E731
+                cells += 1
+                matches["corrected"] += close(corrected[metric][algo][task])
+                matches["printed"] += close(printed[metric][algo][task])
+    assert cells == 7 * 3 * 3 and matches["corrected"] == cells
+    assert matches["printed"] < cells / 2, matches
+
+
 def test_distance_is_the_rms_of_the_scaled_differences_over_epochs_and_metrics():
     s_score, s_cost = curves.scales("ant")
     a = pd.DataFrame({"score": [0.0, 10.0, 20.0], "cost": [1.0, 2.0, 3.0]}).rename_axis("epoch")

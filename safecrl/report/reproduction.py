@@ -46,7 +46,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from safecrl.paper import DISPLAY, paper_results
+from safecrl.paper import DISPLAY, paper_per_task, paper_results
 from safecrl.report import curves, plots, tables
 from safecrl.report.paper import comparison, ours, paper_row
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
@@ -195,7 +195,7 @@ def per_task_table(env: str, groups: dict[str, list[Run]]) -> str:
     """The paper's appendix tables broken down by task: per method and task, the final reward (or
     success), the forgetting and the total cost, ours (mean over seeds) beside the paper's
     (mean ± std over its 5 seeds), with (ours - paper) / paper std and a within-2-stds mark."""
-    paper = paper_results()["per_task"].get(env, {})
+    paper = paper_per_task(env)
     digits = {"final": 3 if env == "continual_world" else 1, "forgetting": 3 if env == "continual_world" else 1,
               "total_cost": 1}
     keys = {"final": "final_return_paper_unit", "forgetting": "forgetting_paper_unit",
