@@ -220,7 +220,11 @@ def uncommitted(path: Path) -> bool:
 
 
 def commit(paths: list[Path], message: str, attempts: int = 20) -> bool:
-    """``git add`` + ``git commit`` of just these paths; retried while git's index is locked."""
+    """``git add`` + ``git commit`` of just these paths; retried while git's index is locked. A
+    path that neither exists nor is tracked (a document's figure folder before it has figures) is
+    left out: git would refuse the whole command for it."""
+    paths = [p for p in paths if Path(p).exists() or subprocess.run(
+        ["git", "ls-files", "--error-unmatch", "--", str(p)], capture_output=True).returncode == 0]
     for attempt in range(attempts):
         add = subprocess.run(["git", "add", "--", *map(str, paths)], capture_output=True, text=True)
         done = add.returncode == 0 and subprocess.run(

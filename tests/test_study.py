@@ -159,6 +159,20 @@ def test_a_finished_run_whose_commit_was_cut_is_committed_at_the_next_start(tmp_
     assert unchanged.returncode == 0 and git("log", "-1", "--format=%s").strip() == "results: tiny/P/ppo_ewc/seed1"
 
 
+def test_a_commit_leaves_out_a_path_that_does_not_exist_yet(tmp_path, monkeypatch):
+    """A document without figures yet has no figure folder: the results still get committed."""
+    from safecrl.study import commit
+
+    monkeypatch.chdir(tmp_path)
+    for args in (["init", "-q"], ["config", "user.email", "s@example.org"], ["config", "user.name", "s"]):
+        subprocess.run(["git", *args], check=True)
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "metrics.json").write_text("{}")
+    assert commit([Path("results"), Path("docs/figures_not_made_yet")], "results: one run", attempts=1)
+    listed = subprocess.run(["git", "ls-files"], capture_output=True, text=True, check=True).stdout
+    assert listed.split() == ["results/metrics.json"]
+
+
 def test_a_stop_during_an_export_lets_the_export_end_then_stops_the_other_run(tmp_path, monkeypatch):
     """A stop that arrives while a finished run is exported and committed is forwarded to the
     runs still training at once, but the study process exits only when the export has ended."""
