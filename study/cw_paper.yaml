@@ -18,3 +18,10 @@ sets:
   P:  # reproduction: what the paper's released code ran
     seeds: [0]
     overrides: [conventions=paper_code]
+  # Ablation. On Damaged Ant, 8 env copies made PPO learn faster than the released one-copy runs
+  # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,
+  # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting.
+  A_1env:
+    seeds: [0]
+    algos: [ppo]
+    overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]"]
