@@ -320,28 +320,44 @@ def test_clear_refuses_two_kinds_of_replayed_critic_targets():
         ExperienceReplay(critic_targets=True, value_cloning=True)
 
 
-def packnet_learner(base, mechanism, compile=False):
+def packnet_learner(base, mechanism, compile=False, safety=None):
     from safecrl.algos.trpo import TRPO
     kwargs = {} if base == "trpo" else {"update_iters": 10, "batch_size": 64, "compile": compile}
     cls = TRPO if base == "trpo" else PPO
-    return cls(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism], steps_per_epoch=500,
+    mechanisms = [mechanism] if safety is None else [safety, mechanism]
+    return cls(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=mechanisms, steps_per_epoch=500,
                hidden_sizes=[16, 16], log_std_init=-0.5, total_steps=20_000, seed=0, **kwargs)
 
 
 def three_visits(name):
-    return TaskInfo(name, {"A": 0, "B": 1}[name], 0, 7500, 0, sequence_length=3)
+    index = {"A": 0, "B": 1}[name]
+    return TaskInfo(name, index, 0, 7500, 7500 * index, sequence_length=3)
 
 
-@pytest.mark.parametrize("base,compile", [("ppo", False), ("ppo", "auto"), ("trpo", False)])
-def test_packnet_freezes_a_finished_tasks_share_exactly_and_its_view_forgets_nothing(base, compile):
+def safety_mechanism(name):
+    """A safety mechanism that takes the actor's step another way (None: plain PPO or TRPO)."""
+    from safecrl.safety.cup import CUP
+    from safecrl.safety.focops import FOCOPS
+    from safecrl.safety.reward_shaping import RewardShaping
+    return {"none": None, "focops": FOCOPS(cost_limit=1.0),  # its own surrogate: the replaced step
+            "cup": CUP(cost_limit=1.0),  # a second, actor-only phase through gradient_step
+            "loss_shaping": RewardShaping(beta=1.0, location="loss")}[name]  # an autograd actor term
+
+
+@pytest.mark.parametrize("base,compile,safety", [
+    ("ppo", False, "none"), ("ppo", "auto", "none"), ("trpo", False, "none"),
+    ("ppo", "auto", "focops"), ("ppo", "auto", "cup"), ("ppo", "auto", "loss_shaping")])
+def test_packnet_freezes_a_finished_tasks_share_exactly_and_its_view_keeps_its_weights(base, compile, safety):
     packnet = PackNet(retrain_steps=50)
-    learner = packnet_learner(base, packnet, compile)
+    learner = packnet_learner(base, packnet, compile, safety_mechanism(safety))
     vec = TaskVectorEnv(lambda t: Target(0.7 if t == "A" else -0.7), num_envs=4, seed=0)
     states = torch.linspace(-1, 1, 64)[:, None].repeat(1, 2)
     vec.set_task("A")
     learner.on_task_start(three_visits("A"))
-    fit(learner, vec, 15)
+    fit(learner, vec, 14)
     weights = packnet.owner >= 0
+    assert int((packnet.owner == 0).sum()) == int(weights.sum())  # nothing pruned before the last update
+    fit(learner, vec, 1)  # the visit's last update prunes (before its final evaluation would run)
     learner.on_task_end(three_visits("A"))
     # two visits to come: in each weight matrix, the first keeps a third, the rest go to the second
     for start, end in packnet.matrices:
@@ -364,6 +380,7 @@ def test_packnet_freezes_a_finished_tasks_share_exactly_and_its_view_forgets_not
     assert not torch.equal(theta[~kept], frozen[~kept])
     assert policy_mean(learner) < learned_a - 0.25  # B is being learned (toward -0.7) with the freed weights
     with torch.no_grad():  # with task identity, task A reads exactly the weights it ended with
+        # (on inputs normalised once: the shared normaliser goes on moving, PackNet's docstring)
         torch.testing.assert_close(learner.actor.masked_mean(torch.from_numpy(obs_a), packnet.actor_view("A")),
                                    mean_a, rtol=0, atol=0)
         assert not torch.equal(learner.actor.mean(torch.from_numpy(obs_a)), mean_a)
@@ -376,8 +393,8 @@ def test_packnet_retraining_brings_the_pruned_policy_back_toward_the_unpruned_on
         learner = packnet_learner("ppo", packnet)
         vec = TaskVectorEnv(lambda t: Target(0.7), num_envs=4, seed=0)
         vec.set_task("A")
+        learner.on_task_start(TaskInfo("A", 0, 0, 5000, 0, sequence_length=3))
         fit(learner, vec, 10)
-        learner.on_task_end(three_visits("A"))
         kl[steps] = packnet.last_retrain_kl
     assert kl[0] > 0 and kl[200] < 0.5 * kl[0], kl
 
@@ -395,3 +412,5 @@ def test_packnet_leaves_the_last_visit_unpruned_and_keys_views_by_the_latest_vis
     assert packnet.actor_view("A").min() == 1.0  # A's latest visit is the last: every weight
     assert 0.0 < float(packnet.actor_view("B").mean()) < 1.0
     assert packnet.actor_view("C") is None  # never seen
+    with pytest.raises(ValueError, match="sequence_length"):  # a TaskInfo that does not count the sequence
+        packnet.on_task_start(TaskInfo("D", 3, 0, 100, 300))

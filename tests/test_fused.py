@@ -91,6 +91,35 @@ def test_fused_steps_equal_clip_grad_norm_and_torch_adam(grad_clip):
             torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
 
 
+def test_a_masked_step_is_torch_adam_on_the_masked_gradient_and_leaves_frozen_entries_alone():
+    """PackNet's mask: the frozen entries' gradient is zeroed before the norm is clipped, so the
+    free entries step as torch's Adam does on the masked gradient (with its clip binding)."""
+    ppo = learner(max_grad_norm=0.5)
+    mask = (torch.arange(ppo.nets.segment) % 3 != 0).float()
+    ppo.nets.actor_grad_mask = mask
+    ref_actor = copy.deepcopy(ppo.actor)
+    ref_opt = torch.optim.Adam(ref_actor.parameters(), lr=3e-4)
+    ref_ppo = copy.copy(ppo)
+    ref_ppo.actor = ref_actor
+    frozen = ppo.nets.actor_params[mask == 0].clone()
+    for i in range(5):
+        mb = batch(20 + i)
+        loss_pi, _, _ = ppo_loss(ref_ppo, mb, 0.2)
+        ref_opt.zero_grad()
+        loss_pi.backward()
+        offset = 0
+        for p in ref_actor.parameters():  # zero the frozen entries' gradient, then clip
+            p.grad.mul_(mask[offset:offset + p.numel()].view_as(p))
+            offset += p.numel()
+        torch.nn.utils.clip_grad_norm_(ref_actor.parameters(), 0.5)
+        ref_opt.step()
+        ppo.nets.ppo_gradients(mb, 0.2)
+        ppo.nets.step()
+    assert torch.equal(ppo.nets.actor_params[mask == 0], frozen)
+    for p, q in zip(ppo.actor.parameters(), ref_actor.parameters()):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
+
+
 def test_a_critic_only_step_leaves_the_actor_untouched():
     ppo, mb = learner(), batch(2)
     actor_before = [p.detach().clone() for p in ppo.actor.parameters()]

@@ -63,13 +63,15 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     (["algo=cup", "continual_mechanism=l2"], "step_000000003000.pt"),
     # Saute's budget entry (a wrapper's state, mid-episode) with a replay reservoir storing it
     (["algo=ppo_saute", "continual_mechanism=replay"], "step_000000004000.pt"),
-    # PackNet's owners, views and frozen entries (the compiled step's mask), just after a prune
-    (["algo=ppo_lag", "continual_mechanism=packnet"], "step_000000003000.pt"),
+    # PackNet's owners, views and frozen entries (the compiled step's mask), killed mid-task
+    # between two prunes
+    (["algo=ppo_lag", "continual_mechanism=packnet", "task_sequence.tasks=[nominal,back,nominal]"],
+     "step_000000004000.pt"),
     # the eager update step (the compiled one, algo.compile=auto, is the default above)
     (["algo=ppo_lag", "algo.compile=false"], "step_000000004000.pt"),
 ])
 def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, preset, after):
-    args = preset + SHORT
+    args = preset + [a for a in SHORT if a.split("=")[0] not in {p.split("=")[0] for p in preset}]
     whole = cli(*args, f"hydra.run.dir={tmp_path / 'whole'}")
     assert whole.returncode == 0, whole.stderr[-2000:]
     run_and_kill(tmp_path / "killed", args, after)

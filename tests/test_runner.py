@@ -179,9 +179,9 @@ def test_every_safety_mechanism_composes_with_every_continual_mechanism(compose_
     assert len(updates) == 6 and np.isfinite(updates.select_dtypes("number").to_numpy()).all()
     if continual in ("ewc", "online_ewc", "cf_ewc", "l2", "mas"):  # a live penalty after the first task
         assert (updates["continual/penalty_grad_norm"].iloc[2:] > 0).all()
-    if continual == "packnet":  # the second visit trains 2/3 of each matrix (the first keeps 1/3), no bias
-        assert updates["continual/trainable_fraction"].tolist()[:2] == [1.0, 1.0]
-        assert 0.5 < updates["continual/trainable_fraction"].iloc[2] < 2 / 3
+    if continual == "packnet":  # pruned at the first visit's last update: the second trains 2/3 of
+        fraction = updates["continual/trainable_fraction"]  # each matrix (the first keeps 1/3), no bias
+        assert fraction.iloc[0] == 1.0 and 0.5 < fraction.iloc[1] == fraction.iloc[2] < 2 / 3
     if continual == "clear":  # the policy KL on replayed states, once anything is stored
         assert (updates["continual/policy_kl"].iloc[2:] >= 0).all() and updates["continual/buffer_size"].iloc[-1] == 600
 

@@ -8,7 +8,7 @@ algo:
   hidden_sizes: [64, 64]
   activation: tanh
   critic_lr: 1.0e-3
-  lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # (affects no actor step here: TRPO's step size is set by target_kl)
+  lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # (TRPO's step size is set by target_kl: it affects only actor steps a mechanism takes with Adam, PackNet's retrain)
   gamma: 0.99
   cost_gamma: 0.99
   gae_lambda: 0.95

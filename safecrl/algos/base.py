@@ -180,6 +180,9 @@ class OnPolicyBase:
     def gradient_mask(self) -> torch.Tensor | None:
         """The mechanisms' mask of the actor's trainable parameters (or None: all train)."""
         masks = [g for g in (m.actor_gradient_mask() for m in self.mechanisms) if g is not None]
+        if any(g.shape != self.nets.actor_params.shape for g in masks):
+            raise ValueError(f"actor_gradient_mask: one entry per actor parameter "
+                             f"({self.nets.actor_params.numel()}) expected")
         return None if not masks else torch.stack(masks).prod(0).contiguous()
 
     def collect(self, vec_env, n_steps: int, learning: bool = True):

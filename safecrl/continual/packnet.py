@@ -3,18 +3,27 @@ are pruned and frozen after it; acting on a task with task identity uses the wei
 
 As in Continual World's PackNet, every entry of the actor's weight matrices has an owner, a slot
 of the sequence (one per entry of the task sequence: a revisited task gets a new slot, as
-Continual World's CW20 gives its repeated tasks). The first visit trains every weight. At the end
-of visit k (but the last), its weights are pruned by magnitude: the smallest left / (left + 1) of
-them (left: the visits still to come, so each gets an equal share) are set to 0 and handed to
-visit k + 1; the others are frozen for good. Each weight matrix is pruned on its own (a global
-threshold would empty the small-weighted output layer). Biases and the log-std train in the first visit only.
+Continual World's CW20 gives its repeated tasks). The first visit trains every weight. When visit
+k (but the last) has taken its last update, each weight matrix's weights of slot k are pruned by
+magnitude: the smallest left / (left + 1) of them (left: the visits still to come, so each gets an
+equal share; exactly that many, where Continual World's threshold also takes ties) are set to 0 and
+handed to visit k + 1; the others are frozen for good. Each matrix is pruned on its own (a global
+threshold would empty the small-weighted output layer). Biases and the log-std train in the first
+visit only. The prune comes before the task's final evaluation and checkpoint, as in Continual
+World, so those see the policy the task keeps.
 
-After the prune, ``retrain_steps`` Adam steps fine-tune visit k's kept weights back toward the
-policy before the prune (KL on the last epoch's states, minibatches of the base's size): the
-original retrains on the task's loss, and Continual World on SAC's replay, which an on-policy
-learner does not keep. Acting on a task whose visit has ended (evaluation) reads only the weights
-of its latest visit's slot and those before it (owner <= slot); the current and unseen tasks see
-the whole actor.
+After the prune, ``retrain_steps`` Adam steps (the base's optimiser and actor learning rate, on a
+trust-region base too) fine-tune visit k's kept weights back toward the policy before the prune (KL
+on the last epoch's states, minibatches of the base's size): the original retrains on the task's
+loss, and Continual World on SAC's replay, which an on-policy learner does not keep. Frozen entries
+stop exactly: their gradient is masked and their Adam moments cleared (Continual World resets the
+whole optimiser instead, critics included; here the critics' and the trained entries' moments go on).
+
+Acting on a task whose visit has ended (evaluation) reads only the weights of its latest visit's
+slot and those before it (owner <= slot); the current and unseen tasks see the whole actor. The
+observation normaliser, which every method shares, keeps updating on later tasks: a finished
+task's weights are frozen, the statistics of its inputs are not, so its forgetting is small but
+not exactly 0 (Continual World's SAC has no normaliser).
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ class PackNet(Mechanism):
         self.views: dict[str, int] = {}  # task name -> slot of its latest finished visit
         self.last_retrain_kl = 0.0
         self._mask: torch.Tensor | None = None
+        self.visit: dict | None = None  # the visit training now, until it is pruned
 
     def bind(self, learner) -> None:
         super().bind(learner)
@@ -69,12 +79,27 @@ class PackNet(Mechanism):
 
     # --- task boundaries ----------------------------------------------------------------------
     def on_task_start(self, task: TaskInfo) -> None:
+        if task.index >= task.sequence_length:
+            raise ValueError(f"PackNet: task {task.index} of a sequence of {task.sequence_length} "
+                             "(TaskInfo.sequence_length must count the whole sequence)")
         self.current_task = task.name
+        self.visit = {"index": task.index, "end_step": task.start_step + task.steps,
+                      "sequence_length": task.sequence_length}
+
+    def after_update(self, stats) -> None:
+        visit = self.visit
+        if visit and stats.global_step >= visit["end_step"]:  # the visit's last update: prune now,
+            self._prune(visit["index"], visit["sequence_length"])  # before its final evaluation
 
     def on_task_end(self, task: TaskInfo) -> None:
+        if self.visit:  # its last update was skipped (on_nan=skip): prune here instead
+            self._prune(task.index, task.sequence_length)
         self.views[task.name] = task.index
         self.current_task = None
-        if task.index >= task.sequence_length - 1:
+
+    def _prune(self, index: int, sequence_length: int) -> None:
+        self.visit = None
+        if index >= sequence_length - 1:
             return  # the last visit keeps what it has; nothing comes after it
         learner = self.learner
         samples = learner.last_batch or learner.policy_samples(learner.steps_per_epoch)
@@ -82,14 +107,14 @@ class PackNet(Mechanism):
         with torch.no_grad():
             before = learner.actor.mean(obs)
             theta = learner.nets.actor_params
-            left = task.sequence_length - task.index - 1
+            left = sequence_length - index - 1
             for start, end in self.matrices:  # per matrix, as Continual World: layers' scales differ
-                own = (self.owner[start:end] == task.index).nonzero().squeeze(1) + start
+                own = (self.owner[start:end] == index).nonzero().squeeze(1) + start
                 n_prune = int(len(own) * left / (left + 1))
                 pruned = own[torch.argsort(theta[own].abs(), stable=True)[:n_prune]]
                 theta[pruned] = 0.0
-                self.owner[pruned] = task.index + 1
-        self._train_slot(task.index)  # retrain the kept weights alone (biases now frozen)
+                self.owner[pruned] = index + 1
+        self._train_slot(index)  # retrain the kept weights alone (biases now frozen)
         std = learner.actor.log_std.exp().detach()
         for _ in range(self.retrain_steps):
             idx = torch.from_numpy(learner.rng.integers(0, len(obs), size=learner.batch_size))
@@ -97,7 +122,7 @@ class PackNet(Mechanism):
             learner.gradient_step(loss, slice(0, 1))  # KL to the unpruned policy (same std)
         with torch.no_grad():
             self.last_retrain_kl = float(((learner.actor.mean(obs) - before) / std).pow(2).sum(-1).mean() / 2)
-        self._train_slot(task.index + 1)
+        self._train_slot(index + 1)
 
     # --- bookkeeping --------------------------------------------------------------------------
     def log_values(self) -> dict[str, float]:
@@ -108,7 +133,7 @@ class PackNet(Mechanism):
     def state_dict(self):
         return {"owner": self.owner.clone(), "training_slot": self.training_slot, "views": dict(self.views),
                 "current_task": self.current_task, "last_retrain_kl": self.last_retrain_kl,
-                "mask": self._mask}
+                "mask": self._mask, "visit": self.visit}
 
     def load_state_dict(self, state):
         if state:
@@ -116,3 +141,4 @@ class PackNet(Mechanism):
             self.training_slot, self.views = state["training_slot"], dict(state["views"])
             self.current_task, self.last_retrain_kl = state["current_task"], state["last_retrain_kl"]
             self._mask = None if state["mask"] is None else torch.as_tensor(state["mask"], dtype=torch.float32)
+            self.visit = None if state["visit"] is None else {k: int(v) for k, v in state["visit"].items()}
