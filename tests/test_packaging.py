@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+# the module's one wheel: built on one xdist worker (two builds at once share the checkout's build/)
+pytestmark = pytest.mark.xdist_group("test_packaging")
 
 
 @pytest.fixture(scope="module")
