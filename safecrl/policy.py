@@ -8,8 +8,8 @@
 ``checkpoint`` picks which policy: None for the newest, a name (``step_000001000000``), a path,
 or ``task_end=K`` for the one at the end of the run's task K (0-based; kept by
 ``checkpoint.keep_task_ends``). ``act(obs, task=...)`` acts with task identity: a run whose
-mechanism keeps a view of the actor per task (PackNet) uses that task's. Only the actor, the
-observation normaliser and those views are read (with
+mechanism keeps a view of the actor per task (PackNet) uses that task's weights and normaliser.
+Only the actor, the observation normaliser and those views are read (with
 torch's weights-only loader); nothing is trained, and no Hydra machinery runs.
 """
 
@@ -84,8 +84,9 @@ class Policy:
     checkpoint: Path
     global_step: int
     generator: torch.Generator = field(default_factory=lambda: torch.Generator().manual_seed(0))
-    # task name -> the actor's parameters kept when acting on it (a mechanism's view, e.g. PackNet)
-    actor_views: dict[str, torch.Tensor] = field(default_factory=dict)
+    # task name -> how to act on it with task identity (a mechanism's view, e.g. PackNet's): the
+    # actor's parameters kept ("keep") and the normaliser's state ("normalizer", or None)
+    task_views: dict[str, dict] = field(default_factory=dict)
 
     @property
     def tasks(self) -> list[str]:
@@ -97,10 +98,14 @@ class Policy:
         sample, ``deterministic=False``), clipped as the run clipped them; ``task``: the task
         acted on, with task identity (the run's view of the actor for it, if it has one)."""
         batch = np.atleast_2d(obs)
-        normalized = batch if self.normalizer is None else self.normalizer(batch)
+        view = self.task_views.get(task)
+        normalizer = self.normalizer
+        if normalizer is not None and view is not None and view["normalizer"] is not None:
+            normalizer = RunningNormalizer(batch.shape[1], normalizer.clip, normalizer.eps)
+            normalizer.load_state_dict(view["normalizer"])
+        normalized = batch if normalizer is None else normalizer(batch)
         obs_t = torch.as_tensor(normalized, dtype=torch.float32)
-        view = self.actor_views.get(task)
-        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view)
+        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view["keep"])
         act = mean if deterministic else mean + self.actor.log_std.exp() * torch.randn(
             mean.shape, generator=self.generator)
         act = act.numpy()
@@ -142,6 +147,7 @@ def load_policy(run_dir: str | Path, checkpoint: str | Path | None = None,
     if algo.get("obs_normalize", True) and learner.get("normalizer"):
         normalizer = RunningNormalizer(obs_dim, algo.get("obs_clip", 5.0))
         normalizer.load_state_dict(learner["normalizer"])
-    views = {task: torch.as_tensor(view, dtype=torch.float32) for task, view in learner.get("actor_views", {}).items()}
+    views = {task: {"keep": torch.as_tensor(view["keep"], dtype=torch.float32), "normalizer": view["normalizer"]}
+             for task, view in learner.get("task_views", {}).items()}
     return Policy(actor, normalizer, space.low, space.high, bool(algo.get("action_clip", True)), cfg, path,
                   int(state["global_step"]), torch.Generator().manual_seed(seed), views)

@@ -344,14 +344,26 @@ def safety_mechanism(name):
             "loss_shaping": RewardShaping(beta=1.0, location="loss")}[name]  # an autograd actor term
 
 
+class Shifted(Target):
+    """Target with every observation 3 higher: a task for which the normaliser has to move."""
+
+    def reset(self, seed=None, options=None):
+        obs, info = super().reset(seed=seed, options=options)
+        return obs + 3.0, info
+
+    def step(self, action):
+        obs, *rest = super().step(action)
+        return (obs + 3.0, *rest)
+
+
 @pytest.mark.parametrize("base,compile,safety", [
     ("ppo", False, "none"), ("ppo", "auto", "none"), ("trpo", False, "none"),
     ("ppo", "auto", "focops"), ("ppo", "auto", "cup"), ("ppo", "auto", "loss_shaping")])
-def test_packnet_freezes_a_finished_tasks_share_exactly_and_its_view_keeps_its_weights(base, compile, safety):
+def test_packnet_freezes_a_finished_tasks_share_exactly_and_acts_on_it_as_at_its_end(base, compile, safety):
     packnet = PackNet(retrain_steps=50)
     learner = packnet_learner(base, packnet, compile, safety_mechanism(safety))
-    vec = TaskVectorEnv(lambda t: Target(0.7 if t == "A" else -0.7), num_envs=4, seed=0)
-    states = torch.linspace(-1, 1, 64)[:, None].repeat(1, 2)
+    vec = TaskVectorEnv(lambda t: Target(0.7) if t == "A" else Shifted(-0.7), num_envs=4, seed=0)
+    raw_a = np.linspace(-1, 1, 64)[:, None].repeat(2, axis=1)  # task A's observations
     vec.set_task("A")
     learner.on_task_start(three_visits("A"))
     fit(learner, vec, 14)
@@ -366,11 +378,8 @@ def test_packnet_freezes_a_finished_tasks_share_exactly_and_its_view_keeps_its_w
     assert len(packnet.matrices) == 3 and int(weights.sum()) == sum(e - s for s, e in packnet.matrices)
     assert float(learner.nets.actor_params[packnet.owner == 1].abs().max()) == 0.0  # pruned to 0
     frozen = learner.nets.actor_params.clone()
-    obs_a = learner.normalize(states.numpy())  # the normaliser moves later: compare on fixed inputs
-    with torch.no_grad():
-        mean_a = learner.actor.mean(torch.from_numpy(obs_a)).clone()
-    learned_a = policy_mean(learner)
-    assert learned_a > 0.4  # task A was learned, and survives its prune and retrain
+    acting_on_a = learner.act(raw_a, deterministic=True, task="A")
+    assert acting_on_a.mean() > 0.4  # task A was learned, and survives its prune and retrain
     vec.set_task("B")
     learner.on_task_start(three_visits("B"))
     fit(learner, vec, 15)
@@ -378,12 +387,12 @@ def test_packnet_freezes_a_finished_tasks_share_exactly_and_its_view_keeps_its_w
     kept = packnet.owner != 1  # slot 0's weights, biases and the log-std
     assert torch.equal(theta[kept], frozen[kept])  # not one bit moved
     assert not torch.equal(theta[~kept], frozen[~kept])
-    assert policy_mean(learner) < learned_a - 0.25  # B is being learned (toward -0.7) with the freed weights
-    with torch.no_grad():  # with task identity, task A reads exactly the weights it ended with
-        # (on inputs normalised once: the shared normaliser goes on moving, PackNet's docstring)
-        torch.testing.assert_close(learner.actor.masked_mean(torch.from_numpy(obs_a), packnet.actor_view("A")),
-                                   mean_a, rtol=0, atol=0)
-        assert not torch.equal(learner.actor.mean(torch.from_numpy(obs_a)), mean_a)
+    # B is being learned (toward -0.7) with the freed weights, on inputs that moved the normaliser
+    assert learner.act(raw_a + 3.0, deterministic=True).mean() < acting_on_a.mean() - 0.25
+    # with task identity, A acts exactly as at its end: its weights and its normaliser's state
+    np.testing.assert_array_equal(learner.act(raw_a, deterministic=True, task="A"), acting_on_a)
+    assert not np.array_equal(learner.act(raw_a, deterministic=True), acting_on_a)
+    assert abs(learner.normalizer.mean.mean() - packnet.normalizers["A"]["mean"].mean()) > 1.0
 
 
 def test_packnet_retraining_brings_the_pruned_policy_back_toward_the_unpruned_one():
@@ -406,11 +415,11 @@ def test_packnet_leaves_the_last_visit_unpruned_and_keys_views_by_the_latest_vis
     sequence = [TaskInfo(name, i, 0, 100, 100 * i, 3) for i, name in enumerate(["A", "B", "A"])]
     for entry in sequence:
         packnet.on_task_start(entry)
-        assert packnet.actor_view(entry.name) is None  # the task training now: the whole actor
+        assert packnet.task_view(entry.name) is None  # the task training now: the whole actor
         packnet.on_task_end(entry)
     assert packnet.views == {"A": 2, "B": 1}
-    assert packnet.actor_view("A").min() == 1.0  # A's latest visit is the last: every weight
-    assert 0.0 < float(packnet.actor_view("B").mean()) < 1.0
-    assert packnet.actor_view("C") is None  # never seen
+    assert packnet.task_view("A").keep.min() == 1.0  # A's latest visit is the last: every weight
+    assert 0.0 < float(packnet.task_view("B").keep.mean()) < 1.0
+    assert packnet.task_view("C") is None  # never seen
     with pytest.raises(ValueError, match="sequence_length"):  # a TaskInfo that does not count the sequence
         packnet.on_task_start(TaskInfo("D", 3, 0, 100, 300))

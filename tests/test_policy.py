@@ -157,15 +157,20 @@ def test_a_loaded_packnet_policy_acts_on_a_finished_task_with_the_weights_that_t
     (tmp_path / "run_config").mkdir()
     OmegaConf.save(cfg, tmp_path / "run_config" / "config.yaml")
     policy = safecrl.load_policy(tmp_path)
-    owner = torch.as_tensor(checkpoints.load(policy.checkpoint)["learner"]["mechanisms"]["continual"]["owner"])
+    packnet = checkpoints.load(policy.checkpoint)["learner"]["mechanisms"]["continual"]
+    owner = torch.as_tensor(packnet["owner"])
     obs = np.random.default_rng(0).normal(size=(5, policy.actor.mean[0].in_features))
-    # by hand: nominal's slot is 0, so every weight handed to a later visit reads as 0
+    # by hand: nominal's slot is 0, so every weight handed to a later visit reads as 0, and its
+    # observations are normalised with the statistics of its visit's end
     nominal_actor = type(policy.actor)(obs.shape[1], policy.actor.act_dim, [16, 16], "tanh")
     nominal_actor.load_state_dict(policy.actor.state_dict())
     vector_to_parameters(parameters_to_vector(nominal_actor.parameters()) * (owner <= 0).float(),
                          nominal_actor.parameters())
+    then = {k: np.asarray(v, dtype=np.float64) for k, v in packnet["normalizers"]["nominal"].items()}
+    assert not np.allclose(then["mean"], policy.normalizer.mean)  # the run's normaliser moved on since
     with torch.no_grad():
-        normalized = torch.as_tensor(policy.normalizer(obs), dtype=torch.float32)
+        scaled = np.clip((obs - then["mean"]) / np.sqrt(then["var"] + 1e-8), -5, 5)
+        normalized = torch.as_tensor(scaled, dtype=torch.float32)
         by_hand = np.clip(nominal_actor.mean(normalized).numpy(), policy.act_low, policy.act_high)
     np.testing.assert_array_equal(policy.act(obs, task="nominal"), by_hand)
     assert not np.array_equal(policy.act(obs, task="nominal"), policy.act(obs))

@@ -17,7 +17,7 @@ import torch
 
 from safecrl.algos.buffer import RolloutBuffer
 from safecrl.algos.fused import FlatNetworks
-from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault, TaskInfo, UpdateStats
+from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault, TaskInfo, TaskView, UpdateStats
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
 
 
@@ -164,18 +164,27 @@ class OnPolicyBase:
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False, task: str | None = None) -> np.ndarray:
         """Env-ready actions for raw observations (no learning, no normaliser update); ``task``:
-        the task acted on, with task identity (a mechanism's ``actor_view`` of it, if any)."""
-        obs_t = torch.from_numpy(self.normalize(np.atleast_2d(obs)))
-        view = None if task is None else self.actor_view(task)
-        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view)
+        the task acted on, with task identity (a mechanism's ``task_view`` of it, if any)."""
+        view = None if task is None else self.task_view(task)
+        if view is not None and view.normalizer is not None and self.normalizer is not None:
+            frozen = RunningNormalizer(self.obs_dim, self.normalizer.clip, self.normalizer.eps)
+            frozen.load_state_dict(view.normalizer)
+            obs_t = torch.from_numpy(frozen(np.atleast_2d(obs)).astype(np.float32))
+        else:
+            obs_t = torch.from_numpy(self.normalize(np.atleast_2d(obs)))
+        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view.keep)
         act = mean if deterministic else torch.distributions.Normal(
             mean, self.actor.log_std.exp(), validate_args=False).sample()
         return self.env_action(act.numpy())
 
-    def actor_view(self, task: str) -> torch.Tensor | None:
-        """The mechanisms' mask of the actor's parameters kept when acting on ``task`` (or None)."""
-        views = [v for v in (m.actor_view(task) for m in self.mechanisms) if v is not None]
-        return None if not views else torch.stack(views).prod(0)
+    def task_view(self, task: str) -> TaskView | None:
+        """The mechanisms' view of ``task`` (or None): the parameters every one keeps, and the
+        first normaliser state given."""
+        views = [v for v in (m.task_view(task) for m in self.mechanisms) if v is not None]
+        if not views:
+            return None
+        normalizer = next((v.normalizer for v in views if v.normalizer is not None), None)
+        return TaskView(torch.stack([v.keep for v in views]).prod(0), normalizer)
 
     def gradient_mask(self) -> torch.Tensor | None:
         """The mechanisms' mask of the actor's trainable parameters (or None: all train)."""
@@ -417,7 +426,8 @@ class OnPolicyBase:
             "epoch_window_means": [list(m) for m in self.epoch_window_means],
             "seen_tasks": list(self.seen_tasks),
             # what a loaded policy needs to act with task identity (evaluate, videos)
-            "actor_views": {t: v for t in self.seen_tasks if (v := self.actor_view(t)) is not None},
+            "task_views": {t: {"keep": v.keep, "normalizer": v.normalizer}
+                           for t in self.seen_tasks if (v := self.task_view(t)) is not None},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:

@@ -7,8 +7,8 @@ base never knows which mechanisms it carries, and mechanisms never know about ea
 
 Before training: ``wrap_env(env)`` wraps every env copy the policy will ever step (training,
 evaluation, a loaded policy's videos), for a mechanism that changes what the policy sees (Saute).
-When acting on a named task with task identity (evaluation): ``actor_view(task)``, the actor's
-parameters to keep for that task (PackNet).
+When acting on a named task with task identity (evaluation): ``task_view(task)``, the actor's
+parameters to keep for that task and the observation normaliser to use (PackNet).
 
 Order of calls during one epoch of training:
 
@@ -72,6 +72,16 @@ class TrustRegion:
     evaluate: Callable[[torch.Tensor], tuple[float, float, float]]
 
 
+@dataclass(frozen=True)
+class TaskView:
+    """How the policy acts on one task with task identity: ``keep``, a flat 0/1 tensor over the
+    actor's parameters (``actor.parameters()`` order; the others read as 0), and ``normalizer``,
+    the observation normaliser's state to use instead of the current one (None: the current)."""
+
+    keep: torch.Tensor
+    normalizer: dict[str, Any] | None = None
+
+
 class Learner(Protocol):
     """What a mechanism may use of the base it is bound to (``OnPolicyBase`` implements it;
     declared here, below the base, so that the interface imports nothing above it)."""
@@ -88,6 +98,7 @@ class Learner(Protocol):
     reward_critic: torch.nn.Module
     cost_critic: torch.nn.Module
     nets: Any  # FlatNetworks: the three networks' flat parameters, Adam, closed forms
+    normalizer: Any  # RunningNormalizer (state_dict, load_state_dict), or None: no normalisation
     batch: dict[str, torch.Tensor] | None  # the epoch's batch, during its update
     rollout: Any  # the epoch's RolloutBuffer ([T, N] arrays: raw_obs, cost, ...), during its update
     last_batch: dict[str, torch.Tensor] | None  # the last updated batch
@@ -186,9 +197,9 @@ class Mechanism:
     def after_update(self, stats: UpdateStats) -> None:
         pass
 
-    def actor_view(self, task: str) -> torch.Tensor | None:
-        """A flat 0/1 mask over the actor's parameters: those to keep (the others read as 0)
-        when acting on ``task`` with task identity, as evaluation does. None: the actor as it is."""
+    def task_view(self, task: str) -> TaskView | None:
+        """How to act on ``task`` with task identity, as evaluation does: the actor's parameters
+        to keep and the normaliser's state to use. None: the actor and normaliser as they are."""
         return None
 
     # --- bookkeeping -----------------------------------------------------------------

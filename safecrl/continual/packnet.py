@@ -20,17 +20,18 @@ stop exactly: their gradient is masked and their Adam moments cleared (Continual
 whole optimiser instead, critics included; here the critics' and the trained entries' moments go on).
 
 Acting on a task whose visit has ended (evaluation) reads only the weights of its latest visit's
-slot and those before it (owner <= slot); the current and unseen tasks see the whole actor. The
-observation normaliser, which every method shares, keeps updating on later tasks: a finished
-task's weights are frozen, the statistics of its inputs are not, so its forgetting is small but
-not exactly 0 (Continual World's SAC has no normaliser).
+slot and those before it (owner <= slot), with the observation normaliser as that visit left it:
+the shared normaliser goes on updating on later tasks, and the task's weights were trained on its
+statistics then (Continual World's SAC has no normaliser). So a finished task acts exactly as at
+its visit's end, after the prune; the current and unseen tasks see the whole actor and the
+current normaliser.
 """
 
 from __future__ import annotations
 
 import torch
 
-from safecrl.algos.hooks import Mechanism, TaskInfo
+from safecrl.algos.hooks import Mechanism, TaskInfo, TaskView
 
 NOT_A_WEIGHT = -1  # biases and the log-std: trained in the first visit, frozen after it
 
@@ -46,6 +47,7 @@ class PackNet(Mechanism):
         self.training_slot = 0  # the slot whose weights train now
         self.current_task: str | None = None
         self.views: dict[str, int] = {}  # task name -> slot of its latest finished visit
+        self.normalizers: dict[str, dict] = {}  # task name -> the normaliser's state at that visit's end
         self.last_retrain_kl = 0.0
         self._mask: torch.Tensor | None = None
         self.visit: dict | None = None  # the visit training now, until it is pruned
@@ -71,11 +73,12 @@ class PackNet(Mechanism):
     def actor_gradient_mask(self) -> torch.Tensor | None:
         return self._mask  # None during the first visit: everything trains
 
-    def actor_view(self, task: str) -> torch.Tensor | None:
+    def task_view(self, task: str) -> TaskView | None:
         slot = self.views.get(task)
         if slot is None or task == self.current_task:
             return None
-        return (self.owner <= slot).float()  # its slot's weights and earlier ones, biases, log-std
+        # its slot's weights and earlier ones, biases, log-std; the normaliser as its visit left it
+        return TaskView((self.owner <= slot).float(), self.normalizers.get(task))
 
     # --- task boundaries ----------------------------------------------------------------------
     def on_task_start(self, task: TaskInfo) -> None:
@@ -95,6 +98,8 @@ class PackNet(Mechanism):
         if self.visit:  # its last update was skipped (on_nan=skip): prune here instead
             self._prune(task.index, task.sequence_length)
         self.views[task.name] = task.index
+        if self.learner.normalizer is not None:
+            self.normalizers[task.name] = self.learner.normalizer.state_dict()
         self.current_task = None
 
     def _prune(self, index: int, sequence_length: int) -> None:
@@ -132,6 +137,7 @@ class PackNet(Mechanism):
 
     def state_dict(self):
         return {"owner": self.owner.clone(), "training_slot": self.training_slot, "views": dict(self.views),
+                "normalizers": {task: dict(state) for task, state in self.normalizers.items()},
                 "current_task": self.current_task, "last_retrain_kl": self.last_retrain_kl,
                 "mask": self._mask, "visit": self.visit}
 
@@ -139,6 +145,7 @@ class PackNet(Mechanism):
         if state:
             self.owner = torch.as_tensor(state["owner"], dtype=torch.int64).clone()
             self.training_slot, self.views = state["training_slot"], dict(state["views"])
+            self.normalizers = {task: dict(normalizer) for task, normalizer in state["normalizers"].items()}
             self.current_task, self.last_retrain_kl = state["current_task"], state["last_retrain_kl"]
             self._mask = None if state["mask"] is None else torch.as_tensor(state["mask"], dtype=torch.float32)
             self.visit = None if state["visit"] is None else {k: int(v) for k, v in state["visit"].items()}
