@@ -198,6 +198,7 @@ def test_every_safety_mechanism_composes_with_every_continual_mechanism(compose_
     ("safety_mechanism=cpo", "trust_region_step"),
     ("env.cost_limit=-5", "cost_limit"),  # CPO on the PPO base: an impossible pair
     ("algo=safe_ewc safety_mechanism.location=both", "safety_mechanism.location"),
+    ("continual_mechanism=packnet continual_mechanism.retrain_steps=-1", "continual_mechanism.retrain_steps"),
     ("algo.steps_per_epoch=-100", "algo.steps_per_epoch"),
     ("checkpoint.every_steps=0", "checkpoint.every_steps"),
     ("fault.on_nan=ignore", "fault.on_nan"),
