@@ -55,9 +55,10 @@ METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_e
 SAFE, CONTINUAL = ("cpo", "ppo_lag", "cppo_pid"), ("ppo_ewc", "exp_replay")
 
 
-def method_order(algo: str) -> int:
-    """The paper's order of methods; others after them."""
-    return METHODS.index(algo) if algo in METHODS else len(METHODS)
+def method_order(algo: str) -> tuple[int, str]:
+    """The paper's order of methods; others after them, by name (not by the order the files
+    happen to be listed in, which differs between file systems)."""
+    return (METHODS.index(algo), "") if algo in METHODS else (len(METHODS), algo)
 
 
 def visit_end_entropies(run: Run) -> list[float]:
