@@ -24,6 +24,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from safecrl import checkpoint as checkpoints
+from safecrl.algos.hooks import TaskView
 from safecrl.algos.networks import GaussianActor, RunningNormalizer
 from safecrl.envs.task_sequence import TaskSequence
 
@@ -85,8 +86,8 @@ class Policy:
     global_step: int
     generator: torch.Generator = field(default_factory=lambda: torch.Generator().manual_seed(0))
     # task name -> how to act on it with task identity (a mechanism's view, e.g. PackNet's): the
-    # actor's parameters kept ("keep") and the normaliser's state ("normalizer", or None)
-    task_views: dict[str, dict] = field(default_factory=dict)
+    # actor's parameters kept and the normaliser to use (None: the policy's own)
+    task_views: dict[str, TaskView] = field(default_factory=dict)
 
     @property
     def tasks(self) -> list[str]:
@@ -99,13 +100,10 @@ class Policy:
         acted on, with task identity (the run's view of the actor for it, if it has one)."""
         batch = np.atleast_2d(obs)
         view = self.task_views.get(task)
-        normalizer = self.normalizer
-        if normalizer is not None and view is not None and view["normalizer"] is not None:
-            normalizer = RunningNormalizer(batch.shape[1], normalizer.clip, normalizer.eps)
-            normalizer.load_state_dict(view["normalizer"])
+        normalizer = self.normalizer if view is None or view.normalizer is None else view.normalizer
         normalized = batch if normalizer is None else normalizer(batch)
         obs_t = torch.as_tensor(normalized, dtype=torch.float32)
-        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view["keep"])
+        mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view.keep)
         act = mean if deterministic else mean + self.actor.log_std.exp() * torch.randn(
             mean.shape, generator=self.generator)
         act = act.numpy()
@@ -147,7 +145,9 @@ def load_policy(run_dir: str | Path, checkpoint: str | Path | None = None,
     if algo.get("obs_normalize", True) and learner.get("normalizer"):
         normalizer = RunningNormalizer(obs_dim, algo.get("obs_clip", 5.0))
         normalizer.load_state_dict(learner["normalizer"])
-    views = {task: {"keep": torch.as_tensor(view["keep"], dtype=torch.float32), "normalizer": view["normalizer"]}
+    views = {task: TaskView(torch.as_tensor(view["keep"], dtype=torch.float32),
+                            None if normalizer is None or view["normalizer"] is None
+                            else normalizer.snapshot(view["normalizer"]))
              for task, view in learner.get("task_views", {}).items()}
     return Policy(actor, normalizer, space.low, space.high, bool(algo.get("action_clip", True)), cfg, path,
                   int(state["global_step"]), torch.Generator().manual_seed(seed), views)

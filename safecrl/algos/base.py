@@ -166,10 +166,8 @@ class OnPolicyBase:
         """Env-ready actions for raw observations (no learning, no normaliser update); ``task``:
         the task acted on, with task identity (a mechanism's ``task_view`` of it, if any)."""
         view = None if task is None else self.task_view(task)
-        if view is not None and view.normalizer is not None and self.normalizer is not None:
-            frozen = RunningNormalizer(self.obs_dim, self.normalizer.clip, self.normalizer.eps)
-            frozen.load_state_dict(view.normalizer)
-            obs_t = torch.from_numpy(frozen(np.atleast_2d(obs)).astype(np.float32))
+        if view is not None and view.normalizer is not None:
+            obs_t = torch.from_numpy(view.normalizer(np.atleast_2d(obs)).astype(np.float32))
         else:
             obs_t = torch.from_numpy(self.normalize(np.atleast_2d(obs)))
         mean = self.actor.mean(obs_t) if view is None else self.actor.masked_mean(obs_t, view.keep)
@@ -179,10 +177,10 @@ class OnPolicyBase:
 
     def task_view(self, task: str) -> TaskView | None:
         """The mechanisms' view of ``task`` (or None): the parameters every one keeps, and the
-        first normaliser state given."""
+        first normaliser given."""
         views = [v for v in (m.task_view(task) for m in self.mechanisms) if v is not None]
-        if not views:
-            return None
+        if len(views) <= 1:
+            return views[0] if views else None
         normalizer = next((v.normalizer for v in views if v.normalizer is not None), None)
         return TaskView(torch.stack([v.keep for v in views]).prod(0), normalizer)
 
@@ -192,7 +190,9 @@ class OnPolicyBase:
         if any(g.shape != self.nets.actor_params.shape for g in masks):
             raise ValueError(f"actor_gradient_mask: one entry per actor parameter "
                              f"({self.nets.actor_params.numel()}) expected")
-        return None if not masks else torch.stack(masks).prod(0).contiguous()
+        if len(masks) <= 1:  # the usual case: no copy per step
+            return masks[0].contiguous() if masks else None
+        return torch.stack(masks).prod(0).contiguous()
 
     def collect(self, vec_env, n_steps: int, learning: bool = True):
         """Run the policy for exactly ``n_steps`` env steps (summed over the parallel envs).
@@ -426,7 +426,7 @@ class OnPolicyBase:
             "epoch_window_means": [list(m) for m in self.epoch_window_means],
             "seen_tasks": list(self.seen_tasks),
             # what a loaded policy needs to act with task identity (evaluate, videos)
-            "task_views": {t: {"keep": v.keep, "normalizer": v.normalizer}
+            "task_views": {t: {"keep": v.keep, "normalizer": None if v.normalizer is None else v.normalizer.state_dict()}
                            for t in self.seen_tasks if (v := self.task_view(t)) is not None},
         }
 

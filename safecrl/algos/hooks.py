@@ -76,10 +76,11 @@ class TrustRegion:
 class TaskView:
     """How the policy acts on one task with task identity: ``keep``, a flat 0/1 tensor over the
     actor's parameters (``actor.parameters()`` order; the others read as 0), and ``normalizer``,
-    the observation normaliser's state to use instead of the current one (None: the current)."""
+    an observation normaliser to use instead of the current one (a ``RunningNormalizer``
+    snapshot; None: the current)."""
 
     keep: torch.Tensor
-    normalizer: dict[str, Any] | None = None
+    normalizer: Any = None
 
 
 class Learner(Protocol):

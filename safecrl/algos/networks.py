@@ -92,6 +92,13 @@ class RunningNormalizer:
         self.count = 0.0
         self.clip, self.eps = clip, eps
 
+    def snapshot(self, state: dict | None = None) -> "RunningNormalizer":
+        """A separate normaliser with this one's clip and eps and its statistics (or ``state``'s):
+        frozen, in that later updates of this one leave it alone."""
+        copy = RunningNormalizer(len(self.mean), self.clip, self.eps)
+        copy.load_state_dict(self.state_dict() if state is None else state)
+        return copy
+
     def update(self, batch: np.ndarray) -> None:
         n = batch.shape[0]
         b_mean, b_var = batch.mean(0), batch.var(0)

@@ -50,6 +50,7 @@ class PackNet(Mechanism):
         self.normalizers: dict[str, dict] = {}  # task name -> the normaliser's state at that visit's end
         self.last_retrain_kl = 0.0
         self._mask: torch.Tensor | None = None
+        self._views: dict[str, TaskView] = {}
         self.visit: dict | None = None  # the visit training now, until it is pruned
 
     def bind(self, learner) -> None:
@@ -77,8 +78,16 @@ class PackNet(Mechanism):
         slot = self.views.get(task)
         if slot is None or task == self.current_task:
             return None
-        # its slot's weights and earlier ones, biases, log-std; the normaliser as its visit left it
-        return TaskView((self.owner <= slot).float(), self.normalizers.get(task))
+        return self._views[task]
+
+    def _build_views(self) -> None:
+        """Each finished task's view: its slot's weights and earlier ones, biases and log-std (fixed
+        once its visit is pruned: later prunes move only later slots' weights), and the normaliser
+        as its visit left it. Built at task ends and on resume, not each time a task is acted on."""
+        current = self.learner.normalizer
+        self._views = {task: TaskView((self.owner <= slot).float(),
+                                      None if current is None else current.snapshot(self.normalizers[task]))
+                       for task, slot in self.views.items()}
 
     # --- task boundaries ----------------------------------------------------------------------
     def on_task_start(self, task: TaskInfo) -> None:
@@ -101,6 +110,7 @@ class PackNet(Mechanism):
         if self.learner.normalizer is not None:
             self.normalizers[task.name] = self.learner.normalizer.state_dict()
         self.current_task = None
+        self._build_views()
 
     def _prune(self, index: int, sequence_length: int) -> None:
         self.visit = None
@@ -139,7 +149,7 @@ class PackNet(Mechanism):
         return {"owner": self.owner.clone(), "training_slot": self.training_slot, "views": dict(self.views),
                 "normalizers": {task: dict(state) for task, state in self.normalizers.items()},
                 "current_task": self.current_task, "last_retrain_kl": self.last_retrain_kl,
-                "mask": self._mask, "visit": self.visit}
+                "visit": self.visit}
 
     def load_state_dict(self, state):
         if state:
@@ -147,5 +157,7 @@ class PackNet(Mechanism):
             self.training_slot, self.views = state["training_slot"], dict(state["views"])
             self.normalizers = {task: dict(normalizer) for task, normalizer in state["normalizers"].items()}
             self.current_task, self.last_retrain_kl = state["current_task"], state["last_retrain_kl"]
-            self._mask = None if state["mask"] is None else torch.as_tensor(state["mask"], dtype=torch.float32)
             self.visit = None if state["visit"] is None else {k: int(v) for k, v in state["visit"].items()}
+            # the first visit trains everything; after it, only the slot in training
+            self._mask = None if self.training_slot == 0 else (self.owner == self.training_slot).float()
+            self._build_views()

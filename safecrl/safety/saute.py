@@ -22,6 +22,12 @@ import torch
 from safecrl.algos.hooks import Mechanism
 
 
+def remaining_after_step(remaining, cost, budget_per_step: float, saute_gamma: float):
+    """The remaining budget share after a step's cost (floats or tensors alike): the wrapper's
+    update, and the one the reward replacement reads back from the rollout."""
+    return (remaining - cost / budget_per_step) / saute_gamma
+
+
 class SauteObservation(gym.Wrapper):
     """One env copy with its remaining safety budget appended to the observation."""
 
@@ -44,7 +50,8 @@ class SauteObservation(gym.Wrapper):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self.remaining = (self.remaining - float(info.get("cost", 0.0)) / self.budget_per_step) / self.saute_gamma
+        self.remaining = remaining_after_step(self.remaining, float(info.get("cost", 0.0)),
+                                              self.budget_per_step, self.saute_gamma)
         return self._augment(obs), reward, terminated, truncated, info
 
 
@@ -66,14 +73,11 @@ class Saute(Mechanism):
     def wrap_env(self, env):
         return SauteObservation(env, self.budget_per_step, self.saute_gamma)
 
-    def remaining_after_step(self, remaining: torch.Tensor, costs: torch.Tensor) -> torch.Tensor:
-        return (remaining - costs / self.budget_per_step) / self.saute_gamma
-
     def shape_rewards(self, rewards, costs):
         # the rollout stored each step's observation before it (raw, as the env gave it): its
         # last entry is the budget then; after the step's cost it is what decides the reward
         before = torch.from_numpy(self.learner.rollout.raw_obs[..., -1])
-        unsafe = self.remaining_after_step(before, costs) <= 0
+        unsafe = remaining_after_step(before, costs, self.budget_per_step, self.saute_gamma) <= 0
         valid = torch.from_numpy(self.learner.rollout.valid)
         self.unsafe_share = float(unsafe[valid].float().mean()) if bool(valid.any()) else 0.0
         return torch.where(unsafe, torch.full_like(rewards, self.unsafe_reward), rewards)
