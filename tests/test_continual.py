@@ -1,5 +1,6 @@
 """Continual mechanisms: EWC's penalty and Fisher, its variants, L2, MAS, PackNet and the replay reservoir."""
 
+import functools
 import numpy as np
 import pytest
 import torch
@@ -174,24 +175,33 @@ def policy_mean(learner):
     return learner.actor.mean(torch.from_numpy(learner.normalize(obs.numpy()))).mean().item()
 
 
+def drift_after_a_second_task(mechanism):
+    """How far the policy's mean on task A moves while it learns task B (A: +0.7, B: -0.7)."""
+    vec = TaskVectorEnv(lambda t: Target(0.7 if t == "A" else -0.7), num_envs=4, seed=0)
+    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
+                  steps_per_epoch=500, update_iters=10, batch_size=64, hidden_sizes=[16, 16],
+                  log_std_init=-0.5, total_steps=20_000, seed=0)
+    vec.set_task("A")
+    fit(learner, vec, 15)
+    mean_a = policy_mean(learner)
+    assert mean_a > 0.4  # task A was learned
+    learner.on_task_end(task(0, "A"))
+    vec.set_task("B")
+    fit(learner, vec, 15)
+    return abs(policy_mean(learner) - mean_a)
+
+
+@functools.cache
+def fine_tuning_drift():  # the same run for every regulariser: computed once per process
+    return drift_after_a_second_task(NoContinual())
+
+
 @pytest.mark.parametrize("name,mechanism", [("ewc", EWC(lam=50.0)), ("l2", L2(lam=20.0)), ("mas", MAS(lam=20.0))])
 def test_a_regulariser_keeps_the_first_tasks_policy_closer_than_fine_tuning(name, mechanism):
-    drift = {}
-    for name, mechanism in [("none", NoContinual()), (name, mechanism)]:
-        vec = TaskVectorEnv(lambda t: Target(0.7 if t == "A" else -0.7), num_envs=4, seed=0)
-        learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
-                      steps_per_epoch=500, update_iters=10, batch_size=64, hidden_sizes=[16, 16],
-                      log_std_init=-0.5, total_steps=20_000, seed=0)
-        vec.set_task("A")
-        fit(learner, vec, 15)
-        mean_a = policy_mean(learner)
-        learner.on_task_end(task(0, "A"))
-        vec.set_task("B")
-        fit(learner, vec, 15)
-        drift[name] = abs(policy_mean(learner) - mean_a)
-        assert mean_a > 0.4  # task A was learned
-    assert drift["none"] > 0.8  # fine-tuning forgets: the mean moves most of the way to -0.7
-    assert drift[name] < 0.5 * drift["none"], drift
+    none = fine_tuning_drift()
+    assert none > 0.8  # fine-tuning forgets: the mean moves most of the way to -0.7
+    drift = drift_after_a_second_task(mechanism)
+    assert drift < 0.5 * none, (name, drift, none)
 
 
 def looped_sensitivity(actor, obs):

@@ -50,16 +50,17 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     pd.testing.assert_frame_equal(ua, ub)
 
 
+# each case pairs mechanisms whose state differs in kind, so six runs cover them all
 @pytest.mark.parametrize("preset,after", [
     # a Lagrange multiplier and EWC anchors/Fishers, killed just after a task boundary
     (["algo=ppo_lag", "continual_mechanism=ewc"], "step_000000003000.pt"),
-    # a replay reservoir, killed mid-task
-    (["algo=exp_replay"], "step_000000004000.pt"),
-    # CLEAR's stored behaviour policy and values; MAS's importances, just after a task boundary
-    (["algo=clear"], "step_000000004000.pt"),
-    (["algo=cppo_pid", "continual_mechanism=mas"], "step_000000003000.pt"),
-    # FOCOPS's multiplier mid-task; CUP's projection (it draws from the base's rng) with L2's anchors
-    (["algo=focops"], "step_000000004000.pt"),
+    # FOCOPS's multiplier, and CLEAR's reservoir with its stored behaviour policy and values,
+    # killed mid-task
+    (["algo=clear", "safety_mechanism=focops"], "step_000000004000.pt"),
+    # the PID multiplier and MAS's importances on the eager update step (the compiled one,
+    # algo.compile=auto, is the default of the others), just after a task boundary
+    (["algo=cppo_pid", "continual_mechanism=mas", "algo.compile=false"], "step_000000003000.pt"),
+    # CUP's projection (it draws from the base's rng) with L2's anchors
     (["algo=cup", "continual_mechanism=l2"], "step_000000003000.pt"),
     # Saute's budget entry (a wrapper's state, mid-episode) with a replay reservoir storing it
     (["algo=ppo_saute", "continual_mechanism=replay"], "step_000000004000.pt"),
@@ -67,8 +68,6 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     # between two prunes
     (["algo=ppo_lag", "continual_mechanism=packnet", "task_sequence.tasks=[nominal,back,nominal]"],
      "step_000000004000.pt"),
-    # the eager update step (the compiled one, algo.compile=auto, is the default above)
-    (["algo=ppo_lag", "algo.compile=false"], "step_000000004000.pt"),
 ])
 def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path, preset, after):
     args = preset + [a for a in SHORT if a.split("=")[0] not in {p.split("=")[0] for p in preset}]

@@ -66,6 +66,42 @@ def test_lagrange_multiplier_rises_over_the_limit_and_falls_to_zero_under_it():
     assert all(b <= a for a, b in zip(falling[3:], falling[4:]))
 
 
+def torch_adam_multiplier(costs, limit, init, lr, upper):
+    """The multiplier as written before ScalarAdam: autograd and torch.optim.Adam."""
+    value = torch.nn.Parameter(torch.tensor(float(init)))
+    opt = torch.optim.Adam([value], lr=lr)
+    out = []
+    for c in costs:
+        opt.zero_grad()
+        (-value * (c - limit)).backward()
+        opt.step()
+        with torch.no_grad():
+            value.clamp_(min=0.0, max=upper)
+        out.append(value.detach().clone())
+    return out, opt
+
+
+@pytest.mark.parametrize("upper", [None, 0.5])
+def test_the_multiplier_steps_as_torch_adam_bit_for_bit_and_resumes_from_its_checkpoints(upper):
+    rng = np.random.default_rng(3)
+    costs = list(rng.uniform(0, 60, 300)) + [25.0] * 5 + list(rng.uniform(0, 20, 100))
+    expected, opt = torch_adam_multiplier(costs, 25.0, 0.001, 0.035, upper)
+    lam = LagrangeMultiplier(cost_limit=25.0, init=0.001, lr=0.035, upper_bound=upper)
+    got = [lam.update(c) for c in costs]
+    assert all(torch.equal(lam_t, torch.tensor(g)) for lam_t, g in zip(expected, got))
+    assert 0.0 in got and max(got) > 0.3  # both the floor and the climb were exercised
+    # a checkpoint written by torch's Adam (every run before ScalarAdam) resumes exactly
+    resumed = LagrangeMultiplier(cost_limit=25.0, init=0.001, lr=0.035, upper_bound=upper)
+    resumed.value.copy_(expected[199])
+    resumed.optimizer.load_state_dict(torch_adam_multiplier(costs[:200], 25.0, 0.001, 0.035, upper)[1].state_dict())
+    assert [resumed.update(c) for c in costs[200:]] == got[200:]
+    # and its own state dict is torch's: keys, values, and loadable by torch.optim.Adam
+    mine, theirs = lam.optimizer.state_dict(), opt.state_dict()
+    assert mine["param_groups"] == theirs["param_groups"] and mine["state"].keys() == theirs["state"].keys()
+    assert all(torch.equal(mine["state"][0][k], theirs["state"][0][k]) for k in theirs["state"][0])
+    torch.optim.Adam([torch.nn.Parameter(torch.tensor(0.0))], lr=0.035).load_state_dict(mine)
+
+
 def test_pid_multiplier_matches_a_hand_computation():
     pid = PIDMultiplier(cost_limit=10.0, kp=0.1, ki=0.01, kd=0.01, d_delay=2, p_ema=0.5, d_ema=0.5)
     costs = [30.0, 20.0, 0.0, 50.0]

@@ -12,23 +12,63 @@ import torch
 from safecrl.algos.hooks import Mechanism, UpdateStats
 
 
+class ScalarAdam:
+    """torch.optim.Adam's step (defaults, CPU single-tensor path) for one scalar, bit for bit,
+    with the same state_dict. Constructing a torch.optim optimiser imports torch._dynamo,
+    about 1.5 s of every run's start here; a multiplier needs none of it."""
+
+    betas, eps = (0.9, 0.999), 1e-8
+
+    def __init__(self, param: torch.Tensor, lr: float):
+        self.param, self.lr = param, float(lr)
+        self.step_count = torch.tensor(0.0)
+        self.exp_avg, self.exp_avg_sq = torch.zeros_like(param), torch.zeros_like(param)
+
+    @torch.no_grad()
+    def step(self, grad: torch.Tensor) -> None:
+        beta1, beta2 = self.betas
+        self.step_count += 1
+        self.exp_avg.lerp_(grad, 1 - beta1)
+        self.exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+        step = self.step_count.item()
+        step_size = self.lr / (1 - beta1 ** step)
+        denom = (self.exp_avg_sq.sqrt() / (1 - beta2 ** step) ** 0.5).add_(self.eps)
+        self.param.addcdiv_(self.exp_avg, denom, value=-step_size)
+
+    def state_dict(self) -> dict:
+        state = {0: {"step": self.step_count.clone(), "exp_avg": self.exp_avg.clone(),
+                     "exp_avg_sq": self.exp_avg_sq.clone()}} if self.step_count.item() else {}
+        group = {"lr": self.lr, "betas": self.betas, "eps": self.eps, "weight_decay": 0, "amsgrad": False,
+                 "maximize": False, "foreach": None, "capturable": False, "differentiable": False,
+                 "fused": None, "decoupled_weight_decay": False, "params": [0]}
+        return {"state": state, "param_groups": [group]}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Also a torch.optim.Adam's state_dict (the checkpoints written before this class)."""
+        self.lr = float(state["param_groups"][0]["lr"])
+        saved = state["state"].get(0)
+        if saved is None:  # never stepped
+            self.step_count.zero_(), self.exp_avg.zero_(), self.exp_avg_sq.zero_()
+            return
+        self.step_count.copy_(saved["step"])
+        self.exp_avg.copy_(saved["exp_avg"])
+        self.exp_avg_sq.copy_(saved["exp_avg_sq"])
+
+
 class LagrangeMultiplier:
     """lambda >= 0 trained by Adam on the loss -lambda (J_c - limit)."""
 
     def __init__(self, cost_limit: float, init: float = 0.001, lr: float = 0.035,
                  upper_bound: float | None = None):
         self.cost_limit, self.upper_bound = float(cost_limit), upper_bound
-        self.value = torch.nn.Parameter(torch.tensor(float(init)))
-        self.optimizer = torch.optim.Adam([self.value], lr=lr)
+        self.value = torch.tensor(float(init))
+        self.optimizer = ScalarAdam(self.value, lr)
 
     def update(self, mean_episode_cost: float) -> float:
-        self.optimizer.zero_grad()
-        loss = -self.value * (mean_episode_cost - self.cost_limit)
-        loss.backward()
-        self.optimizer.step()
-        with torch.no_grad():
-            self.value.clamp_(min=0.0, max=self.upper_bound)
-        return float(self.value.detach())
+        # d/d lambda of -lambda (J_c - limit), in float32 as autograd computes it
+        self.optimizer.step(-torch.tensor(mean_episode_cost - self.cost_limit, dtype=torch.float32))
+        self.value.clamp_(min=0.0, max=self.upper_bound)
+        return float(self.value)
 
 
 class Lagrangian(Mechanism):
