@@ -20,16 +20,15 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
-    for algo in ("ppo", "ppo_lag"):
-        for seed in (0, 1):
-            proc = subprocess.run(
-                [sys.executable, "-m", "safecrl", f"algo={algo}", f"seed={seed}",
-                 "task_sequence.tasks=[nominal,back,nominal]", "task_sequence.steps_per_task=1000",
-                 "algo.steps_per_epoch=500", "algo.update_iters=2", "env.max_episode_steps=50",
-                 "num_envs=2", "eval.every_steps=1000", "eval.episodes=2", "tensorboard=false",
-                 f"hydra.run.dir={root}/{algo}_{seed}"],
-                cwd=ROOT, capture_output=True, text=True, timeout=300)
-            assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = subprocess.run(  # one multirun process: one interpreter start for the four runs
+        [sys.executable, "-m", "safecrl", "--multirun", "algo=ppo,ppo_lag", "seed=0,1",
+         "task_sequence.tasks=[nominal,back,nominal]", "task_sequence.steps_per_task=1000",
+         "algo.steps_per_epoch=500", "algo.update_iters=2", "env.max_episode_steps=50",
+         "num_envs=2", "eval.every_steps=1000", "eval.episodes=2", "tensorboard=false",
+         f"hydra.sweep.dir={root}", "hydra.sweep.subdir=${hydra:runtime.choices.algo}_${seed}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert sorted(p.name for p in root.iterdir() if p.is_dir()) == ["ppo_0", "ppo_1", "ppo_lag_0", "ppo_lag_1"]
     return root
 
 
