@@ -41,7 +41,7 @@ def test_cup_improves_on_the_reward_alone_then_projects_the_cost_surrogate_down(
         with torch.no_grad():
             half = learner.actor.distribution(batch["obs"])
         mb = {"obs": batch["obs"], "act": batch["act"], "logp": batch["logp"], "adv_c": batch["adv_c"],
-              "half_mean": half.mean, "half_std": half.stddev}
+              "half_mean": half.mean, "half_log_std": learner.actor.log_std.detach().clone()}
         coef = (1 - learner.gamma * learner.gae_lambda) / (1 - learner.gamma)
         loss = cup.projection_loss_of(mb, 1.0, coef)
         assert float(loss.detach()) == pytest.approx(coef * batch_before["surrogate"], rel=1e-4, abs=1e-7)
@@ -59,3 +59,23 @@ def test_cup_projection_stops_at_its_kl_bound():
     learner, buf = trained_learner(cup)
     info = learner.update(buf)
     assert info["safety/projection_passes"] == 1  # the first pass already leaves the KL bound
+
+
+def test_the_projection_step_by_hand_equals_autograd_of_its_loss():
+    cup = CUP(multiplier_init=0.7, multiplier_lr=0.0)
+    learner, buf = trained_learner(cup)
+    learner.update(buf)  # a trained batch, then a policy away from the half-step one
+    batch = learner.last_batch
+    with torch.no_grad():
+        half = learner.actor.distribution(batch["obs"])
+        mb = {"obs": batch["obs"][:100], "act": batch["act"][:100], "logp": batch["logp"][:100],
+              "adv_c": batch["adv_c"][:100], "half_mean": half.mean[:100] + 0.1,
+              "half_log_std": learner.actor.log_std.detach() - 0.2}
+    params = list(learner.actor.parameters())
+    loss = cup.projection_loss_of(mb, 0.7, 3.0)
+    expected = torch.autograd.grad(loss, params)
+    learner.nets.zero_grad()
+    got = learner.nets.rule_gradients(mb["obs"], cup.projection_rule(mb, 0.7, 3.0))
+    assert float(got[0]) == pytest.approx(float(loss), rel=1e-5)
+    for p, g in zip(params, expected):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)

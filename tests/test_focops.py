@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from safecrl.algos.hooks import IncompatibleMechanism, UpdateStats
+from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, UpdateStats
 from safecrl.algos.ppo import PPO
 from safecrl.algos.trpo import TRPO
 from safecrl.envs.vector import TaskVectorEnv
@@ -55,6 +55,35 @@ def by_hand(learner, batch, mb):
     return total
 
 
+@pytest.mark.parametrize("with_extra", [False, True])
+def test_the_step_by_hand_equals_autograd_of_the_focops_loss(with_extra):
+    """The base steps on surrogate_gradient: it equals autograd of surrogate_loss (plus the
+    critics' regression), on every parameter, with replayed rows (no KL term) or without."""
+    focops = FOCOPS(lam=1.5, eta=0.02)
+    learner, vec = learner_with(focops)
+    buf, _ = learner.collect(vec, 200)
+    learner.update(buf)
+    batch = learner.batch
+    with torch.no_grad():  # a state-dependent move: some states inside the KL bound, some outside
+        last = [m for m in learner.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.add_(torch.randn(last.weight.shape, generator=torch.Generator().manual_seed(1)))
+    mb = {k: v[:50] for k, v in batch.items() if k != "log_std"}
+    extra = {k: batch[k][50:80] for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")} if with_extra else None
+    params = [p for net in (learner.actor, learner.reward_critic, learner.cost_critic) for p in net.parameters()]
+    critics = mb if extra is None else {k: torch.cat([mb[k], extra[k]]) for k in ("obs", "ret_r", "ret_c")}
+    loss_pi = focops.surrogate_loss(mb, extra)
+    kept = focops.kept_fraction
+    assert 0 < kept < 1  # the bound is exercised
+    expected = torch.autograd.grad(loss_pi + sum(learner.critic_losses(critics)), params)
+    obs = critics["obs"] if extra is not None else mb["obs"]
+    rule = lambda mean, log_std: focops.surrogate_gradient(mb, extra, mean, log_std)  # noqa: E731
+    losses = learner.nets.rule_gradients(obs, rule, torch.stack([critics["ret_r"], critics["ret_c"]]))
+    assert focops.kept_fraction == kept
+    assert float(losses[0]) == pytest.approx(float(loss_pi.detach()), rel=1e-5, abs=1e-7)
+    for p, g in zip(params, expected):
+        torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
+
+
 def test_the_multiplier_rises_above_the_limit_falls_below_it_and_stays_in_its_bounds():
     focops = FOCOPS(cost_limit=25.0, multiplier_init=0.5, multiplier_lr=0.1, multiplier_max=0.8)
     values = []
@@ -77,3 +106,12 @@ def test_focops_trains_on_the_ppo_base_and_is_refused_by_the_trust_region_base()
     assert np.isfinite(info["loss_pi"]) and 0 < info["safety/kept_fraction"] <= 1
     with pytest.raises(IncompatibleMechanism, match="FOCOPS needs the surrogate_loss hook, which TRPO does not call"):
         TRPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[FOCOPS()], hidden_sizes=[8, 8])
+
+
+def test_a_closed_form_of_no_loss_is_refused_before_training():
+    class Orphan(Mechanism):
+        def surrogate_gradient(self, batch, extra, mean, log_std):
+            raise AssertionError("never called")
+
+    with pytest.raises(IncompatibleMechanism, match="Orphan sets surrogate_gradient without surrogate_loss"):
+        learner_with(Orphan())

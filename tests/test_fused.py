@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from safecrl.algos.fused import CRITICS
+from safecrl.algos.fused import CRITICS, gaussian_kl_terms, likelihood_ratio_terms
 from safecrl.algos.ppo import PPO, ppo_loss
 
 OBS, ACT, N = 11, 3, 64
@@ -220,3 +220,47 @@ def test_the_closed_form_fisher_equals_per_sample_autograd(hidden, activation):
     expected = per_sample_fisher(ppo.actor, mb["obs"], mb["act"], weights)  # torch.func reference
     torch.testing.assert_close(ppo.nets.actor_fisher(mb["obs"], mb["act"], weights), expected,
                                rtol=1e-4, atol=1e-7)
+
+
+def test_the_gaussian_terms_and_their_gradients_equal_torch_distributions_and_autograd():
+    g = torch.Generator().manual_seed(4)
+    mean = torch.randn(N, ACT, generator=g, requires_grad=True)
+    log_std = torch.tensor([-0.4, 0.1, 0.6], requires_grad=True)
+    ref_mean, ref_log_std = torch.randn(N, ACT, generator=g), torch.tensor([0.2, -0.3, 0.0])
+    act, logp_old = torch.randn(N, ACT, generator=g), torch.randn(N, generator=g)
+    w = torch.randn(N, generator=g)
+    new = torch.distributions.Normal(mean, log_std.exp())
+    kl_ref = torch.distributions.kl_divergence(new, torch.distributions.Normal(ref_mean, ref_log_std.exp())).sum(-1)
+    ratio_ref = torch.exp(new.log_prob(act).sum(-1) - logp_old)
+    kl, kl_d_mean, kl_d_log_std = gaussian_kl_terms(mean.detach(), log_std.detach(), ref_mean, ref_log_std)
+    ratio, r_d_mean, r_d_log_std = likelihood_ratio_terms(mean.detach(), log_std.detach(), act, logp_old)
+    torch.testing.assert_close(kl, kl_ref.detach(), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(ratio, ratio_ref.detach(), rtol=1e-5, atol=1e-6)
+    for value, d_mean, d_log_std in ((kl_ref, kl_d_mean, w.sum() * kl_d_log_std),
+                                     (ratio_ref, r_d_mean, w @ r_d_log_std)):
+        ref_d_mean, ref_d_log_std = torch.autograd.grad((w * value).sum(), (mean, log_std), retain_graph=True)
+        torch.testing.assert_close(w.unsqueeze(1) * d_mean, ref_d_mean, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(d_log_std, ref_d_log_std, rtol=1e-5, atol=1e-6)
+
+
+def test_rule_gradients_of_the_clipped_surrogate_equal_the_fused_ppo_gradients():
+    """Any actor loss in closed form goes through the same batched pass: PPO's own, as a rule,
+    gives ppo_gradients' gradient; without targets only the actor's rows are written."""
+    ppo, mb = learner(), batch(2)
+    with torch.no_grad():
+        mb["logp"] = ppo.actor.log_prob(mb["obs"], mb["act"]) + 0.3 * mb["logp"]
+
+    def unclipped(mean, log_std):  # -mean(ratio * adv): the surrogate with no clip
+        ratio, d_mean, d_log_std = likelihood_ratio_terms(mean, log_std, mb["act"], mb["logp"])
+        return -(ratio * mb["adv"]).mean(), -mb["adv"].unsqueeze(1) * d_mean / N, -(mb["adv"] @ d_log_std) / N
+
+    expected = ppo.nets.ppo_gradients(mb, clip=1e6)
+    reference = ppo.nets.grads.clone()
+    losses = ppo.nets.rule_gradients(mb["obs"], unclipped, torch.stack([mb["ret_r"], mb["ret_c"]]))
+    torch.testing.assert_close(losses[:3], expected[:3], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(ppo.nets.grads, reference, rtol=1e-4, atol=1e-6)
+    ppo.nets.grads.fill_(7.0)
+    ppo.nets.rule_gradients(mb["obs"], unclipped)
+    seg = ppo.nets.segment
+    torch.testing.assert_close(ppo.nets.grads[:seg], reference[:seg], rtol=1e-4, atol=1e-6)
+    assert bool((ppo.nets.grads[seg:] == 7.0).all())  # the critics' rows untouched

@@ -30,7 +30,8 @@ class OnPolicyBase:
     # hooks that only some bases call (and the base to use instead); a mechanism that
     # overrides one needs such a base
     OPTIONAL_HOOKS = {"trust_region_step": "a trust-region base: algo=cpo or algo=trpo",
-                      "surrogate_loss": "the PPO base, e.g. algo=ppo"}
+                      "surrogate_loss": "the PPO base, e.g. algo=ppo",
+                      "surrogate_gradient": "the PPO base, e.g. algo=ppo"}
     optional_hooks_called: tuple[str, ...] = ()
 
     def __init__(
@@ -128,6 +129,11 @@ class OnPolicyBase:
                     f"(use {base})")
             if len(users) > 1:
                 raise IncompatibleMechanism(f"{names} all set the {hook} hook; only one may")
+        for m in self.mechanisms:  # a closed form of nothing: refused
+            if (type(m).surrogate_gradient is not Mechanism.surrogate_gradient
+                    and type(m).surrogate_loss is Mechanism.surrogate_loss):
+                raise IncompatibleMechanism(f"{type(m).__name__} sets surrogate_gradient without "
+                                            f"surrogate_loss, the loss it is the closed form of")
 
     # --- acting ------------------------------------------------------------------------
     def normalize(self, obs: np.ndarray, update: bool = False) -> np.ndarray:
@@ -355,6 +361,14 @@ class OnPolicyBase:
                 return loss
         return None
 
+    def surrogate_rule(self):
+        """The mechanism's closed form of its replaced surrogate (``surrogate_gradient``), bound
+        to it, or None: none is set."""
+        for mechanism in self.mechanisms:
+            if type(mechanism).surrogate_gradient is not Mechanism.surrogate_gradient:
+                return mechanism.surrogate_gradient
+        return None
+
     def extra_actor_loss(self, mb: dict[str, torch.Tensor]) -> torch.Tensor | None:
         """Sum of the mechanisms' actor-loss terms for one minibatch (None when none add any)."""
         total = None
@@ -387,6 +401,17 @@ class OnPolicyBase:
         loss.backward()
         if self.gradients_finite(loss):
             self.nets.step(networks)
+
+    def closed_form_actor_step(self, obs: torch.Tensor, rule) -> float:
+        """One Adam step of the actor alone on a loss given in closed form of its outputs on
+        ``obs`` (``rule(mean, log_std)`` -> (loss, d/d mean, d/d log_std), as
+        ``FlatNetworks.rule_gradients``); dropped (or the run stops) when not finite. Returns
+        the loss."""
+        self.nets.actor_grad_mask = self.gradient_mask()
+        losses = self.nets.rule_gradients(obs, rule)
+        if self.gradients_finite(losses):
+            self.nets.step(slice(0, 1))
+        return float(losses[0])
 
     def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:
         """Mean KL(old policy || current policy) over the epoch's batch."""

@@ -21,6 +21,11 @@ operation, not per multiply-add, so the minibatch step is written to use few ope
   there, else the eager path. At these sizes eager pays ~60 dispatched torch operations per
   step; the compiled step pays a few BLAS calls and plain loops.
 
+* ``rule_gradients`` takes any actor loss given in closed form of the actor's outputs (a
+  mechanism's own surrogate: FOCOPS, CUP's projection) through the same batched pass; the
+  Gaussian policy's terms such losses are built of, with their gradients, are
+  ``gaussian_kl_terms`` and ``likelihood_ratio_terms``.
+
 Gradients from any other loss (a mechanism's extra actor term, TRPO's critic regression)
 reach the flat gradient through ordinary ``backward()``, which accumulates into the views.
 """
@@ -145,6 +150,28 @@ LOG_2PI = math.log(2 * math.pi)
 
 def _linears(module: nn.Module) -> list[nn.Linear]:
     return [m for m in module.modules() if isinstance(m, nn.Linear)]
+
+
+def gaussian_kl_terms(mean: torch.Tensor, log_std: torch.Tensor, ref_mean: torch.Tensor,
+                      ref_log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """KL(N(mean, e^log_std) || N(ref_mean, e^ref_log_std)) per row, summed over the action's
+    dimensions, with its gradients: d/d mean per row [rows, A], and d/d log_std [A], the same
+    for every row (one log-std for all states). ``log_std``, ``ref_log_std``: [A]."""
+    var_ratio = torch.exp(2.0 * (log_std - ref_log_std))
+    scaled = (mean - ref_mean) * torch.exp(-2.0 * ref_log_std)
+    kl = 0.5 * ((mean - ref_mean) * scaled + var_ratio - 1.0).sum(-1) - (log_std - ref_log_std).sum()
+    return kl, scaled, var_ratio - 1.0
+
+
+def likelihood_ratio_terms(mean: torch.Tensor, log_std: torch.Tensor, act: torch.Tensor,
+                           logp_old: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """pi(act | s) / exp(logp_old) per row for the Gaussian N(mean, e^log_std), with its
+    gradients per row: d/d mean [rows, A] and d/d log_std [rows, A]."""
+    inv_std = torch.exp(-log_std)
+    z = (act - mean) * inv_std
+    log_prob = -0.5 * (z * z).sum(-1) - log_std.sum() - 0.5 * LOG_2PI * mean.shape[-1]
+    ratio = torch.exp(log_prob - logp_old).unsqueeze(-1)
+    return ratio[..., 0], ratio * z * inv_std, ratio * (z * z - 1.0)
 
 
 class FlatNetworks:
@@ -319,6 +346,32 @@ class FlatNetworks:
             if entropy_coef:
                 stats[0] -= entropy_coef * (self.log_std + 0.5 * (1.0 + LOG_2PI)).sum()
             return stats
+
+    def rule_gradients(self, obs: torch.Tensor, rule, targets: torch.Tensor | None = None) -> torch.Tensor:
+        """Write the gradient of an actor loss given in closed form into the flat gradient, and
+        with ``targets`` ([2, m]: reward and cost returns of obs's first m rows) both critics'
+        squared errors too (all three networks' rows replaced; without targets, the actor's).
+
+        ``rule(mean, log_std)`` gets the actor's means on ``obs`` ([rows, A], no graph) and its
+        log-std, and returns (loss, d loss / d mean, d loss / d log_std). Returns (loss,
+        loss_v, loss_c, 0), the critics' 0 without targets."""
+        c = self.const
+        nets = slice(0, 3) if targets is not None else slice(0, 1)
+        hidden = self._forward(obs, nets)
+        out = hidden.pop()
+        loss, d_mean, d_log_std = rule(out[0], self.log_std)
+        m = 0 if targets is None else targets.shape[1]
+        grad_out = self._output_grad(("rule", obs.shape[0], m), out)
+        grad_out[0].copy_(d_mean)
+        stats = torch.zeros(4)
+        if targets is not None:
+            err = out[1:, :m, 0] - targets
+            torch.mul(err, c(2.0 / m), out=grad_out[1:, :m, 0])
+            stats[1:3] = (err * err).mean(1)
+        self.log_std_grad.copy_(d_log_std)
+        self._backward(grad_out, hidden, nets)
+        stats[0] = loss.detach()
+        return stats
 
     @property
     def kernel(self):

@@ -23,6 +23,9 @@ Order of calls during one epoch of training:
                                           actor's surrogate (replay)
     surrogate_loss(batch, extra)          PPO base only, every actor gradient step: the actor's
                                           loss in place of the clipped surrogate (FOCOPS)
+    surrogate_gradient(batch, extra,      the same loss in closed form of the actor's outputs,
+                       mean, log_std)     if the mechanism gives one: the base then calls it
+                                          instead, and takes the step in its batched fast path
     actor_loss(batch)                     every actor gradient step: extra loss terms
     actor_penalty(theta)                  every actor gradient step: a closed-form term on the
                                           actor's parameters alone (value and gradient)
@@ -110,6 +113,8 @@ class Learner(Protocol):
 
     def gradient_step(self, loss: torch.Tensor, networks: slice = slice(0, 3)) -> None: ...
 
+    def closed_form_actor_step(self, obs: torch.Tensor, rule: Callable) -> float: ...
+
 
 class IncompatibleMechanism(ValueError):
     """A mechanism needs a hook that the chosen base does not call."""
@@ -179,6 +184,18 @@ class Mechanism:
         The base adds the critics' losses and the other mechanisms' terms. At most one
         mechanism may set it; only the PPO base calls it."""
         return None
+
+    def surrogate_gradient(self, batch: dict[str, torch.Tensor], extra: dict[str, torch.Tensor] | None,
+                           mean: torch.Tensor, log_std: torch.Tensor
+                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Optional, with ``surrogate_loss``: the same loss in closed form, given the actor's
+        means on the batch's rows then ``extra``'s ([rows, act_dim], no graph) and its log-std.
+        Returns (loss, d loss / d mean, d loss / d log_std). Where it is set the base calls it
+        instead of ``surrogate_loss`` and backpropagates by hand (``FlatNetworks.rule_gradients``),
+        several times faster than autograd at these sizes; it must agree with autograd of
+        ``surrogate_loss`` (test it so). ``safecrl.algos.fused`` has the Gaussian policy's terms
+        with their gradients (``gaussian_kl_terms``, ``likelihood_ratio_terms``)."""
+        raise NotImplementedError
 
     def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor | None:
         """An extra term for the actor's loss on this minibatch, differentiable in the

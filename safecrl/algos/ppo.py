@@ -38,7 +38,7 @@ def ppo_loss(learner: OnPolicyBase, mb: dict[str, torch.Tensor], clip: float,
 
 
 class PPO(OnPolicyBase):
-    optional_hooks_called = ("surrogate_loss",)
+    optional_hooks_called = ("surrogate_loss", "surrogate_gradient")
 
     def __init__(self, *args, clip: float = 0.2, entropy_coef: float = 0.0, target_kl: float = 0.02,
                  **kwargs):
@@ -50,6 +50,7 @@ class PPO(OnPolicyBase):
         data = {k: v for k, v in batch.items() if k != "log_std"}
         totals = torch.zeros(4)  # loss_pi, loss_v, loss_c, clip fraction
         steps, kl, passes = 0, 0.0, 0
+        rule = self.surrogate_rule()  # a mechanism's replaced surrogate in closed form, if any
         for _ in range(self.update_iters):
             perm = torch.from_numpy(self.rng.permutation(n))
             shuffled = {k: v[perm] for k, v in data.items()}  # one gather per pass, then views
@@ -58,8 +59,10 @@ class PPO(OnPolicyBase):
                 extra = self.surrogate_samples(mb)
                 extra_loss = self.extra_actor_loss(mb)  # a mechanism's autograd term, if any
                 penalty = self.actor_penalty(self.nets.actor_params)  # a closed-form one
-                replaced = self.replaced_surrogate(mb, extra)  # a mechanism's own update rule
-                if replaced is not None:
+                replaced = None if rule is not None else self.replaced_surrogate(mb, extra)
+                if rule is not None:  # a mechanism's own update rule, by hand
+                    losses, ok = self._rule_step(mb, extra, rule, extra_loss, penalty)
+                elif replaced is not None:  # a mechanism's own update rule, by autograd
                     losses, ok = self._replaced_step(mb, extra, replaced, extra_loss, penalty)
                 elif extra_loss is None:  # the whole step in one call (compiled where available)
                     losses, ok = self.nets.train_step(mb, self.clip, self.entropy_coef, extra,
@@ -84,6 +87,22 @@ class PPO(OnPolicyBase):
         loss_pi, loss_v, loss_c, clip_frac = (totals / max(steps, 1)).tolist()
         return {"loss_pi": loss_pi, "loss_v": loss_v, "loss_c": loss_c, "clip_frac": clip_frac,
                 "entropy": self.actor.entropy().item(), "kl": kl, "update_iters_done": passes}
+
+    def _rule_step(self, mb, extra, rule, extra_loss, penalty) -> tuple[torch.Tensor, bool]:
+        """``_replaced_step`` with the mechanism's loss in closed form (``surrogate_gradient``):
+        the three networks in one batched pass, the actor's gradient by hand."""
+        critics = critic_samples(mb, extra)
+        obs = mb["obs"] if extra is None else torch.cat([mb["obs"], extra["obs"]])
+        losses = self.nets.rule_gradients(obs, lambda mean, log_std: rule(mb, extra, mean, log_std),
+                                          torch.stack([critics["ret_r"], critics["ret_c"]]))
+        if extra_loss is not None:
+            extra_loss.backward()
+        if penalty is not None:
+            self.nets.actor_grads.add_(penalty[1])
+        ok = self.gradients_finite(losses if extra_loss is None else losses.sum() + extra_loss.detach())
+        if ok:
+            self.nets.step()
+        return losses, ok
 
     def _replaced_step(self, mb, extra, loss_pi, extra_loss, penalty) -> tuple[torch.Tensor, bool]:
         """One step on a mechanism's actor loss plus the critics' regression (on replayed

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import torch
 
+from safecrl.algos.fused import gaussian_kl_terms, likelihood_ratio_terms
 from safecrl.safety.lagrangian import Lagrangian
 
 
@@ -31,10 +32,23 @@ class CUP(Lagrangian):
 
     def projection_loss_of(self, mb: dict[str, torch.Tensor], nu: float, coef: float) -> torch.Tensor:
         actor = self.learner.actor
-        half = torch.distributions.Normal(mb["half_mean"], mb["half_std"])
+        half = torch.distributions.Normal(mb["half_mean"], mb["half_log_std"].exp())
         kl = torch.distributions.kl_divergence(actor.distribution(mb["obs"]), half).sum(-1)
         ratio = torch.exp(actor.log_prob(mb["obs"], mb["act"]) - mb["logp"])
         return (nu * coef * ratio * mb["adv_c"] + kl).mean()
+
+    def projection_rule(self, mb: dict[str, torch.Tensor], nu: float, coef: float):
+        """``projection_loss_of`` in closed form of the actor's outputs, for
+        ``learner.closed_form_actor_step``."""
+        def rule(mean, log_std):
+            n = len(mean)
+            kl, kl_d_mean, kl_d_log_std = gaussian_kl_terms(mean, log_std, mb["half_mean"], mb["half_log_std"])
+            ratio, ratio_d_mean, ratio_d_log_std = likelihood_ratio_terms(mean, log_std, mb["act"], mb["logp"])
+            weight = (nu * coef) * mb["adv_c"]
+            loss = ((weight * ratio).sum() + kl.sum()) / n
+            d_mean = weight.unsqueeze(1) * ratio_d_mean + kl_d_mean
+            return loss, d_mean / n, (weight @ ratio_d_log_std + n * kl_d_log_std) / n
+        return rule
 
     def after_update(self, stats) -> None:
         learner, batch = self.learner, self.learner.last_batch
@@ -43,15 +57,16 @@ class CUP(Lagrangian):
         with torch.no_grad():
             half = learner.actor.distribution(batch["obs"])
         data = {"obs": batch["obs"], "act": batch["act"], "logp": batch["logp"], "adv_c": batch["adv_c"],
-                "half_mean": half.mean, "half_std": half.stddev}
+                "half_mean": half.mean}
+        fixed = {"half_log_std": learner.actor.log_std.detach().clone()}  # one for every state
         n, passes, losses = len(data["obs"]), 0, []
         for _ in range(learner.update_iters):
             perm = torch.from_numpy(learner.rng.permutation(n))
+            shuffled = {k: v[perm] for k, v in data.items()}  # one gather per pass, then views
             for start in range(0, n, learner.batch_size):
-                idx = perm[start:start + learner.batch_size]
-                loss = self.projection_loss_of({k: v[idx] for k, v in data.items()}, nu, coef)
-                learner.gradient_step(loss, networks=slice(0, 1))  # the actor alone
-                losses.append(float(loss.detach()))
+                mb = {k: v[start:start + learner.batch_size] for k, v in shuffled.items()} | fixed
+                # the actor alone, the loss by hand (projection_loss_of is its autograd definition)
+                losses.append(learner.closed_form_actor_step(mb["obs"], self.projection_rule(mb, nu, coef)))
             passes += 1
             with torch.no_grad():
                 kl = torch.distributions.kl_divergence(half, learner.actor.distribution(data["obs"])).sum(-1).mean()

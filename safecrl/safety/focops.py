@@ -7,15 +7,17 @@ non-parametric space by first-order steps on, per state,
 
     KL(pi_theta || pi_old)(s) - (1 / lam) * ratio(s, a) * A(s, a),   counted where KL(s) <= eta,
 
-the base's clipped surrogate replaced (``surrogate_loss``; the PPO base). Replayed samples of a
-continual mechanism enter the second term only: their old policy at the update's start is not
-stored, so they carry no KL term.
+the base's clipped surrogate replaced (``surrogate_loss``; the PPO base; ``surrogate_gradient``
+is the same loss in closed form, which the base steps on). Replayed samples of a continual
+mechanism enter the second term only: their old policy at the update's start is not stored, so
+they carry no KL term.
 """
 
 from __future__ import annotations
 
 import torch
 
+from safecrl.algos.fused import gaussian_kl_terms, likelihood_ratio_terms
 from safecrl.safety.lagrangian import Lagrangian
 
 
@@ -41,6 +43,24 @@ class FOCOPS(Lagrangian):
             ratio_extra = torch.exp(actor.log_prob(extra["obs"], extra["act"]) - extra["logp"])
             total = total - (ratio_extra * extra["adv"]).sum() / self.lam
         return total / len(batch["obs"])
+
+    def surrogate_gradient(self, batch, extra, mean, log_std):
+        n = len(batch["obs"])
+        kl, kl_d_mean, kl_d_log_std = gaussian_kl_terms(mean[:n], log_std, batch["act_mean"],
+                                                        self.learner.batch["log_std"])
+        inside = (kl <= self.eta).to(mean.dtype)
+        self.kept_fraction = float(inside.mean())
+        act, logp, adv = ((batch[k] if extra is None else torch.cat([batch[k], extra[k]]))
+                          for k in ("act", "logp", "adv"))
+        ratio, ratio_d_mean, ratio_d_log_std = likelihood_ratio_terms(mean, log_std, act, logp)
+        # each row's weight on its ratio: -adv / lam, inside the KL bound only for the batch's own
+        coef = -adv / self.lam
+        coef[:n] *= inside
+        loss = ((kl * inside).sum() + (coef * ratio).sum()) / n
+        d_mean = coef.unsqueeze(1) * ratio_d_mean
+        d_mean[:n] += inside.unsqueeze(1) * kl_d_mean
+        d_log_std = coef @ ratio_d_log_std + inside.sum() * kl_d_log_std
+        return loss, d_mean / n, d_log_std / n
 
     def log_values(self) -> dict[str, float]:
         return {**super().log_values(), "kept_fraction": self.kept_fraction}
