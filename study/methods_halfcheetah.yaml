@@ -17,6 +17,14 @@ sets:
     seeds: [0, 1]
     algos: [ppo, ppo_lag, cpo, focops, cup, ppo_saute]
     overrides: [tuned=none, algo.lr_schedule=linear, algo.steps_per_epoch=2048, num_envs=1, "task_sequence.tasks=[nominal]"]
+  O_omnisafe_cpo:  # set O's CPO with OmniSafe's CPO conventions: the constraint in episode units,
+      # the released dual, the KL averaged over action dimensions, a 50-episode cost window and a
+      # 15-step line search (why set O's CPO departs from OmniSafe's published numbers)
+    seeds: [0, 1]
+    algos: [cpo]
+    overrides: [tuned=none, algo.lr_schedule=linear, algo.steps_per_epoch=2048, num_envs=1, "task_sequence.tasks=[nominal]",
+                safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
+                algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15]
   M:  # every preset
     seeds: [0, 1]
     overrides: ["task_sequence.tasks=[nominal,back,nominal]"]
