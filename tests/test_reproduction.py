@@ -1,6 +1,7 @@
 """The reproduction study's committed data and document agree: the document rebuilds from the
 results to the same text, and every run's metrics.json is what its own episodes give."""
 
+import re
 import shutil
 from pathlib import Path
 
@@ -14,14 +15,20 @@ RESULTS = ROOT / "results" / "halfcheetah_paper"
 RUNS = sorted(p.parent for p in RESULTS.glob("*/*/seed*/metrics.json"))
 
 
-@pytest.mark.parametrize("study,env,doc", [("halfcheetah_paper", "halfcheetah", "reproduction.md"),
-                                          ("ant_paper", "ant", "reproduction_ant.md"),
-                                          ("cw_paper", "continual_world", "reproduction_cw.md"),
-                                          ("methods_halfcheetah", "halfcheetah", "methods_comparison.md")])
-def test_the_document_is_what_its_data_says(tmp_path, study, env, doc):
-    rebuilt = build(ROOT / "results" / study, ROOT / "study" / f"{study}.md", tmp_path / doc, env=env)
+# the text is what is compared; one study also draws its figures (drawing is the slow part)
+@pytest.mark.parametrize("study,env,doc,draw", [("halfcheetah_paper", "halfcheetah", "reproduction.md", False),
+                                               ("ant_paper", "ant", "reproduction_ant.md", False),
+                                               ("cw_paper", "continual_world", "reproduction_cw.md", True),
+                                               ("methods_halfcheetah", "halfcheetah", "methods_comparison.md", False)])
+def test_the_document_is_what_its_data_says(tmp_path, study, env, doc, draw):
+    rebuilt = build(ROOT / "results" / study, ROOT / "study" / f"{study}.md", tmp_path / doc, env=env, draw=draw)
     assert rebuilt.read_text() == (ROOT / "docs" / doc).read_text(), (
         f"docs/{doc} drifts from results/: rebuild it with python -m safecrl.study doc {study}")
+    drawn = sorted(p.name for p in (tmp_path / rebuilt.stem).glob("*.png"))
+    linked = sorted(set(re.findall(r"\]\([a-z_]+/([A-Za-z0-9_]+\.png)\)", rebuilt.read_text())))
+    assert drawn == (linked if draw else [])  # every figure the text links, and only those
+    for name in drawn:
+        assert (tmp_path / rebuilt.stem / name).stat().st_size > 10_000, name
 
 
 @pytest.mark.parametrize("run", RUNS, ids=[str(r.relative_to(RESULTS)) for r in RUNS])

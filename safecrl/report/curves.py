@@ -77,9 +77,14 @@ def released_curves(benchmark: str, algo: str) -> dict[int, pd.DataFrame]:
             for s, part in rows.groupby("seed")}
 
 
+def run_config(run: Run):
+    """The run's config: as loaded with the run, else read from its folder."""
+    return run.config if run.config is not None else OmegaConf.load(run_config_file(run.path))
+
+
 def run_curve(run: Run) -> pd.DataFrame:
     """A run's per-epoch statistic in the released code's unit: DataFrame(score, cost) by epoch."""
-    cfg = OmegaConf.load(run_config_file(run.path))
+    cfg = run_config(run)
     steps_per_epoch = int(cfg.algo.steps_per_epoch)
     episodes = run.episodes
     finished = episodes["cut"].fillna(0) == 0 if "cut" in episodes else slice(None)
@@ -218,5 +223,5 @@ def figure(benchmark: str, groups: dict[str, list[Run]], path: Path, title: str)
         band = released_band(benchmark, algo)
         if band is not None:
             theirs[algo] = (band[0].to_numpy(), band[1].to_numpy(), band[0].index.to_numpy())
-    spe = int(OmegaConf.load(run_config_file(next(iter(groups.values()))[0].path)).algo.steps_per_epoch)
+    spe = int(run_config(next(iter(groups.values()))[0]).algo.steps_per_epoch)
     return plots.beside_released(ours, theirs, spe, path, title, score_name(benchmark))

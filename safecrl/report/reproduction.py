@@ -397,10 +397,13 @@ def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     return "\n".join(lines) + "\n"
 
 
-def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str, env: str) -> str:
+def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str, env: str,
+            draw: bool = True) -> str:
+    """The set's figures (drawn into ``folder`` unless ``draw`` is false) and their links."""
     folder.mkdir(parents=True, exist_ok=True)
     limit = next(iter(groups.values()))[0].cost_limit
-    plots.training_curves(groups, folder / f"{set_name}_curves", f"set {set_name}", cost_limit=limit)
+    if draw:
+        plots.training_curves(groups, folder / f"{set_name}_curves", f"set {set_name}", cost_limit=limit)
     rows = []
     for algo, runs in groups.items():
         values = ours(runs)
@@ -413,10 +416,11 @@ def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str
                 row.update(paper_score=paper["final"][0], paper_score_std=paper["final"][1],
                            paper_cost=paper["total_cost"][0], paper_cost_std=paper["total_cost"][1])
             rows.append(row)
-    if rows:
+    if rows and draw:
         plots.tradeoff_2d(rows, folder / f"{set_name}_tradeoff", f"set {set_name}: reward against cost, ours and the "
                           "paper's", cost_name="total cost (paper unit)")
-    plots.boundary_cost(groups, folder / f"{set_name}_boundary_cost", f"set {set_name}: cost around switches", 10)
+    if draw:
+        plots.boundary_cost(groups, folder / f"{set_name}_boundary_cost", f"set {set_name}: cost around switches", 10)
     parts = [f"![set {set_name}: training curves]({link}/{set_name}_curves.png)"]
     if rows:
         parts.append(f"![set {set_name}: trade-off]({link}/{set_name}_tradeoff.png)")
@@ -424,12 +428,14 @@ def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str
     return "\n\n".join(parts) + "\n"
 
 
-def released_section(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str, env: str) -> str:
-    """The set's per-epoch curves beside the released logs (figure), each method's distance to
-    the released mean against the released code's own seed-to-seed distance, and the nearest
-    released method of each (safecrl.report.curves)."""
+def released_section(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str, env: str,
+                     draw: bool = True) -> str:
+    """The set's per-epoch curves beside the released logs (figure, unless ``draw`` is false),
+    each method's distance to the released mean against the released code's own seed-to-seed
+    distance, and the nearest released method of each (safecrl.report.curves)."""
     folder.mkdir(parents=True, exist_ok=True)
-    curves.figure(env, groups, folder / f"{set_name}_released", f"set {set_name} beside the released logs")
+    if draw:
+        curves.figure(env, groups, folder / f"{set_name}_released", f"set {set_name} beside the released logs")
     dist = curves.distance_table(env, groups)
     near = curves.nearest_table(env, groups)
     if not len(dist):
@@ -459,7 +465,7 @@ def released_section(set_name: str, groups: dict[str, list[Run]], folder: Path, 
             f"{tables.to_markdown(nearest)}")
 
 
-def sweep_section(csv: Path, folder: Path, link: str) -> str:
+def sweep_section(csv: Path, folder: Path, link: str, draw: bool = True) -> str:
     """The completed trials of a one-parameter sweep: the five best and every trial's objective
     against the parameter (log scale), so a reader sees how sharp (or noisy) the optimum is."""
     if not csv.exists():
@@ -468,8 +474,9 @@ def sweep_section(csv: Path, folder: Path, link: str) -> str:
     done = trials[trials["state"] == "COMPLETE"]
     param = next(c for c in trials.columns if c not in ("trial", "state", "objective"))
     folder.mkdir(parents=True, exist_ok=True)
-    plots.sweep_scatter(done[param].to_numpy(), done["objective"].to_numpy(), param,
-                        folder / csv.stem, f"{csv.stem}: {len(done)} completed trials")
+    if draw:
+        plots.sweep_scatter(done[param].to_numpy(), done["objective"].to_numpy(), param,
+                            folder / csv.stem, f"{csv.stem}: {len(done)} completed trials")
     best = done.sort_values("objective", ascending=False).head(5)
     table = tables.to_markdown(pd.DataFrame({"trial": best["trial"], param: best[param].map(lambda v: f"{v:.4g}"),
                                              "objective": best["objective"].map(lambda v: f"{v:.0f}")}))
@@ -660,9 +667,9 @@ def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     return tables.to_markdown(pd.DataFrame(rows)) if rows else "(no finished runs yet)\n"
 
 
-def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") -> Path:
+def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", draw: bool = True) -> Path:
     """Fill ``template``'s markers from ``results`` and write ``out`` (figures beside it, in a
-    folder named after it)."""
+    folder named after it; ``draw=False``: the same text, no figure drawn)."""
     results = Path(results)
     sets = runs_by_set(results) if results.exists() else {}
     figure_dir = out.parent / out.stem
@@ -687,7 +694,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "progress":
             return progress_table(sets, arg.split())
         if kind == "sweep":
-            return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name)
+            return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name, draw)
         if not groups:
             return {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
                 kind, "(no finished runs of this set yet)\n")
@@ -700,7 +707,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "seeds":
             return seeds_table(env, groups)
         if kind == "figures":
-            return figures(arg, groups, figure_dir, figure_dir.name, env)
+            return figures(arg, groups, figure_dir, figure_dir.name, env, draw)
         if kind == "table5":
             return table5(env, groups)
         if kind == "unpublished":
@@ -708,7 +715,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah") ->
         if kind == "per_task":
             return per_task_table(env, groups)
         if kind == "released":
-            return released_section(arg, groups, figure_dir, figure_dir.name, env)
+            return released_section(arg, groups, figure_dir, figure_dir.name, env, draw)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
 
     try:

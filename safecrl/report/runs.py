@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 from omegaconf import OmegaConf
@@ -26,6 +27,7 @@ class Run:
     evals: pd.DataFrame | None = None
     cost_limit: float | None = None
     skipped_reason: str | None = field(default=None, repr=False)
+    config: Any = field(default=None, repr=False)  # the run's resolved config.yaml, as loaded
 
 
 # overrides that do not change what is being compared: they never split a group
@@ -78,7 +80,7 @@ def load_run(run_dir: Path) -> Run:
     label, settings = algorithm_label(run_dir)
     limit = OmegaConf.select(cfg, "safety_mechanism.cost_limit", default=OmegaConf.select(cfg, "env.cost_limit"))
     return Run(run_dir, str(cfg.env.name), label, settings, int(cfg.seed), tasks, steps,
-               episodes, metrics, evals, None if limit is None else float(limit))
+               episodes, metrics, evals, None if limit is None else float(limit), config=cfg)
 
 
 def find_runs(roots: list[str]) -> tuple[list[Run], list[tuple[Path, str]]]:
