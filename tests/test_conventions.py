@@ -452,3 +452,20 @@ def test_released_constant_loss_term_adds_no_gradient_and_the_surrogate_does():
             assert mech.log_values()["loss_penalty"] == pytest.approx(-60.0)
     with pytest.raises(ValueError, match="safety_mechanism.loss_term"):
         RewardShaping(location="loss", loss_term="gradient_free")
+
+
+def test_the_normaliser_fed_one_row_at_a_time_equals_the_generic_batch_update_bit_for_bit():
+    rows = np.random.default_rng(0).normal(3.0, 2.0, size=(300, 4))
+    fast, generic = RunningNormalizer(4), RunningNormalizer(4)
+    for row in rows:
+        fast.update(row[None])
+        # the same statistics through the batch formula (mean(0), var(0) of one row)
+        b_mean, b_var = row[None].mean(0), row[None].var(0)
+        total = generic.count + 1
+        delta = b_mean - generic.mean
+        generic.mean = generic.mean + delta * 1 / total
+        generic.var = (generic.var * generic.count + b_var * 1 + delta**2 * generic.count * 1 / total) / total
+        generic.count = total
+    assert np.array_equal(fast.mean, generic.mean) and np.array_equal(fast.var, generic.var)
+    np.testing.assert_allclose(fast.mean, rows.mean(0))  # and they are the rows' moments
+    np.testing.assert_allclose(fast.var, rows.var(0))
