@@ -349,8 +349,8 @@ def safety_mechanism(name):
     from safecrl.safety.cup import CUP
     from safecrl.safety.focops import FOCOPS
     from safecrl.safety.reward_shaping import RewardShaping
-    return {"none": None, "focops": FOCOPS(cost_limit=1.0),  # its own surrogate: the replaced step
-            "cup": CUP(cost_limit=1.0),  # a second, actor-only phase through gradient_step
+    return {"none": None, "focops": FOCOPS(cost_limit=1.0),  # its own surrogate, in closed form
+            "cup": CUP(cost_limit=1.0),  # a second, actor-only phase (closed_form_actor_step)
             "loss_shaping": RewardShaping(beta=1.0, location="loss")}[name]  # an autograd actor term
 
 

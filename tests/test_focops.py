@@ -108,10 +108,45 @@ def test_focops_trains_on_the_ppo_base_and_is_refused_by_the_trust_region_base()
         TRPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[FOCOPS()], hidden_sizes=[8, 8])
 
 
-def test_a_closed_form_of_no_loss_is_refused_before_training():
+def test_a_closed_form_of_no_loss_or_of_a_parents_loss_is_refused_before_training():
     class Orphan(Mechanism):
         def surrogate_gradient(self, batch, extra, mean, log_std):
             raise AssertionError("never called")
 
-    with pytest.raises(IncompatibleMechanism, match="Orphan sets surrogate_gradient without surrogate_loss"):
-        learner_with(Orphan())
+    class OwnLoss(FOCOPS):  # FOCOPS's closed form would train on a loss this class replaced
+        def surrogate_loss(self, batch, extra):
+            return super().surrogate_loss(batch, extra) * 2
+
+    class OwnClosedForm(FOCOPS):  # a closed form of the loss it inherits: allowed
+        def surrogate_gradient(self, batch, extra, mean, log_std):
+            return super().surrogate_gradient(batch, extra, mean, log_std)
+
+    for mechanism, defined in ((Orphan(), "Orphan"), (OwnLoss(), "FOCOPS")):
+        with pytest.raises(IncompatibleMechanism, match=rf"surrogate_gradient \({defined}\) is not the closed form"):
+            learner_with(mechanism)
+    learner_with(OwnClosedForm())
+
+
+def test_the_closed_form_step_equals_the_autograd_step_with_an_extra_term_and_a_penalty():
+    """PPO's _rule_step against _replaced_step: the same parameters after one step, with an
+    autograd actor term and a closed-form penalty added, and replayed rows carrying targets."""
+    after = {}
+    for path in ("rule", "replaced"):
+        focops = FOCOPS(lam=1.5, eta=0.02)
+        learner, vec = learner_with(focops)
+        buf, _ = learner.collect(vec, 200)
+        learner.update(buf)
+        batch = learner.batch
+        mb = {k: v[:50] for k, v in batch.items() if k != "log_std"}
+        extra = {k: batch[k][50:80] for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")}
+        extra_loss = 0.3 * learner.actor.mean(mb["obs"]).pow(2).mean()
+        theta = learner.nets.actor_params
+        penalty = (0.5 * theta.pow(2).sum(), 0.7 * theta.detach().clone())
+        if path == "rule":
+            losses, ok = learner._rule_step(mb, extra, focops.surrogate_gradient, extra_loss, penalty)
+        else:
+            losses, ok = learner._replaced_step(mb, extra, focops.surrogate_loss(mb, extra), extra_loss, penalty)
+        assert ok
+        after[path] = (learner.nets.params.clone(), losses[:3])
+    torch.testing.assert_close(after["rule"][1], after["replaced"][1], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(after["rule"][0], after["replaced"][0], rtol=1e-5, atol=1e-6)

@@ -15,10 +15,10 @@ RESULTS = ROOT / "results" / "halfcheetah_paper"
 RUNS = sorted(p.parent for p in RESULTS.glob("*/*/seed*/metrics.json"))
 
 
-# the text is what is compared; one study also draws its figures (drawing is the slow part)
-@pytest.mark.parametrize("study,env,doc,draw", [("halfcheetah_paper", "halfcheetah", "reproduction.md", False),
+# the text is what is compared; one study (every kind of figure, the sweep's too) also draws them
+@pytest.mark.parametrize("study,env,doc,draw", [("halfcheetah_paper", "halfcheetah", "reproduction.md", True),
                                                ("ant_paper", "ant", "reproduction_ant.md", False),
-                                               ("cw_paper", "continual_world", "reproduction_cw.md", True),
+                                               ("cw_paper", "continual_world", "reproduction_cw.md", False),
                                                ("methods_halfcheetah", "halfcheetah", "methods_comparison.md", False)])
 def test_the_document_is_what_its_data_says(tmp_path, study, env, doc, draw):
     rebuilt = build(ROOT / "results" / study, ROOT / "study" / f"{study}.md", tmp_path / doc, env=env, draw=draw)

@@ -129,11 +129,13 @@ class OnPolicyBase:
                     f"(use {base})")
             if len(users) > 1:
                 raise IncompatibleMechanism(f"{names} all set the {hook} hook; only one may")
-        for m in self.mechanisms:  # a closed form of nothing: refused
-            if (type(m).surrogate_gradient is not Mechanism.surrogate_gradient
-                    and type(m).surrogate_loss is Mechanism.surrogate_loss):
-                raise IncompatibleMechanism(f"{type(m).__name__} sets surrogate_gradient without "
-                                            f"surrogate_loss, the loss it is the closed form of")
+        for m in self.mechanisms:  # a closed form of no loss, or of a parent's loss: refused
+            gradient_from, loss_from = (next(k for k in type(m).__mro__ if hook in vars(k))
+                                        for hook in ("surrogate_gradient", "surrogate_loss"))
+            if gradient_from is not Mechanism and (loss_from is Mechanism or not issubclass(gradient_from, loss_from)):
+                raise IncompatibleMechanism(
+                    f"{type(m).__name__}'s surrogate_gradient ({gradient_from.__name__}) is not the closed "
+                    f"form of its surrogate_loss ({loss_from.__name__}): override both")
 
     # --- acting ------------------------------------------------------------------------
     def normalize(self, obs: np.ndarray, update: bool = False) -> np.ndarray:
@@ -408,6 +410,7 @@ class OnPolicyBase:
         ``FlatNetworks.rule_gradients``); dropped (or the run stops) when not finite. Returns
         the loss."""
         self.nets.actor_grad_mask = self.gradient_mask()
+        self.nets.grads[self.nets.segment:].zero_()  # the critics' rows: no stale value in the finite check
         losses = self.nets.rule_gradients(obs, rule)
         if self.gradients_finite(losses):
             self.nets.step(slice(0, 1))
