@@ -15,10 +15,10 @@ RESULTS = ROOT / "results" / "halfcheetah_paper"
 RUNS = sorted(p.parent for p in RESULTS.glob("*/*/seed*/metrics.json"))
 
 
-# the text is what is compared; one study (every kind of figure, the sweep's too) also draws them
-@pytest.mark.parametrize("study,env,doc,draw", [("halfcheetah_paper", "halfcheetah", "reproduction.md", True),
+# the text is what is compared; one study also draws its figures (the sweep's: the test below)
+@pytest.mark.parametrize("study,env,doc,draw", [("halfcheetah_paper", "halfcheetah", "reproduction.md", False),
                                                ("ant_paper", "ant", "reproduction_ant.md", False),
-                                               ("cw_paper", "continual_world", "reproduction_cw.md", False),
+                                               ("cw_paper", "continual_world", "reproduction_cw.md", True),
                                                ("methods_halfcheetah", "halfcheetah", "methods_comparison.md", False)])
 def test_the_document_is_what_its_data_says(tmp_path, study, env, doc, draw):
     rebuilt = build(ROOT / "results" / study, ROOT / "study" / f"{study}.md", tmp_path / doc, env=env, draw=draw)
@@ -29,6 +29,15 @@ def test_the_document_is_what_its_data_says(tmp_path, study, env, doc, draw):
     assert drawn == (linked if draw else [])  # every figure the text links, and only those
     for name in drawn:
         assert (tmp_path / rebuilt.stem / name).stat().st_size > 10_000, name
+
+
+def test_the_sweep_section_draws_its_trials_and_links_the_figure(tmp_path):
+    from safecrl.report.reproduction import sweep_section
+
+    csv = ROOT / "results" / "halfcheetah_paper" / "lambda_sweep.csv"
+    text = sweep_section(csv, tmp_path / "figures", "figures")
+    assert "](figures/lambda_sweep.png)" in text and "the five best" in text
+    assert (tmp_path / "figures" / "lambda_sweep.png").stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("run", RUNS, ids=[str(r.relative_to(RESULTS)) for r in RUNS])
