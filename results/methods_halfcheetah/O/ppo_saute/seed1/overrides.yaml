@@ -1,0 +1,11 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=ppo_saute
+- seed=1
+- tuned=none
+- algo.lr_schedule=linear
+- algo.steps_per_epoch=2048
+- num_envs=1
+- task_sequence.tasks=[nominal]
