@@ -142,6 +142,9 @@ def test_end_of_training_cells_are_each_seeds_last_20_episodes_and_last_evaluati
     assert row[2] == f"{sum(rets) / 2:.1f} ± {spread(rets):.1f}"
     assert row[3] == f"{sum(costs) / 2:.1f} ± {spread(costs):.1f}"
     assert row[5] == f"{sum(eval_costs) / 2:.1f} ± {spread(eval_costs):.1f}"
+    shutil.copytree(RESULTS / "P" / "ppo" / "seed0", tmp_path / "O" / "ppo" / "seed0")
+    only = end_of_training_table(runs_by_set(tmp_path), ["O/ppo_lag"]).splitlines()
+    assert len(only) == 3 and only[2] == lines[2]  # SET/ALGO: that method alone
 
 
 def test_the_papers_claims_checked_on_its_own_table_1():

@@ -608,10 +608,14 @@ def progress_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
 def end_of_training_table(sets: dict[str, dict[str, list[Run]]], names: list[str], last: int = 20) -> str:
     """Where each method's runs ended, in the units safe-RL benchmarks report (OmniSafe's): the
     mean return and cost per episode over each run's last ``last`` training episodes, and its last
-    evaluation's (deterministic actions, fresh env copies); mean ± std over seeds."""
+    evaluation's (deterministic actions, fresh env copies); mean ± std over seeds. A name
+    ``SET/ALGO`` takes that one method of the set."""
     rows = []
-    for name in names:
+    for entry in names:
+        name, _, only = entry.partition("/")
         for algo in sorted(sets.get(name, {}), key=method_order):
+            if only and algo != only:
+                continue
             runs = sets[name][algo]
             cells: dict[str, list[float]] = {}
             for run in runs:
