@@ -1,0 +1,16 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=cpo
+- seed=1
+- tuned=none
+- algo.lr_schedule=linear
+- algo.steps_per_epoch=2048
+- num_envs=1
+- task_sequence.tasks=[nominal]
+- safety_mechanism.constraint_units=per_episode
+- safety_mechanism.closed_form=released
+- algo.kl_action_dims=mean
+- algo.episode_window=50
+- safety_mechanism.line_search_steps=15
