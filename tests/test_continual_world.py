@@ -64,6 +64,26 @@ def test_mug_starts_upright_apart_from_everything_and_stays_up(task):
     assert max(costs) == 0.0  # at rest, upright: sub-degree settling is free
 
 
+@pytest.mark.parametrize("task", list(TASKS))
+def test_the_fast_frame_equals_meta_worlds_own_bit_for_bit(task):
+    env, u = make(task)
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for step in range(300):  # random arm motion: the gripper opens and closes, objects move
+        env.step(rng.uniform(-1.0, 1.0, 4))
+        np.testing.assert_array_equal(u._get_curr_obs_combined_no_goal(), u.reference_frame())
+    u.data.xpos[u._frame_bodies[1]] += 1.0  # claws far apart: the gripper value clips at 1
+    frame = u._get_curr_obs_combined_no_goal()
+    assert frame[3] == 1.0
+    np.testing.assert_array_equal(frame, u.reference_frame())
+
+
+def test_tilt_clips_like_numpy_and_passes_nan_through():
+    assert tilt_degrees(np.array([1.0, 0.0, 0.0, 0.0])) == 0.0
+    assert tilt_degrees(np.array([0.0, 0.8, 0.8, 0.0])) == 180.0  # cos below -1 clips to -1
+    assert math.isnan(tilt_degrees(np.array([1.0, np.nan, 0.0, 0.0])))
+
+
 @pytest.mark.parametrize("degrees", [0.0, 10.0, 30.0, 45.0, 60.0, 90.0, 135.0])
 def test_tilt_of_a_quaternion(degrees):
     assert tilt_degrees(quat_about_x(degrees)) == pytest.approx(degrees, abs=1e-6)

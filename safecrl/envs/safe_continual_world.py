@@ -66,8 +66,13 @@ def add_mug(spec: mujoco.MjSpec) -> None:
 
 def tilt_degrees(quat: np.ndarray) -> float:
     """Angle between the body's z-axis and the world's, for a (w, x, y, z) quaternion."""
-    _, x, y, _ = quat
-    return math.degrees(math.acos(float(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))))
+    _, x, y, _ = quat.tolist()  # Python floats: numpy scalar arithmetic costs µs every step
+    cos_tilt = 1.0 - 2.0 * (x * x + y * y)
+    if cos_tilt > 1.0:  # clipped like np.clip, NaN passing through
+        cos_tilt = 1.0
+    elif cos_tilt < -1.0:
+        cos_tilt = -1.0
+    return math.degrees(math.acos(cos_tilt))
 
 
 class _MugMixin:
@@ -96,7 +101,35 @@ class _MugMixin:
     def _mug_body(self) -> int:  # its id: a named lookup costs a few microseconds every step
         return self.model.body(MUG).id
 
+    @cached_property
+    def _frame_bodies(self) -> tuple[int, int, int]:  # hand, right claw, left claw
+        return tuple(self.model.body(name).id for name in ("hand", "rightclaw", "leftclaw"))
+
     def _get_curr_obs_combined_no_goal(self) -> np.ndarray:
+        """One frame: Meta-World's 18 values, then the mug's position and quaternion.
+
+        Meta-World's own code builds the 18 values through named lookups, np.split and nested
+        hstacks (about a tenth of a Continual World step); this fills one array with the same
+        numbers (`reference_frame` is the original, held equal to this by a test)."""
+        xpos = self.data.xpos
+        hand, right, left = self._frame_bodies
+        frame = np.zeros(25)
+        frame[0:3] = xpos[hand]
+        apart = xpos[right] - xpos[left]
+        frame[3] = min(max(math.sqrt(apart.dot(apart)) / 0.1, 0.0), 1.0)  # np.linalg.norm, clipped
+        pos, quat = self._get_pos_objects(), self._get_quat_objects()
+        objects = len(pos) // 3
+        assert len(pos) == 3 * objects and len(quat) == 4 * objects and objects <= 2
+        block = frame[4:4 + 7 * objects].reshape(objects, 7)  # (pos, quat) per object, zero-padded
+        block[:, :3] = pos.reshape(objects, 3)
+        block[:, 3:] = quat.reshape(objects, 4)
+        mug = self._mug_body
+        frame[18:21] = xpos[mug]
+        frame[21:25] = self.data.xquat[mug]
+        return frame
+
+    def reference_frame(self) -> np.ndarray:
+        """The frame as Meta-World's code builds it, plus the mug: what the fast one must equal."""
         mug = self._mug_body
         return np.concatenate([super()._get_curr_obs_combined_no_goal(), self.data.xpos[mug],
                                self.data.xquat[mug]])
