@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=safe_ewc
+- seed=1
+- safety_mechanism.location=loss
+- continual_mechanism.lam=0.0326
