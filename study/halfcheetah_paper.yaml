@@ -145,6 +145,12 @@ sets:
     seeds: [0, 1]
     algos: [safe_ewc]
     overrides: [safety_mechanism.location=loss, continual_mechanism.lam=0.0326]
+  A_T4_free_std:  # T4_S with the policy's log-std left out of the EWC penalty, as A_ewc_free_std does
+      # for set S: is T4_S's forgetting beyond the band the same cause as set S's Safe EWC's?
+    seeds: [0]
+    algos: [safe_ewc]
+    overrides: [safety_mechanism.location=loss, continual_mechanism.lam=0.0326,
+                continual_mechanism.penalize_log_std=false]
   L:  # safecrl's defaults with the paper's own EWC lambda (12.926): what a working penalty does at it
     seeds: [0, 1]
     algos: [ppo_ewc, safe_ewc, cf_ewc]
