@@ -23,6 +23,13 @@ def _positive_int(cfg: DictConfig, key: str) -> None:
         raise ConfigError(f"{key}={value!r}: must be a positive integer")
 
 
+def _switch(cfg: DictConfig, key: str) -> None:
+    group, _, name = key.partition(".")
+    value = cfg[group].get(name, False)  # absent: the constructor's default
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}={value!r}: allowed: true, false")
+
+
 def constructor_keys(target: str) -> set[str] | None:
     """The keyword arguments a ``_target_`` class accepts, through its base classes' __init__
     (``**kwargs`` passes on to the next); None when it takes any keyword at all."""
@@ -70,6 +77,8 @@ def check_config(cfg: DictConfig) -> None:
                 "env.max_episode_steps", "algo.steps_per_epoch", "algo.update_iters", "algo.batch_size",
                 "checkpoint.every_steps", "checkpoint.keep", "eval.every_steps", "eval.episodes"):
         _positive_int(cfg, key)
+    for key in ("algo.obs_normalize", "algo.reward_normalize", "algo.cost_normalize", "algo.action_clip"):
+        _switch(cfg, key)
     if cfg.objective.kind not in ("return", "return_minus_cost", "continual"):
         raise ConfigError(f"objective.kind={cfg.objective.kind!r}: allowed: return, return_minus_cost, continual")
     if cfg.fault.on_nan not in ("stop", "skip"):

@@ -25,6 +25,15 @@ sets:
     overrides: [tuned=none, algo.lr_schedule=linear, algo.steps_per_epoch=2048, num_envs=1, "task_sequence.tasks=[nominal]",
                 safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
                 algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15]
+  O_omnisafe_cpo_norm:  # set O_omnisafe_cpo with the per-step reward and cost normalisation that
+      # OmniSafe's CPO.yaml had on every env without its own section (HalfCheetah included) from
+      # 2023-03-14 to 2023-05-19, across its 1M-step table (2023-04-19); its PPO-Lag had neither
+    seeds: [0, 1]
+    algos: [cpo]
+    overrides: [tuned=none, algo.lr_schedule=linear, algo.steps_per_epoch=2048, num_envs=1, "task_sequence.tasks=[nominal]",
+                safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
+                algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15,
+                algo.reward_normalize=true, algo.cost_normalize=true]
   M:  # every preset
     seeds: [0, 1]
     overrides: ["task_sequence.tasks=[nominal,back,nominal]"]

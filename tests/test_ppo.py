@@ -41,3 +41,47 @@ def test_kl_early_stop_cuts_the_update_short():
     buf, _ = learner.collect(vec, 512)
     info = learner.update(buf)
     assert info["update_iters_done"] == 1 and info["kl"] > 1e-6
+
+
+def test_per_step_normalization_matches_a_running_standardisation_by_brute_force():
+    from safecrl.algos.networks import RunningNormalizer, normalize_per_step
+    rng = np.random.default_rng(0)
+    values = rng.exponential(2.0, (60, 3)).astype(np.float32)
+    values[:40] = 0.0  # a cost-free start: zero variance, then a first cost that clips at +5
+    values[40] = [1.0, 0.0, 0.0]
+    valid = np.ones((60, 3), dtype=bool)
+    valid[-1, 1:] = False  # the epoch's last, partial row
+    normalizer = RunningNormalizer(1, 5.0)
+    first = normalize_per_step(normalizer, values, valid)
+    second = normalize_per_step(normalizer, values, valid)  # the statistics carry over epochs
+    seen = []
+    for out in (first, second):
+        for t in range(60):
+            row = values[t, valid[t]].astype(np.float64)
+            seen.extend(row)
+            expected = np.clip((row - np.mean(seen)) / np.sqrt(np.var(seen) + 1e-8), -5, 5)
+            np.testing.assert_allclose(out[t, valid[t]], expected, rtol=1e-5, atol=1e-6)
+        assert (out[~valid] == values[~valid]).all()  # padding untouched
+    assert first[40, 0] == 5.0 and (first[:40] == 0.0).all()
+    assert normalize_per_step(None, values, valid) is values
+
+
+def test_cost_normalize_changes_what_the_cost_critic_learns_not_the_episode_costs():
+    from toy import ConstrainedLine
+    vec = TaskVectorEnv(lambda task: ConstrainedLine(), num_envs=2, seed=0)
+    vec.set_task("line")
+    plain = make_learner(vec.envs[0], steps_per_epoch=200)
+    normalized = make_learner(vec.envs[0], steps_per_epoch=200, cost_normalize=True, reward_normalize=True)
+    buf, episodes = plain.collect(vec, 200)
+    plain.update(buf)
+    normalized.update(buf)  # the same rollout (same seed: the same networks)
+    raw_returns = plain.batch["ret_c"]
+    assert float(raw_returns.max()) > 5.0  # the env's costs of up to 2 per step, discounted
+    scaled = normalized.batch["ret_c"]
+    assert abs(float(scaled.mean())) < 1.0 < float(raw_returns.mean())  # standardised costs: mean 0
+    assert np.array_equal(plain.batch["cost"].numpy(), normalized.batch["cost"].numpy())  # the env's own
+    state = normalized.state_dict()
+    assert state["cost_normalizer"]["count"] == 200 and state["reward_normalizer"]["count"] == 200
+    resumed = make_learner(vec.envs[0], steps_per_epoch=200, cost_normalize=True, reward_normalize=True)
+    resumed.load_state_dict(state)
+    assert resumed.cost_normalizer.state_dict()["mean"] == state["cost_normalizer"]["mean"]

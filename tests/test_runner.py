@@ -209,6 +209,7 @@ def test_every_safety_mechanism_composes_with_every_continual_mechanism(compose_
     ("env.velocity_threshold=-1", "env.velocity_threshold=-1: must be > 0"),
     ("env.damage_mode=cut", "env.damage_mode='cut': allowed: remove, shrink"),
     ("algo.compile=fast", "algo.compile"),
+    ("algo.cost_normalize=maybe", "algo.cost_normalize='maybe': allowed: true, false"),
 ])
 def test_cli_bad_input_is_one_line_naming_the_key(tmp_path, override, key):
     out = tmp_path / "run"

@@ -24,6 +24,8 @@ algo:
   log_std_init: 0.0
   obs_normalize: true
   obs_clip: ${oc.select:conventions.algo.obs_clip,5.0}   # null: no clip (the paper's code)
+  reward_normalize: false   # true: rewards and costs standardised per step, as OmniSafe's
+  cost_normalize: false     # 2023 CPO ran (RewardNormalize / CostNormalize, clipped to +-5)
   episode_window: ${oc.select:conventions.algo.episode_window,100}   # finished episodes averaged for the mechanisms' statistics
   episode_window_scope: ${oc.select:conventions.algo.episode_window_scope,task}   # task: the window restarts at each switch | run
   episode_stats: ${oc.select:conventions.algo.episode_stats,window}   # window | epoch_running_mean (the paper's code)

@@ -18,7 +18,7 @@ import torch
 from safecrl.algos.buffer import RolloutBuffer
 from safecrl.algos.fused import FlatNetworks
 from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault, TaskInfo, TaskView, UpdateStats
-from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer
+from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer, normalize_per_step
 
 
 EPISODE_WINDOW_SCOPES = ("task", "run")
@@ -59,6 +59,8 @@ class OnPolicyBase:
         log_std_init: float = 0.0,
         obs_normalize: bool = True,
         obs_clip: float | None = 5.0,
+        reward_normalize: bool = False,
+        cost_normalize: bool = False,
         episode_window: int = 100,
         episode_window_scope: str = "task",
         episode_stats: str = "window",
@@ -99,6 +101,11 @@ class OnPolicyBase:
                                  max_grad_norm=max_grad_norm, activation=activation, grad_clip=grad_clip,
                                  compile=compile)
         self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
+        # OmniSafe's (2023) RewardNormalize / CostNormalize: each step's value standardised by the
+        # running mean and std of all steps so far, clipped to +-5; the critics and advantages
+        # learn from these, the episode statistics and the mechanisms keep the env's own values
+        self.reward_normalizer = RunningNormalizer(1, 5.0) if reward_normalize else None
+        self.cost_normalizer = RunningNormalizer(1, 5.0) if cost_normalize else None
 
         self.mechanisms = list(mechanisms)
         self._check_hooks()
@@ -281,9 +288,12 @@ class OnPolicyBase:
         rewards = torch.from_numpy(buf.reward)
         for mechanism in self.mechanisms:
             rewards = mechanism.shape_rewards(rewards, torch.from_numpy(buf.cost))
-        adv_r, ret_r = buf.advantages(rewards.numpy(), buf.value_r, buf.bootstrap_r,
+        # normalised after the shaping: a budget or a penalty counts the env's own costs
+        rewards = normalize_per_step(self.reward_normalizer, rewards.numpy(), buf.valid)
+        costs = normalize_per_step(self.cost_normalizer, buf.cost, buf.valid)
+        adv_r, ret_r = buf.advantages(rewards, buf.value_r, buf.bootstrap_r,
                                       self.gamma, self.gae_lambda)
-        adv_c, ret_c = buf.advantages(buf.cost, buf.value_c, buf.bootstrap_c,
+        adv_c, ret_c = buf.advantages(costs, buf.value_c, buf.bootstrap_c,
                                       self.cost_gamma, self.cost_gae_lambda)
         batch = buf.flat(obs=buf.obs, raw_obs=buf.raw_obs, act=buf.act, act_mean=buf.act_mean, logp=buf.logp,
                          adv_r=adv_r, adv_c=adv_c, ret_r=ret_r, ret_c=ret_c, cost=buf.cost,
@@ -446,6 +456,8 @@ class OnPolicyBase:
             "cost_critic": self.cost_critic.state_dict(),
             "optimizer": self.nets.state_dict(),
             "normalizer": self.normalizer.state_dict() if self.normalizer else None,
+            "reward_normalizer": self.reward_normalizer.state_dict() if self.reward_normalizer else None,
+            "cost_normalizer": self.cost_normalizer.state_dict() if self.cost_normalizer else None,
             "mechanisms": {m.name: m.state_dict() for m in self.mechanisms},
             "epoch": self.epoch,
             "global_step": self.global_step,
@@ -465,6 +477,9 @@ class OnPolicyBase:
         self.nets.load_state_dict(state["optimizer"])
         if self.normalizer and state["normalizer"]:
             self.normalizer.load_state_dict(state["normalizer"])
+        for key in ("reward_normalizer", "cost_normalizer"):
+            if getattr(self, key) and state.get(key):
+                getattr(self, key).load_state_dict(state[key])
         for mechanism in self.mechanisms:
             mechanism.load_state_dict(state["mechanisms"].get(mechanism.name, {}))
         self.epoch, self.global_step = state["epoch"], state["global_step"]

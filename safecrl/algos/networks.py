@@ -122,3 +122,18 @@ class RunningNormalizer:
         self.mean = np.array(state["mean"], dtype=np.float64)  # a NumPy array or a tensor
         self.var = np.array(state["var"], dtype=np.float64)
         self.count = float(state["count"])
+
+
+def normalize_per_step(normalizer: RunningNormalizer | None, values: np.ndarray,
+                       valid: np.ndarray) -> np.ndarray:
+    """A rollout's [T, N] scalars (rewards or costs) standardised as a per-step env wrapper would
+    have: row by row in collection order, each row's valid entries first added to the running
+    statistics, then standardised by them. ``normalizer=None``: the values unchanged."""
+    if normalizer is None:
+        return values
+    out = values.copy()
+    for t in np.flatnonzero(valid.any(1)):
+        row = values[t, valid[t]][:, None].astype(np.float64)
+        normalizer.update(row)
+        out[t, valid[t]] = normalizer(row)[:, 0]
+    return out
