@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=safe_ewc
+- seed=0
+- safety_mechanism.location=loss
+- continual_mechanism.lam=0.0326
+- continual_mechanism.penalize_log_std=false
