@@ -84,4 +84,9 @@ def test_cost_normalize_changes_what_the_cost_critic_learns_not_the_episode_cost
     assert state["cost_normalizer"]["count"] == 200 and state["reward_normalizer"]["count"] == 200
     resumed = make_learner(vec.envs[0], steps_per_epoch=200, cost_normalize=True, reward_normalize=True)
     resumed.load_state_dict(state)
-    assert resumed.cost_normalizer.state_dict()["mean"] == state["cost_normalizer"]["mean"]
+    from safecrl.algos.networks import normalize_per_step
+    next_buf, _ = plain.collect(vec, 200)  # the next epoch: the resumed statistics carry on exactly
+    for key in ("cost_normalizer", "reward_normalizer"):
+        values = next_buf.cost if key == "cost_normalizer" else next_buf.reward
+        assert np.array_equal(normalize_per_step(getattr(resumed, key), values, next_buf.valid),
+                              normalize_per_step(getattr(normalized, key), values, next_buf.valid))
