@@ -34,6 +34,14 @@ sets:
                 safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
                 algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15,
                 algo.reward_normalize=true, algo.cost_normalize=true]
+  O_omnisafe_cpo_2env:  # set O_omnisafe_cpo_norm stepping 2 env copies (1,024 steps each per epoch):
+      # OmniSafe's CPO.yaml of the time set vector_env_nums 2, its other on-policy configs 1
+    seeds: [0, 1]
+    algos: [cpo]
+    overrides: [tuned=none, algo.lr_schedule=linear, algo.steps_per_epoch=2048, num_envs=2, "task_sequence.tasks=[nominal]",
+                safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
+                algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15,
+                algo.reward_normalize=true, algo.cost_normalize=true]
   M:  # every preset
     seeds: [0, 1]
     overrides: ["task_sequence.tasks=[nominal,back,nominal]"]
