@@ -42,6 +42,15 @@ sets:
                 safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
                 algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15,
                 algo.reward_normalize=true, algo.cost_normalize=true]
+  O_omnisafe_cpo_all:  # set O_omnisafe_cpo_2env with OmniSafe's Kaiming-uniform init (algo.weight_init=
+      # torch_default: nn.Linear's own, which OmniSafe's kaiming_uniform_(a=sqrt(5)) redraws alike):
+      # every difference known between the two CPOs set as OmniSafe's config of the time had it
+    seeds: [0, 1]
+    algos: [cpo]
+    overrides: [tuned=none, algo.lr_schedule=linear, algo.steps_per_epoch=2048, num_envs=2, "task_sequence.tasks=[nominal]",
+                safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
+                algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15,
+                algo.reward_normalize=true, algo.cost_normalize=true, algo.weight_init=torch_default]
   M:  # every preset
     seeds: [0, 1]
     overrides: ["task_sequence.tasks=[nominal,back,nominal]"]
