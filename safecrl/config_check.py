@@ -108,3 +108,7 @@ def check_config(cfg: DictConfig) -> None:
         raise ConfigError(f"algo.activation={cfg.algo.activation!r}: allowed: {', '.join(ACTIVATIONS)}")
     if cfg.algo.get("lr_schedule", "constant") not in ("constant", "linear"):
         raise ConfigError(f"algo.lr_schedule={cfg.algo.lr_schedule!r}: allowed: constant, linear")
+    horizon = cfg.algo.get("lr_schedule_steps")
+    if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1):
+        raise ConfigError(f"algo.lr_schedule_steps={horizon!r}: must be a positive integer (env steps) or null "
+                          "(the whole run)")

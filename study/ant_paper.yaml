@@ -15,13 +15,14 @@ common: [env=ant, progress=false, tensorboard=false, eval.every_steps=250000]
 # Exp. Replay is not in the paper's Ant table (it ran out of memory there): its numbers here are new.
 algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
-  P:  # reproduction: what the paper's released code ran, its one env copy included (A_1env shows
-      # that on Ant the number of copies changes how fast PPO learns; docs/reproduction_ant.md)
+  P:  # reproduction: what the paper's released code ran, its one env copy included (on Ant the
+      # copies, or the rate decay A_1env had with them, change how fast PPO learns; docs/reproduction_ant.md)
     seeds: [0]
     overrides: [conventions=paper_code, num_envs=1]
   # Ablations. PPO with safecrl's 8 env copies learned faster than the released runs from the
   # second task on (A_8env, the whole protocol); one copy, as the released code (A_1env, the
-  # first four tasks), puts it back within the released seeds' spread.
+  # first four tasks), puts it back within the released seeds' spread. A_1env's rate decayed over its
+  # own 4M steps, twice as fast as set P's (it predates algo.lr_schedule_steps; kept as run).
   A_8env:  # set P's conventions with safecrl's default 8 env copies (this study's first P run)
     seeds: [0]
     algos: [ppo]

@@ -20,8 +20,10 @@ sets:
     overrides: [conventions=paper_code]
   # Ablation. On Damaged Ant, 8 env copies made PPO learn faster than the released one-copy runs
   # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,
-  # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting.
+  # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting, with set P's
+  # learning rate at every step (its linear decay over the full 12M steps, not over these 8M)
   A_1env:
     seeds: [0]
     algos: [ppo]
-    overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]"]
+    overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
+                algo.lr_schedule_steps=12000000]

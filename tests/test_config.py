@@ -108,7 +108,7 @@ def test_command_line_beats_tuned_numbers_and_other_mechanisms_still_compose(com
 def test_an_unknown_key_is_refused_before_training_with_the_nearest_names(compose_cfg):
     from safecrl.config_check import ConfigError, check_config
 
-    with pytest.raises(ConfigError, match=r"algo\.lr: not a key of PPO; did you mean actor_lr or critic_lr or lr_schedule\?"):
+    with pytest.raises(ConfigError, match=r"algo\.lr: not a key of PPO; did you mean actor_lr or critic_lr or lr_schedule or lr_schedule_steps\?"):
         check_config(compose_cfg(["+algo.lr=1"]))
     with pytest.raises(ConfigError, match=r"safety_mechanism\.multiplier_rate: .*did you mean multiplier_lr"):
         check_config(compose_cfg(["algo=ppo_lag", "+safety_mechanism.multiplier_rate=0.1"]))

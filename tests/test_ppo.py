@@ -90,3 +90,20 @@ def test_cost_normalize_changes_what_the_cost_critic_learns_not_the_episode_cost
         values = next_buf.cost if key == "cost_normalizer" else next_buf.reward
         assert np.array_equal(normalize_per_step(getattr(resumed, key), values, next_buf.valid),
                               normalize_per_step(getattr(normalized, key), values, next_buf.valid))
+
+
+def test_the_linear_schedule_decays_over_the_run_or_over_lr_schedule_steps():
+    make = lambda task: gym.make("InvertedPendulum-v5")  # noqa: E731
+    vec = TaskVectorEnv(make, num_envs=1, seed=0)
+    vec.set_task("balance")
+    whole = make_learner(vec.envs[0], lr_schedule="linear", total_steps=1024, steps_per_epoch=256)
+    # an ablation over the first half of a 2,048-step protocol: the protocol's rate at each step
+    half = make_learner(vec.envs[0], lr_schedule="linear", total_steps=1024, steps_per_epoch=256,
+                        lr_schedule_steps=2048)
+    for learner in (whole, half):
+        for _ in range(4):
+            buf, _ = learner.collect(vec, 256)
+            info = learner.update(buf)  # the rate set before this epoch's steps: after 256 * k
+    # the last epoch stepped at global step 1024 (its rate is set after the collection)
+    assert info["actor_lr"] == 3e-4 * (1 - 1024 / 2048)
+    assert whole.nets.lr[0] == 0.0

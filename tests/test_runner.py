@@ -193,6 +193,7 @@ def test_every_safety_mechanism_composes_with_every_continual_mechanism(compose_
     ("task_sequence.tasks=[nominal,sideways]", "task_sequence.tasks"),
     ("task_sequence.steps_per_task=0", "task_sequence.steps_per_task"),
     ("algo.lr_schedule=cosine", "algo.lr_schedule"),
+    ("algo.lr_schedule_steps=0", "algo.lr_schedule_steps"),
     ("+algo.update_iter=5", "algo"),  # a misspelt key reaches no argument: refused, not ignored
     ("algo._target_=os.system", "algo"),  # only trusted packages may be instantiated
     ("safety_mechanism=cpo", "trust_region_step"),

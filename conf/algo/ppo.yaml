@@ -11,6 +11,7 @@ algo:
   actor_lr: 3.0e-4
   critic_lr: 3.0e-4
   lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # constant | linear (to 0 over the whole run, as the released code)
+  lr_schedule_steps: null  # the linear decay's length in env steps; null: the whole run (a run over a protocol's first tasks sets the protocol's)
   gamma: 0.99
   cost_gamma: 0.99
   gae_lambda: 0.95

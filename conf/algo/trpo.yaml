@@ -9,6 +9,7 @@ algo:
   activation: tanh
   critic_lr: 1.0e-3
   lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # (TRPO's step size is set by target_kl: it affects only actor steps a mechanism takes with Adam, PackNet's retrain)
+  lr_schedule_steps: null  # the linear decay's length in env steps; null: the whole run
   gamma: 0.99
   cost_gamma: 0.99
   gae_lambda: 0.95

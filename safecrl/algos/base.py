@@ -50,6 +50,7 @@ class OnPolicyBase:
         actor_lr: float = 3e-4,
         critic_lr: float = 3e-4,
         lr_schedule: str = "constant",
+        lr_schedule_steps: int | None = None,
         gamma: float = 0.99,
         cost_gamma: float = 0.99,
         gae_lambda: float = 0.95,
@@ -86,6 +87,8 @@ class OnPolicyBase:
         self.max_grad_norm = max_grad_norm
         self.actor_lr, self.lr_schedule = actor_lr, lr_schedule
         self.total_steps = max(1, int(total_steps))
+        # a run cut short of a protocol (an ablation over its first tasks) keeps the protocol's decay
+        self.lr_schedule_steps = self.total_steps if lr_schedule_steps is None else max(1, int(lr_schedule_steps))
         self.action_clip = bool(action_clip)
         self.episode_window_scope, self.episode_stats = episode_window_scope, episode_stats
         self.timeout_bootstrap = timeout_bootstrap
@@ -352,8 +355,8 @@ class OnPolicyBase:
         return False
 
     def _set_actor_lr(self) -> None:
-        if self.lr_schedule == "linear":  # decays to 0 over the whole run
-            lr = self.actor_lr * max(0.0, 1.0 - self.global_step / self.total_steps)
+        if self.lr_schedule == "linear":  # to 0 over lr_schedule_steps (default: the whole run)
+            lr = self.actor_lr * max(0.0, 1.0 - self.global_step / self.lr_schedule_steps)
             self.nets.lr[0] = lr
 
     def surrogate_samples(self, mb: dict[str, torch.Tensor]) -> dict[str, torch.Tensor] | None:
