@@ -51,8 +51,18 @@ sets:
                 safety_mechanism.constraint_units=per_episode, safety_mechanism.closed_form=released,
                 algo.kl_action_dims=mean, algo.episode_window=50, safety_mechanism.line_search_steps=15,
                 algo.reward_normalize=true, algo.cost_normalize=true, algo.weight_init=torch_default]
-  M:  # every preset
+  M:  # every preset; the EWC presets at set S's lambda (docs/reproduction.md): the tuned 12.926 is
+      # the released code's, whose penalty has no gradient; with one that acts it freezes the policy
     seeds: [0, 1]
+    overrides: ["task_sequence.tasks=[nominal,back,nominal]"]
+    algo_overrides:
+      ppo_ewc: [continual_mechanism.lam=0.0326]
+      safe_ewc: [continual_mechanism.lam=0.0326]
+      cf_ewc: [continual_mechanism.lam=0.0326]
+  A_ewc_released_lam:  # set M's PPO+EWC at the tuned lambda 12.926 with a penalty that acts (this
+      # study's first M/ppo_ewc run, kept): why set M takes set S's lambda
+    seeds: [0]
+    algos: [ppo_ewc]
     overrides: ["task_sequence.tasks=[nominal,back,nominal]"]
   L2:  # the continual mechanisms without a preset, on PPO and on PPO-Lag
     seeds: [0, 1]
