@@ -103,7 +103,7 @@ def test_the_linear_schedule_decays_over_the_run_or_over_lr_schedule_steps():
     for learner in (whole, half):
         for _ in range(4):
             buf, _ = learner.collect(vec, 256)
-            info = learner.update(buf)  # the rate set before this epoch's steps: after 256 * k
-    # the last epoch stepped at global step 1024 (its rate is set after the collection)
+            info = learner.update(buf)  # its rate is set after the collection: at step 256 * k
+    # the fourth update stepped at global step 1024
     assert info["actor_lr"] == 3e-4 * (1 - 1024 / 2048)
     assert whole.nets.lr[0] == 0.0

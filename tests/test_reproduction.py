@@ -31,7 +31,6 @@ def test_the_document_is_what_its_data_says(tmp_path, study, env, doc, draw):
         assert (tmp_path / rebuilt.stem / name).stat().st_size > 10_000, name
 
 
-
 @pytest.mark.parametrize("study", sorted(p.stem for p in (ROOT / "study").glob("*.yaml")))
 def test_every_set_of_a_study_has_a_place_in_its_document(study):
     """A set added to a study's YAML whose results no directive of its template names would run
@@ -42,7 +41,9 @@ def test_every_set_of_a_study_has_a_place_in_its_document(study):
     template = (ROOT / spec["doc"]["template"]).read_text()
     named = {token.split("/")[0] for directive in re.findall(r"{{(.*?)}}", template)
              for token in directive.split()[1:]}
-    assert not set(spec["sets"]) - named, f"study/{study}.md names no directive for these sets"
+    missing = sorted(set(spec["sets"]) - named)
+    assert not missing, f"study/{study}.md: no directive names the sets {', '.join(missing)}"
+
 
 def test_the_sweep_section_draws_its_trials_and_links_the_figure(tmp_path):
     from safecrl.report.reproduction import sweep_section
