@@ -16,7 +16,9 @@ nofile=$(ulimit -Hn); nproc=$(ulimit -Hu)
 [ "$nproc" = unlimited ] || [ "$nproc" -gt 4096 ] && nproc=4096
 LIMITS=(--ulimit "nofile=$nofile:$nofile" --ulimit "nproc=$nproc:$nproc")
 if [ "$BASE" = localhost/debian-bookworm:base ] && ! podman image exists "$BASE"; then
-  mirror=$(grep -h -m1 -oE 'https?://[^ ]+debian/?' /etc/apt/sources.list.d/* /etc/apt/sources.list 2>/dev/null | head -1)
+  # the archive apt uses: a one-line (deb URL) or deb822 (URIs: URL) entry, not a comment
+  mirror=$(cat /etc/apt/sources.list /etc/apt/sources.list.d/*.list /etc/apt/sources.list.d/*.sources 2>/dev/null \
+    | grep -E '^(deb|URIs:) ' | grep -oE 'https?://[^ ]+/debian/?( |$)' | head -1 | tr -d ' ') || true
   root=$(mktemp -d)
   echo "building the base image from ${mirror:-the Debian archive} (debootstrap, about 2 minutes)"
   debootstrap --variant=minbase bookworm "$root" "${mirror:-http://deb.debian.org/debian}" > /dev/null
