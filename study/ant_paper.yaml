@@ -16,7 +16,7 @@ common: [env=ant, progress=false, tensorboard=false, eval.every_steps=250000]
 algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
   P:  # reproduction: what the paper's released code ran, its one env copy included (on Ant the
-      # copies, or the rate decay A_1env had with them, change how fast PPO learns; docs/reproduction_ant.md)
+      # copies change how fast PPO learns: A_8env against P's PPO; docs/reproduction_ant.md)
     seeds: [0]
     overrides: [conventions=paper_code, num_envs=1]
   # Ablations. PPO with safecrl's 8 env copies learned faster than the released runs from the
