@@ -130,12 +130,15 @@ class RunStopped(Exception):
 class _StopRequests:
     """Turns stop signals into a request the training loop answers at the end of an epoch.
 
-    If the epoch has not ended ``grace_s`` seconds after the signal, the run stops where it is
-    (the newest checkpoint on disk is where it continues from)."""
+    If the epoch has not ended ``grace_s`` seconds after the signal, or another stop signal
+    comes, the run stops where it is (the newest checkpoint on disk is where it continues from).
+    A SIGTERM or SIGUSR2 repeated within ``repeat_s`` is the same request: Slurm signals every
+    process of a job, and srun forwards what it gets, so one ``scancel`` can arrive twice."""
 
-    def __init__(self, grace_s: float):
-        self.grace_s = grace_s
+    def __init__(self, grace_s: float, repeat_s: float = 2.0):
+        self.grace_s, self.repeat_s = grace_s, repeat_s
         self.signum: int | None = None
+        self._since = 0.0
         self._previous: dict[int, object] = {}
 
     def __enter__(self):
@@ -148,8 +151,10 @@ class _StopRequests:
 
     def _handle(self, signum, frame):
         if self.signum is not None:  # a second signal: stop now
+            if signum == self.signum != signal.SIGINT and time.monotonic() - self._since < self.repeat_s:
+                return  # the first one again, by another path
             raise KeyboardInterrupt if signum == signal.SIGINT else SystemExit(128 + signum)
-        self.signum = signum
+        self.signum, self._since = signum, time.monotonic()
         log.warning("%s received: stopping at the end of this epoch (within %.0f s)",
                     signal.Signals(signum).name, self.grace_s)
         signal.signal(signal.SIGALRM, self._too_late)

@@ -260,6 +260,27 @@ def test_sigterm_checkpoints_at_the_epoch_end_writes_metrics_and_resumes_exactly
     assert_same_outputs(tmp_path / "whole", run)
 
 
+def test_a_sigterm_repeated_at_once_is_one_stop_request_and_a_later_one_stops_now():
+    """Slurm's scancel can reach a job's Python twice (slurmstepd, and srun forwarding): the run
+    must still stop at its epoch's end. A repeat after the window, or a second Ctrl-C, stops now."""
+    from safecrl.runner import _StopRequests
+
+    with _StopRequests(grace_s=60, repeat_s=30) as stops:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGTERM)  # the same request, by another path
+        assert stops.signum == signal.SIGTERM
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+    with _StopRequests(grace_s=60, repeat_s=0) as stops, pytest.raises(SystemExit) as now:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert now.value.code == 128 + signal.SIGTERM
+    with _StopRequests(grace_s=60, repeat_s=30), pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C twice: at once, whatever the window
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)  # no grace alarm left behind
+
+
 def test_the_eta_after_a_resume_counts_only_this_processs_steps(tmp_path, monkeypatch, caplog):
     """90 of 100 steps were done before the resume; this process did 5 more in 50 s, so 5 steps
     remain at 10 s each: 50 s, not 50 s / 95 steps x 5 (the old rule, 2.6 s)."""
