@@ -151,7 +151,8 @@ class _StopRequests:
 
     def _handle(self, signum, frame):
         if self.signum is not None:  # a second signal: stop now
-            if signum == self.signum != signal.SIGINT and time.monotonic() - self._since < self.repeat_s:
+            repeated = signum == self.signum and signum != signal.SIGINT
+            if repeated and time.monotonic() - self._since < self.repeat_s:
                 return  # the first one again, by another path
             raise KeyboardInterrupt if signum == signal.SIGINT else SystemExit(128 + signum)
         self.signum, self._since = signum, time.monotonic()

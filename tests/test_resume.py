@@ -271,7 +271,7 @@ def test_a_sigterm_repeated_at_once_is_one_stop_request_and_a_later_one_stops_no
         assert stops.signum == signal.SIGTERM
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
-    with _StopRequests(grace_s=60, repeat_s=0) as stops, pytest.raises(SystemExit) as now:
+    with _StopRequests(grace_s=60, repeat_s=0), pytest.raises(SystemExit) as now:
         os.kill(os.getpid(), signal.SIGTERM)
         os.kill(os.getpid(), signal.SIGTERM)
     assert now.value.code == 128 + signal.SIGTERM
