@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=cf_ewc
+- seed=1
+- task_sequence.tasks=[nominal,back,nominal]
+- continual_mechanism.lam=0.0326
