@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=ppo_lag
+- seed=1
+- continual_mechanism=mas
+- task_sequence.tasks=[nominal,back,nominal]
