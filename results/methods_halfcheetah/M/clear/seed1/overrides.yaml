@@ -1,0 +1,7 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=clear
+- seed=1
+- task_sequence.tasks=[nominal,back,nominal]
