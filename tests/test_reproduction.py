@@ -161,6 +161,33 @@ def test_end_of_training_cells_are_each_seeds_last_20_episodes_and_last_evaluati
     assert len(only) == 3 and only[2] == lines[2]  # SET/ALGO: that method alone
 
 
+def test_visit_end_cells_are_each_visits_last_20_episodes_and_the_last_evaluation_per_task(tmp_path):
+    import json
+
+    from safecrl.metrics import read_csv
+    from safecrl.report.reproduction import runs_by_set, visit_ends_table
+
+    methods = ROOT / "results" / "methods_halfcheetah"
+    for seed in (0, 1):
+        shutil.copytree(methods / "M" / "ppo_lag" / f"seed{seed}", tmp_path / "M" / "ppo_lag" / f"seed{seed}")
+    costs, eval_back, forgetting = [], [], []
+    for seed in (0, 1):
+        run = methods / "M" / "ppo_lag" / f"seed{seed}"
+        episodes = read_csv(run / "episodes.csv")
+        costs.append([episodes[episodes["task_index"] == k]["cost"].tail(20).mean() for k in (0, 1, 2)])
+        evals = read_csv(run / "eval.csv")
+        final = evals[evals["global_step"] == evals["global_step"].max()]
+        eval_back.append(final[final["eval_task"] == "back"]["return"].mean())
+        forgetting.append(json.loads((run / "metrics.json").read_text())["eval"]["forgetting"]["back"])
+    row = visit_ends_table(runs_by_set(tmp_path), ["M"]).splitlines()[2].strip("| ").split(" | ")
+    assert row[:2] == ["M/PPO-Lag", "2"]
+    mean_costs = [(a + b) / 2 for a, b in zip(*costs)]
+    assert row[3] == ", ".join(f"{c:.1f}" + (" ✗" if c > 25 else "") for c in mean_costs)  # the limit: 25
+    assert any(c > 25 for c in mean_costs)  # a mark is shown, so the check above checks it
+    assert row[4].endswith(f"back {sum(eval_back) / 2:.0f}")
+    assert row[6] == f"nominal 0, back {sum(forgetting) / 2:.0f}"
+
+
 def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""

@@ -493,9 +493,9 @@ def _pair(overall: dict, key: str, digits: int) -> str:
                       for k in (key, f"{key}_paper_unit"))
 
 
-def visit_end_returns(episodes: pd.DataFrame) -> list[float]:
-    """The mean return of the last 20 episodes of each task visit, in order."""
-    return [episodes[episodes["task_index"] == k]["return"].tail(20).mean()
+def visit_end_returns(episodes: pd.DataFrame, column: str = "return") -> list[float]:
+    """The mean return (or ``column``) of the last 20 episodes of each task visit, in order."""
+    return [episodes[episodes["task_index"] == k][column].tail(20).mean()
             for k in sorted(episodes["task_index"].unique())]
 
 
@@ -641,6 +641,43 @@ def end_of_training_table(sets: dict[str, dict[str, list[Run]]], names: list[str
     return tables.to_markdown(pd.DataFrame(rows)) if rows else f"(no finished runs yet of {', '.join(names)})\n"
 
 
+def visit_ends_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
+    """Where each method stood at each task's end and where it ended on every task, seed means:
+    the return and cost per episode of each visit's last 20 training episodes (✗: a mean cost
+    above the run's cost limit), and per task the last evaluation's return and cost and its
+    evaluation forgetting (``eval.forgetting`` of metrics.json: the task's evaluation return at
+    its last visit's end minus at the run's end)."""
+    rows = []
+    for name in names:
+        for algo in sorted(sets.get(name, {}), key=method_order):
+            runs = sets[name][algo]
+            seed_mean = lambda values: pd.DataFrame(values).mean().tolist()  # noqa: E731
+            returns = seed_mean([visit_end_returns(r.episodes) for r in runs])
+            costs = seed_mean([visit_end_returns(r.episodes, "cost") for r in runs])
+            limit = runs[0].cost_limit
+            tasks = list(dict.fromkeys(runs[0].tasks))
+            last_eval, forgetting = [], []
+            for run in runs:
+                if run.evals is not None and len(run.evals):
+                    final = run.evals[run.evals["global_step"] == run.evals["global_step"].max()]
+                    last_eval.append(final.groupby("eval_task")[["return", "cost"]].mean())
+                forgetting.append(run.metrics.get("eval", {}).get("forgetting", {}))
+            evaluation = sum(last_eval) / len(last_eval) if last_eval else None
+            forgotten = pd.DataFrame(forgetting).mean()
+
+            def per_task(values) -> str:
+                return ", ".join(f"{t} {values[t]:.0f}" for t in tasks if t in values and pd.notna(values[t])) or "-"
+
+            rows.append({"method": f"{name}/{DISPLAY.get(algo, algo)}", "seeds": len(runs),
+                         "return at each task end": ", ".join(f"{v:.0f}" for v in returns),
+                         "cost per episode at each task end": ", ".join(
+                             f"{v:.1f}" + (" ✗" if limit is not None and v > limit else "") for v in costs),
+                         "last evaluation: return": "-" if evaluation is None else per_task(evaluation["return"]),
+                         "last evaluation: cost": "-" if evaluation is None else per_task(evaluation["cost"]),
+                         "evaluation forgetting": per_task(forgotten)})
+    return tables.to_markdown(pd.DataFrame(rows)) if rows else f"(no finished runs yet of {', '.join(names)})\n"
+
+
 def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     """Every run's start date, wall clock (the sum of its stretches; "≥" where a stretch's end was
     not seen, its study process killed), its training time and median training speed (from its
@@ -695,6 +732,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
             return runs_table(sets)
         if kind == "end_of_training":
             return end_of_training_table(sets, arg.split())
+        if kind == "visit_ends":
+            return visit_ends_table(sets, arg.split())
         if kind == "progress":
             return progress_table(sets, arg.split())
         if kind == "sweep":
