@@ -128,6 +128,28 @@ def test_curves_are_continuous_at_a_tiny_budget_and_the_limit_is_drawn(runs, tmp
     plt.close("all")
 
 
+def test_twelve_methods_get_twelve_colours_the_same_in_every_panel(runs, tmp_path):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_hex
+
+    from safecrl.report import plots
+    from safecrl.report.runs import find_runs
+
+    found, _ = find_runs([str(runs)])
+    groups = {f"method{i}": found[:1] for i in range(12)}  # matplotlib's own cycle repeats after 10
+    captured = {}
+    original = plots.save
+    plots.save = lambda fig, path: captured.setdefault(path.name, fig) and original(fig, path)
+    try:
+        plots.training_curves(groups, tmp_path / "c", "t")
+    finally:
+        plots.save = original
+    score_axis, cost_axis = captured["c"].axes[:2]
+    colours = [[to_hex(line.get_color()) for line in ax.get_lines()[:12]] for ax in (score_axis, cost_axis)]
+    assert len(set(colours[0])) == 12 and colours[0] == colours[1]
+    plt.close("all")
+
+
 def test_bootstrap_intervals_replace_the_std_on_request(runs, tmp_path):
     out = tmp_path / "ci"
     build_report([str(runs)], out, ci=True)

@@ -46,6 +46,20 @@ def budget(runs: list[Run]) -> str:
             f"{len(runs)} seed{'s' if len(runs) > 1 else ''}")
 
 
+def curve_colors(labels) -> dict:
+    """One colour per curve, the same in every panel, however many curves: matplotlib's default
+    cycle has 10 and gives the 11th curve the 1st one's colour. Up to 10, that cycle; up to 20,
+    tab20's dark shades, then its light ones; beyond, evenly spaced hues."""
+    labels = list(labels)
+    if len(labels) <= 10:
+        shades = [plt.cm.tab10(i) for i in range(10)]
+    elif len(labels) <= 20:
+        shades = [plt.cm.tab20(i) for i in (*range(0, 20, 2), *range(1, 20, 2))]
+    else:
+        shades = [plt.cm.hsv(i / len(labels)) for i in range(len(labels))]
+    return dict(zip(labels, shades))
+
+
 FORMATS = ("png", "pdf")  # what ``save`` writes (a document in the repository keeps PNG only)
 
 
@@ -121,6 +135,7 @@ def training_curves(groups: dict[str, list[Run]], path: Path, title: str, window
     curves = {label: {column: np.array([rolling_curve(r, column, window, grid) for r in runs])
                       for column in (score, "cost")} for label, runs in groups.items()}
     twins = identical_curves(curves)
+    colors = curve_colors(groups)
     for ax, column in zip(axes, (score, "cost")):
         for label, runs in groups.items():
             mean, low, high = spread(curves[label][column], ci)
@@ -129,7 +144,8 @@ def training_curves(groups: dict[str, list[Run]], path: Path, title: str, window
             name = f"{display_name(label, 40)} ({len(runs)})"
             if label in twins:  # drawn dashed over the first: a curve hidden under another is said
                 name += f"\n  = {display_name(twins[label], 30)}, identical"
-            line, = ax.plot(grid, mean, lw=1.3, label=name, ls=(0, (4, 3)) if label in twins else "-")
+            line, = ax.plot(grid, mean, lw=1.3, label=name, ls=(0, (4, 3)) if label in twins else "-",
+                            color=colors[label])
             ax.fill_between(grid, low, high, alpha=0.18, color=line.get_color(), lw=0)
         _boundaries(ax, any_run, label=ax is axes[0])
         ax.set_ylabel(f"episode {column}")
@@ -349,11 +365,12 @@ def boundary_cost_each(groups: dict[str, list[Run]], path: Path, title: str, k: 
     rows = int(np.ceil(max(n, 1) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.0 * rows), sharey=True, squeeze=False)
     offsets = np.arange(-k, k)
+    colors = curve_colors(groups)
     for i in range(1, n + 1):
         ax = axes.flat[i - 1]
         for label, runs in groups.items():
             mean, low, high = spread(_per_seed(runs, lambda r: [_around_switch(r, i, k)]), ci)
-            line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32))
+            line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32), color=colors[label])
             ax.fill_between(offsets, np.maximum(low, 0), high, alpha=0.18, color=line.get_color(), lw=0)
         _switch_axes(ax, k)
         ax.set_title(f"switch {i}: {runs0.tasks[i - 1]} -> {runs0.tasks[i]}")
@@ -380,6 +397,7 @@ def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int, 
     fig, axes = plt.subplots(1, len(kinds), figsize=(5 * len(kinds), 4), sharey=True, squeeze=False)
     axes = axes[0]
     offsets = np.arange(-k, k)
+    colors = curve_colors(groups)
     for label, runs in groups.items():
         for ax, kind in zip(axes, kinds):
             def traces(run, kind=kind):
@@ -388,7 +406,8 @@ def boundary_cost(groups: dict[str, list[Run]], path: Path, title: str, k: int, 
             seeds = _per_seed(runs, traces)
             if len(seeds):
                 mean, low, high = spread(seeds, ci)
-                line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32))
+                line, = ax.plot(offsets, mean, marker=".", ms=3, label=display_name(label, 32),
+                                color=colors[label])
                 ax.fill_between(offsets, np.maximum(low, 0), high, alpha=0.18, color=line.get_color(), lw=0)
     for ax, kind in zip(axes, kinds):
         _switch_axes(ax, k)
