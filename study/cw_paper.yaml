@@ -22,8 +22,16 @@ sets:
   # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,
   # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting, with set P's
   # learning rate at every step (its linear decay over the full 12M steps, not over these 8M)
-  A_1env:
-    seeds: [0]
+  A_1env:  # seed 1: whether seed 0's slow relearning of faucet-close is chance
+    seeds: [0, 1]
     algos: [ppo]
     overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
+                algo.lr_schedule_steps=12000000]
+  # One copy explains PPO's faucet-close forgetting (A_1env); A_1env_cpo tests it on CPO's
+  # button-press forgetting, which its fifth task (the button-press revisit) reads
+  A_1env_cpo:
+    seeds: [0]
+    algos: [cpo]
+    overrides: [conventions=paper_code, num_envs=1,
+                "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close,button-press]",
                 algo.lr_schedule_steps=12000000]
