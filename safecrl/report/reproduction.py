@@ -493,8 +493,8 @@ def _pair(overall: dict, key: str, digits: int) -> str:
                       for k in (key, f"{key}_paper_unit"))
 
 
-def visit_end_returns(episodes: pd.DataFrame, column: str = "return") -> list[float]:
-    """The mean return (or ``column``) of the last 20 episodes of each task visit, in order."""
+def visit_end_means(episodes: pd.DataFrame, column: str = "return") -> list[float]:
+    """The mean ``column`` (return, cost) of the last 20 episodes of each task visit, in order."""
     return [episodes[episodes["task_index"] == k][column].tail(20).mean()
             for k in sorted(episodes["task_index"].unique())]
 
@@ -516,7 +516,7 @@ def first_task_end(run: Run) -> dict[str, float]:
     """At the first task's end: the mean return of its last 20 training episodes (the stochastic
     policy, as every metric scores it), the policy's entropy, and the periodic evaluation's mean
     return there (the mean action: NaN where no evaluation fell on that step)."""
-    return {"training": float(visit_end_returns(run.episodes)[0]),
+    return {"training": float(visit_end_means(run.episodes)[0]),
             "entropy": visit_end_entropies(run)[0],
             "evaluation": (visit_end_evaluations(run) or [float("nan")])[0]}
 
@@ -572,7 +572,7 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
             for run in runs:
                 if (want_algo and algo != want_algo) or (want_seed and want_seed != f"seed{run.seed}"):
                     continue
-                ends = [f"{end:.0f}" for end in visit_end_returns(run.episodes)]
+                ends = [f"{end:.0f}" for end in visit_end_means(run.episodes)]
                 entropy = [f"{value:.2f}" for value in visit_end_entropies(run)]
                 evaluation = [f"{value:.0f}" for value in visit_end_evaluations(run)]
                 overall = run.metrics["overall"]
@@ -647,13 +647,14 @@ def visit_ends_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) ->
     above the run's cost limit), and per task the last evaluation's return and cost and its
     evaluation forgetting (``eval.forgetting`` of metrics.json: the task's evaluation return at
     its last visit's end minus at the run's end)."""
+    def seed_mean(column: str, runs: list[Run]) -> list[float]:
+        return pd.DataFrame([visit_end_means(r.episodes, column) for r in runs]).mean().tolist()
+
     rows = []
     for name in names:
         for algo in sorted(sets.get(name, {}), key=method_order):
             runs = sets[name][algo]
-            seed_mean = lambda values: pd.DataFrame(values).mean().tolist()  # noqa: E731
-            returns = seed_mean([visit_end_returns(r.episodes) for r in runs])
-            costs = seed_mean([visit_end_returns(r.episodes, "cost") for r in runs])
+            returns, costs = seed_mean("return", runs), seed_mean("cost", runs)
             limit = runs[0].cost_limit
             tasks = list(dict.fromkeys(runs[0].tasks))
             last_eval, forgetting = [], []
