@@ -31,3 +31,10 @@ sets:
     seeds: [0]
     algos: [ppo]
     overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[nominal,back,nominal,front]"]
+  A_pid64:  # set P's CPPO-PID at the width and batch size the released logs point to (hidden 64, batch
+      # 64: the released script's defaults) instead of the paper's table and Optuna study (128,
+      # 256), the first two tasks, the rate decaying over the protocol's 8M steps as in set P
+    seeds: [0]
+    algos: [cppo_pid]
+    overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[nominal,back]",
+                algo.lr_schedule_steps=8000000, "algo.hidden_sizes=[64,64]", algo.batch_size=64]
