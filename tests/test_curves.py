@@ -124,3 +124,30 @@ def test_identical_released_methods_are_named_the_same_computation():
     ewc = table[table["algo"] == "ppo_ewc"].set_index(["seed", "epoch"])
     # the released Table 4 "loss" run equals PPO+EWC epoch for epoch (its penalty is a constant)
     assert np.allclose(loss["return"], ewc.loc[loss.index, "return"])
+
+
+def test_released_first_epochs_group_the_methods_of_one_width():
+    """The released scripts seed torch before building their networks, so the first epoch (the
+    initial policy's) is a fingerprint of the width. It gives back the paper's tables' widths on
+    HalfCheetah and Continual World, and on Ant puts CPPO-PID (128 in the table) with PPO-Lag (64)."""
+    groups = {b: curves.first_epoch_groups(b) for b in ("halfcheetah", "ant", "continual_world")}
+
+    def group_of(benchmark, algo):
+        return next(g for g in groups[benchmark] if algo in g)
+
+    assert group_of("halfcheetah", "cpo") == ["cpo"]  # 128; every other method 32
+    assert set(group_of("halfcheetah", "ppo")) >= {"ppo", "ppo_lag", "cppo_pid", "ppo_ewc", "safe_ewc", "cf_ewc"}
+    assert set(group_of("continual_world", "ppo")) == {"ppo", "cppo_pid", "exp_replay"}  # 32
+    assert set(group_of("continual_world", "ppo_lag")) == {"ppo_lag", "ppo_ewc", "safe_ewc", "cf_ewc"}  # 128
+    assert set(group_of("ant", "ppo_lag")) == {"ppo_lag", "cppo_pid", "ppo_ewc", "safe_ewc", "cf_ewc"}
+    assert set(group_of("ant", "ppo")) == {"ppo", "exp_replay"}  # 32, Exp. Replay on PPO's numbers
+
+
+def test_first_epoch_table_marks_a_released_group_our_runs_split_by_width():
+    from safecrl.report.reproduction import first_epoch_table
+    sets = runs_by_set(ROOT / "results" / "ant_paper")
+    rows = [line for line in first_epoch_table("ant", sets["P"]).splitlines() if "PPO-Lag" in line]
+    assert len(rows) == 1 and "CPPO-PID 128x128" in rows[0] and "PPO-Lag 64x64" in rows[0]
+    assert rows[0].rstrip(" |").endswith("✗")
+    cheetah = first_epoch_table("halfcheetah", runs_by_set(ROOT / "results" / "halfcheetah_paper")["P"])
+    assert "✗" not in cheetah and cheetah.count("✓") == 2

@@ -203,6 +203,30 @@ def nearest_table(benchmark: str, groups: dict[str, list[Run]]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def first_epoch_groups(benchmark: str) -> list[list[str]]:
+    """The released methods grouped by their first epoch's return, seed by seed.
+
+    That epoch is collected before any update, by the initial policy. The released scripts seed
+    torch before building their networks, so two methods at the same width (and code path)
+    start from the same weights and log the same first epoch on every seed, while another width
+    draws other weights: a group is a width the released runs shared, whatever their configs
+    say. Methods join a group when they agree on every seed both have (Exp. Replay has one)."""
+    rows = released(benchmark)
+    first = rows[rows["epoch"] == 0].pivot_table(index="algo", columns="seed", values="return")
+    groups: list[list[str]] = []
+    for algo in first.index:
+        mine = first.loc[algo].dropna()
+        for group in groups:
+            theirs = first.loc[group[0]].dropna()
+            shared = mine.index.intersection(theirs.index)
+            if len(shared) and np.allclose(mine[shared], theirs[shared], rtol=0, atol=1e-6):
+                group.append(algo)
+                break
+        else:
+            groups.append([algo])
+    return groups
+
+
 def released_band(benchmark: str, algo: str) -> tuple[pd.DataFrame, pd.DataFrame] | None:
     """(mean, std) over the paper's seeds of a released method's curve, for figures."""
     curves = released_curves(benchmark, algo)

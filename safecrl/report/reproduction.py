@@ -591,6 +591,25 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
     return tables.to_markdown(pd.DataFrame(rows))
 
 
+def first_epoch_table(env: str, groups: dict[str, list[Run]]) -> str:
+    """One row per group of released methods whose first epoch is the same on every seed (one
+    width in the released runs, ``curves.first_epoch_groups``), beside the hidden sizes of this
+    set's runs of those methods: a group whose runs here differ in width (✗) marks a method the
+    released code ran at another width than ours."""
+    rows = []
+    for members in curves.first_epoch_groups(env):
+        first = curves.released(env)
+        first = first[first["algo"].isin(members) & (first["epoch"] == 0) & first["seed"].isin(curves.PAPER_SEEDS)]
+        first = first.drop_duplicates("seed").sort_values("seed")  # the group's members agree seed by seed
+        widths = {a: "x".join(str(h) for h in curves.run_config(groups[a][0]).algo.hidden_sizes)
+                  for a in members if groups.get(a)}
+        rows.append({"released methods with the same first epoch": ", ".join(DISPLAY.get(a, a) for a in members),
+                     "first-epoch return, seeds 0-4": ", ".join(f"{r:.1f}" for r in first["return"]),
+                     "hidden sizes of our runs": ", ".join(f"{DISPLAY.get(a, a)} {w}" for a, w in widths.items()) or "-",
+                     "one width": "-" if not widths else "✓" if len(set(widths.values())) == 1 else "✗"})
+    return tables.to_markdown(pd.DataFrame(rows))
+
+
 def progress_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
     """One row per method, one column per named set: the seeds with committed results, and a last
     row with each set's number of runs."""
@@ -758,6 +777,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
             return unpublished_table(env, groups)
         if kind == "per_task":
             return per_task_table(env, groups)
+        if kind == "first_epoch":
+            return first_epoch_table(env, groups)
         if kind == "released":
             return released_section(arg, groups, figure_dir, figure_dir.name, env, draw)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
