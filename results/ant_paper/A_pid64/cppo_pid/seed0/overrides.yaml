@@ -1,0 +1,12 @@
+- env=ant
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=cppo_pid
+- seed=0
+- conventions=paper_code
+- num_envs=1
+- task_sequence.tasks=[nominal,back]
+- algo.lr_schedule_steps=8000000
+- algo.hidden_sizes=[64,64]
+- algo.batch_size=64
