@@ -133,7 +133,7 @@ def test_released_first_epochs_group_the_methods_of_one_width():
     groups = {b: curves.first_epoch_groups(b) for b in ("halfcheetah", "ant", "continual_world")}
 
     def group_of(benchmark, algo):
-        return next(g for g in groups[benchmark] if algo in g)
+        return next(members for members, _ in groups[benchmark] if algo in members)
 
     assert group_of("halfcheetah", "cpo") == ["cpo"]  # 128; every other method 32
     assert set(group_of("halfcheetah", "ppo")) >= {"ppo", "ppo_lag", "cppo_pid", "ppo_ewc", "safe_ewc", "cf_ewc"}
@@ -141,13 +141,31 @@ def test_released_first_epochs_group_the_methods_of_one_width():
     assert set(group_of("continual_world", "ppo_lag")) == {"ppo_lag", "ppo_ewc", "safe_ewc", "cf_ewc"}  # 128
     assert set(group_of("ant", "ppo_lag")) == {"ppo_lag", "cppo_pid", "ppo_ewc", "safe_ewc", "cf_ewc"}
     assert set(group_of("ant", "ppo")) == {"ppo", "exp_replay"}  # 32, Exp. Replay on PPO's numbers
+    values = dict(next(g for g in groups["ant"] if "ppo" in g[0])[1])
+    assert values[3] == pytest.approx(-480.088, abs=1e-3) and len(values) == 5  # every seed, not Exp. Replay's one
+
+
+def test_a_one_seed_method_cannot_make_full_runs_one_group(monkeypatch):
+    """Exp. Replay's released log has one seed: two full methods that agree with it there but
+    not on the other seeds must stay apart (a group is joined on every seed its methods hold)."""
+    rows = [{"algo": "a_replay", "seed": 3, "epoch": 0, "return": 5.0}]
+    rows += [{"algo": "b_full", "seed": s, "epoch": 0, "return": v} for s, v in enumerate([1.0, 2.0, 3.0, 5.0, 4.0])]
+    rows += [{"algo": "c_full", "seed": s, "epoch": 0, "return": v} for s, v in enumerate([9.0, 8.0, 7.0, 5.0, 6.0])]
+    rows += [{"algo": "d_same", "seed": s, "epoch": 0, "return": v} for s, v in enumerate([1.0, 2.0, 3.0, 5.0, 4.0])]
+    monkeypatch.setattr(curves, "released", lambda benchmark: pd.DataFrame(rows))
+    groups = [members for members, _ in curves.first_epoch_groups("toy")]
+    assert ["b_full", "d_same"] in [[m for m in g if m != "a_replay"] for g in groups]
+    assert not any({"b_full", "c_full"} <= set(g) for g in groups)
 
 
 def test_first_epoch_table_marks_a_released_group_our_runs_split_by_width():
     from safecrl.report.reproduction import first_epoch_table
     sets = runs_by_set(ROOT / "results" / "ant_paper")
-    rows = [line for line in first_epoch_table("ant", sets["P"]).splitlines() if "PPO-Lag" in line]
+    table = first_epoch_table("ant", sets["P"]).splitlines()
+    rows = [line for line in table if "PPO-Lag" in line]
     assert len(rows) == 1 and "CPPO-PID 128x128" in rows[0] and "PPO-Lag 64x64" in rows[0]
+    assert "-248.7, -357.1, -411.8, -479.4, -488.9" in rows[0]  # the released first epochs, seeds 0-4
     assert rows[0].rstrip(" |").endswith("✗")
     cheetah = first_epoch_table("halfcheetah", runs_by_set(ROOT / "results" / "halfcheetah_paper")["P"])
-    assert "✗" not in cheetah and cheetah.count("✓") == 2
+    cpo_row = next(line for line in cheetah.splitlines() if line.startswith("| CPO "))
+    assert "✗" not in cheetah and cheetah.count("✓") == 1 and cpo_row.rstrip(" |").endswith("-")

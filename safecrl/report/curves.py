@@ -203,28 +203,31 @@ def nearest_table(benchmark: str, groups: dict[str, list[Run]]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def first_epoch_groups(benchmark: str) -> list[list[str]]:
-    """The released methods grouped by their first epoch's return, seed by seed.
+def first_epoch_groups(benchmark: str) -> list[tuple[list[str], pd.Series]]:
+    """The released methods grouped by their first epoch's return, seed by seed: a list of
+    (methods, that return by seed), groups ordered by their first method's name.
 
     That epoch is collected before any update, by the initial policy. The released scripts seed
     torch before building their networks, so two methods at the same width (and code path)
     start from the same weights and log the same first epoch on every seed, while another width
     draws other weights: a group is a width the released runs shared, whatever their configs
-    say. Methods join a group when they agree on every seed both have (Exp. Replay has one)."""
+    say. A method joins a group when it agrees with every seed the group's methods hold (at
+    least one shared); methods with more seeds are placed first, so a one-seed method (Exp.
+    Replay's released log) cannot seed a group that full runs then join on that one seed."""
     rows = released(benchmark)
-    first = rows[rows["epoch"] == 0].pivot_table(index="algo", columns="seed", values="return")
-    groups: list[list[str]] = []
-    for algo in first.index:
+    first = rows[rows["epoch"] == 0].groupby(["algo", "seed"])["return"].first().unstack()
+    by_seeds = first.notna().sum(axis=1).sort_values(ascending=False, kind="stable").index
+    groups: list[tuple[list[str], pd.Series]] = []
+    for algo in by_seeds:
         mine = first.loc[algo].dropna()
-        for group in groups:
-            theirs = first.loc[group[0]].dropna()
-            shared = mine.index.intersection(theirs.index)
-            if len(shared) and np.allclose(mine[shared], theirs[shared], rtol=0, atol=1e-6):
-                group.append(algo)
+        for i, (members, values) in enumerate(groups):
+            shared = mine.index.intersection(values.index)
+            if len(shared) and np.allclose(mine[shared], values[shared], rtol=0, atol=1e-6):
+                groups[i] = (sorted([*members, algo]), values.combine_first(mine))
                 break
         else:
-            groups.append([algo])
-    return groups
+            groups.append(([algo], mine))
+    return sorted(groups, key=lambda group: group[0][0])
 
 
 def released_band(benchmark: str, algo: str) -> tuple[pd.DataFrame, pd.DataFrame] | None:

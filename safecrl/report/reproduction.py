@@ -594,19 +594,22 @@ def ablation_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> s
 def first_epoch_table(env: str, groups: dict[str, list[Run]]) -> str:
     """One row per group of released methods whose first epoch is the same on every seed (one
     width in the released runs, ``curves.first_epoch_groups``), beside the hidden sizes of this
-    set's runs of those methods: a group whose runs here differ in width (✗) marks a method the
-    released code ran at another width than ours."""
+    set's runs of those methods. "one width": ✓ where our runs of the group's methods share one
+    width, ✗ where they do not (a method the released code ran at another width than ours), -
+    where fewer than two of its methods have runs here."""
+    def width(run: Run) -> str:
+        return "x".join(str(h) for h in curves.run_config(run).algo.hidden_sizes)
+
     rows = []
-    for members in curves.first_epoch_groups(env):
-        first = curves.released(env)
-        first = first[first["algo"].isin(members) & (first["epoch"] == 0) & first["seed"].isin(curves.PAPER_SEEDS)]
-        first = first.drop_duplicates("seed").sort_values("seed")  # the group's members agree seed by seed
-        widths = {a: "x".join(str(h) for h in curves.run_config(groups[a][0]).algo.hidden_sizes)
-                  for a in members if groups.get(a)}
+    for members, first in curves.first_epoch_groups(env):
+        widths = {a: sorted({width(run) for run in groups[a]}) for a in members if groups.get(a)}
+        every = {w for ws in widths.values() for w in ws}
         rows.append({"released methods with the same first epoch": ", ".join(DISPLAY.get(a, a) for a in members),
-                     "first-epoch return, seeds 0-4": ", ".join(f"{r:.1f}" for r in first["return"]),
-                     "hidden sizes of our runs": ", ".join(f"{DISPLAY.get(a, a)} {w}" for a, w in widths.items()) or "-",
-                     "one width": "-" if not widths else "✓" if len(set(widths.values())) == 1 else "✗"})
+                     "first-epoch return, seeds 0-4": ", ".join(
+                         f"{first[s]:.1f}" if s in first.index else "-" for s in curves.PAPER_SEEDS),
+                     "hidden sizes of our runs": ", ".join(
+                         f"{DISPLAY.get(a, a)} {'/'.join(ws)}" for a, ws in widths.items()) or "-",
+                     "one width": "-" if len(widths) < 2 else "✓" if len(every) == 1 else "✗"})
     return tables.to_markdown(pd.DataFrame(rows))
 
 
