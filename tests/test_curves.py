@@ -12,7 +12,7 @@ import pytest
 from safecrl.metrics import notebook_metrics
 from safecrl.paper import paper_results
 from safecrl.report import curves
-from safecrl.report.reproduction import runs_by_set
+from safecrl.report.reproduction import first_epoch_table, runs_by_set
 
 ROOT = Path(__file__).resolve().parent.parent
 SEQ = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]
@@ -159,7 +159,6 @@ def test_a_one_seed_method_cannot_make_full_runs_one_group(monkeypatch):
 
 
 def test_first_epoch_table_marks_a_released_group_our_runs_split_by_width():
-    from safecrl.report.reproduction import first_epoch_table
     sets = runs_by_set(ROOT / "results" / "ant_paper")
     table = first_epoch_table("ant", sets["P"]).splitlines()
     rows = [line for line in table if "PPO-Lag" in line]
