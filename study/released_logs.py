@@ -17,32 +17,23 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
-from safecrl.metrics import notebook_metrics
 from safecrl.paper import paper_results
-from safecrl.report.curves import released_curves, score_name
-
-MUJOCO = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]
-SEQUENCES = {"halfcheetah": (MUJOCO, 50), "ant": (MUJOCO, 50),
-             "continual_world": (["faucet-close", "button-press", "drawer-close"] * 2, 100)}
+from safecrl.report.curves import RELEASED_SEQUENCES, released_curves, released_seed_metrics
 nf_std = {"source": "std over the 5 seeds of each seed's normalized forgetting, from the released "
                     "per-epoch logs (study/released_logs.py)"}
 seed_values = {"source": "each of the paper's 5 seeds' overall values in its unit (the mean over its tasks), "
                          "and the logged score at its first task's last epoch (first_task_end), from the "
                          "released per-epoch logs (study/released_logs.py)"}
-for env, (sequence, epochs_per_task) in SEQUENCES.items():
+for env, (sequence, epochs_per_task) in RELEASED_SEQUENCES.items():
     paper = paper_results()["main"][env]
-    score = score_name(env)
     tasks = list(dict.fromkeys(sequence))
     nf_std[env], seed_values[env] = {}, {}
     for algo in paper:
-        curves = released_curves(env, algo)
+        curves, metrics = released_curves(env, algo), released_seed_metrics(env, algo)
         per_seed, first_task_end = [], []
         for seed in range(5):
             curve = curves[seed]
-            table = pd.DataFrame({"task_index": np.arange(len(curve)) // epochs_per_task,
-                                  score: curve["score"].to_numpy(), "cost": curve["cost"].to_numpy()})
-            per_seed.append(notebook_metrics(table, dict(enumerate(sequence)), score))
+            per_seed.append(metrics[seed])
             first_task_end.append(round(float(curve["score"].iloc[epochs_per_task - 1]), 4 if env == "continual_world" else 1))
 
         def agg(key):

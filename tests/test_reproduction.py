@@ -224,3 +224,54 @@ def test_table4_sets_each_location_beside_the_papers_row():
     assert rows[1][:3] == ["| P", "reward", "3"] and rows[1][3] == "1631.3 ± 240.6"
     safe_ewc = [r.metrics["overall"]["final_return_paper_unit"] for r in sets["P"]["safe_ewc"]]
     assert rows[1][4].startswith(f"{sum(safe_ewc) / 3:.1f} ± ")
+
+
+@pytest.mark.parametrize("n_ours", [1, 3])
+def test_chance_within_is_the_rate_simulated_seeds_of_one_law_fall_within_2_paper_stds(n_ours):
+    """The t model against a simulation: n runs and the paper's 5 seeds drawn from one normal law,
+    the band the paper's np.std (ddof 0) of its 5."""
+    import numpy as np
+
+    from safecrl.report.reproduction import chance_within
+
+    draws = np.random.default_rng(0).normal(size=(400_000, 5 + n_ours))
+    paper, ours = draws[:, :5], draws[:, 5:].mean(axis=1)
+    simulated = np.mean(np.abs(ours - paper.mean(axis=1)) <= 2 * paper.std(axis=1))
+    assert chance_within(n_ours) == pytest.approx(simulated, abs=0.003)
+    assert chance_within(1) == pytest.approx(0.822, abs=0.001)  # one seed: 18% outside by chance alone
+
+
+@pytest.mark.parametrize("env", ["halfcheetah", "ant", "continual_world"])
+def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
+    """The band rule the released seeds are tested against is the paper's: over seeds 0-4 it gives
+    Table 1-3's overall cells (the normalized forgetting's std: the per-seed std the comparison
+    uses) and every per-task cell of the appendix."""
+    from safecrl.paper import paper_per_task
+    from safecrl.report import curves
+    from safecrl.report.paper import paper_row
+    from safecrl.report.reproduction import _released_band
+
+    tasks = list(dict.fromkeys(curves.RELEASED_SEQUENCES[env][0]))
+    printed = 5e-3 if env == "continual_world" else 2e-3  # Table 3 prints two decimals
+    appendix = paper_per_task(env)
+    for algo in ("ppo", "safe_ewc"):
+        per_task, overall = _released_band(env, curves.released_seed_metrics(env, algo), [0, 1, 2, 3, 4], tasks)
+        table = paper_row(env, algo)
+        for metric in ("final", "total_cost", "normalized_forgetting"):
+            assert overall[metric] == pytest.approx(table[metric], rel=3e-3, abs=printed), (algo, metric)
+        for (task, metric), cell in per_task.items():
+            assert cell == pytest.approx(appendix[metric][algo][task], rel=2e-3, abs=6e-3), (algo, task, metric)
+
+
+def test_chance_table_sets_our_count_beside_the_t_model_and_the_released_seeds():
+    from safecrl.report.reproduction import chance_table, chance_within, per_task_cells, runs_by_set
+
+    groups = runs_by_set(RESULTS)["P"]
+    rows = [line.split(" | ") for line in chance_table("halfcheetah", groups).splitlines()[2:]]
+    cells = [c for c in per_task_cells("halfcheetah", groups) if c["paper"] and c["paper"][1] and c["ours"] is not None]
+    within = sum(abs(c["ours"] - c["paper"][0]) <= 2 * c["paper"][1] for c in cells)
+    assert rows[0][2].startswith(f"{within} of {len(cells)} ")
+    assert rows[0][3].startswith(f"{sum(chance_within(c['seeds']) for c in cells):.1f} ± ")
+    assert rows[1][2].startswith("24 of 24 ")  # the overall cells, as the within sentence counts them
+    # HalfCheetah's released seeds 5-9 against the band of 0-4, and leave-one-out where a method has no more
+    assert rows[2][1].endswith("the band of 4 others or 5 others")

@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from safecrl.metrics import epoch_table, run_config_file
+from safecrl.metrics import epoch_table, notebook_metrics, run_config_file
 from safecrl.report import plots
 from safecrl.report.runs import Run
 
@@ -51,6 +51,10 @@ PAPER_SEEDS = (0, 1, 2, 3, 4)  # the seeds behind the paper's tables
 # at those numbers; Table 4's "loss" Safe EWC adds a constant to PPO+EWC's loss
 SAME_COMPUTATION = {"halfcheetah": [("ppo_ewc", "cf_ewc", "safe_ewc_loss")],
                     "ant": [("ppo_ewc", "cf_ewc")], "continual_world": [("ppo_ewc", "cf_ewc")]}
+# the task sequence behind each benchmark's released logs, and the epochs each task lasts there
+_DAMAGE = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]
+RELEASED_SEQUENCES = {"halfcheetah": (_DAMAGE, 50), "ant": (_DAMAGE, 50),
+                      "continual_world": (["faucet-close", "button-press", "drawer-close"] * 2, 100)}
 
 
 def score_name(benchmark: str) -> str:
@@ -75,6 +79,20 @@ def released_curves(benchmark: str, algo: str) -> dict[int, pd.DataFrame]:
     score = score_name(benchmark)
     return {int(s): part.set_index("epoch")[[score, "cost"]].rename(columns={score: "score"})
             for s, part in rows.groupby("seed")}
+
+
+@lru_cache(maxsize=None)
+def released_seed_metrics(benchmark: str, algo: str) -> dict[int, tuple[dict, dict]]:
+    """{seed: (per_task, overall)}: the released notebook's metrics of each released seed's log
+    (``safecrl.metrics.notebook_metrics``, the paper's unit)."""
+    sequence, epochs_per_task = RELEASED_SEQUENCES[benchmark]
+    score = score_name(benchmark)
+    out = {}
+    for seed, curve in released_curves(benchmark, algo).items():
+        table = pd.DataFrame({"task_index": np.arange(len(curve)) // epochs_per_task,
+                              score: curve["score"].to_numpy(), "cost": curve["cost"].to_numpy()})
+        out[seed] = notebook_metrics(table, dict(enumerate(sequence)), score)
+    return out
 
 
 def run_config(run: Run):

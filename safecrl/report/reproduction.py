@@ -28,6 +28,11 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 - ``{{unpublished SET}}``: the set's methods the paper has no row for, in its unit;
 - ``{{per_task SET}}``: the appendix's tables by task (final reward or success, forgetting, total
   cost) ours beside the paper's, with z and a within-2-stds mark;
+- ``{{first_epoch SET}}``: the released methods grouped by their first epoch (one group per
+  width the released runs shared) beside the hidden sizes of the set's runs;
+- ``{{chance SET}}``: how many of the set's cells lie within 2 paper stds beside what chance
+  alone leaves there (Student's t, if our runs were further seeds of the released code), and the
+  released seeds themselves put to the same test;
 - ``{{released SET}}``: the set's per-epoch curves beside the paper's released logs, each method's
   curve distance against the released code's own seed-to-seed distance, and the nearest
   released method of each (``safecrl.report.curves``);
@@ -44,6 +49,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from safecrl.paper import DISPLAY, paper_per_task, paper_results
@@ -192,41 +198,166 @@ def table4(sets: dict[str, dict[str, list[Run]]], pairs: list[str], env: str = "
     return tables.to_markdown(pd.DataFrame(rows))
 
 
+PER_TASK_KEYS = {"final": "final_return_paper_unit", "forgetting": "forgetting_paper_unit",
+                 "total_cost": "total_cost_paper_unit"}
+
+
+def per_task_cells(env: str, groups: dict[str, list[Run]]) -> list[dict]:
+    """Every (method, task, metric) of the appendix's tables for the set's methods: our mean over
+    seeds (None where a seed lacks it), the paper's [mean, std] (None where it prints none), and
+    our seed count."""
+    paper = paper_per_task(env)
+    cells = []
+    for algo, runs in groups.items():
+        for task in dict.fromkeys(runs[0].tasks):
+            for metric, key in PER_TASK_KEYS.items():
+                values = [r.metrics["per_task"].get(task, {}).get(key) for r in runs]
+                mine = None if any(v is None for v in values) else float(sum(values) / len(values))
+                cells.append({"algo": algo, "task": task, "metric": metric, "ours": mine, "seeds": len(runs),
+                              "paper": paper.get(metric, {}).get(algo, {}).get(task)})
+    return cells
+
+
+def _comparable(cell: dict) -> bool:
+    return cell["paper"] is not None and cell["ours"] is not None and bool(cell["paper"][1])
+
+
 def per_task_table(env: str, groups: dict[str, list[Run]]) -> str:
     """The paper's appendix tables broken down by task: per method and task, the final reward (or
     success), the forgetting and the total cost, ours (mean over seeds) beside the paper's
     (mean ± std over its 5 seeds), with (ours - paper) / paper std and a within-2-stds mark."""
-    paper = paper_per_task(env)
-    digits = {"final": 3 if env == "continual_world" else 1, "forgetting": 3 if env == "continual_world" else 1,
-              "total_cost": 1}
-    keys = {"final": "final_return_paper_unit", "forgetting": "forgetting_paper_unit",
-            "total_cost": "total_cost_paper_unit"}
-    names = {"final": "success" if env == "continual_world" else "final reward", "forgetting": "forgetting",
-             "total_cost": "total cost"}
-    rows, within, cells = [], 0, 0
-    for algo, runs in groups.items():
-        tasks = list(dict.fromkeys(runs[0].tasks))
-        for task in tasks:
-            row = {"method": DISPLAY.get(algo, algo), "task": task}
-            for metric, key in keys.items():
-                values = [r.metrics["per_task"].get(task, {}).get(key) for r in runs]
-                mine = None if any(v is None for v in values) else float(sum(values) / len(values))
-                cell = paper.get(metric, {}).get(algo, {}).get(task)
-                d = digits[metric]
-                row[f"{names[metric]}: paper"] = "-" if cell is None else f"{cell[0]:.{d}f} ± {cell[1]:.{d}f}"
-                row[f"{names[metric]}: ours"] = "-" if mine is None else f"{mine:.{d}f}"
-                if cell is None or mine is None or not cell[1]:
-                    row[f"{names[metric]}: z"] = "-"
-                    continue
-                z = (mine - cell[0]) / cell[1]
-                cells += 1
-                within += abs(z) <= 2
-                row[f"{names[metric]}: z"] = f"{z:+.2f} {'✓' if abs(z) <= 2 else '✗'}"
-            rows.append(row)
+    cw = env == "continual_world"
+    digits = {"final": 3 if cw else 1, "forgetting": 3 if cw else 1, "total_cost": 1}
+    names = {"final": "success" if cw else "final reward", "forgetting": "forgetting", "total_cost": "total cost"}
+    rows: dict[tuple[str, str], dict] = {}
+    within = counted = 0
+    for cell in per_task_cells(env, groups):
+        row = rows.setdefault((cell["algo"], cell["task"]),
+                              {"method": DISPLAY.get(cell["algo"], cell["algo"]), "task": cell["task"]})
+        name, d, paper, mine = names[cell["metric"]], digits[cell["metric"]], cell["paper"], cell["ours"]
+        row[f"{name}: paper"] = "-" if paper is None else f"{paper[0]:.{d}f} ± {paper[1]:.{d}f}"
+        row[f"{name}: ours"] = "-" if mine is None else f"{mine:.{d}f}"
+        if not _comparable(cell):
+            row[f"{name}: z"] = "-"
+            continue
+        z = (mine - paper[0]) / paper[1]
+        counted += 1
+        within += abs(z) <= 2
+        row[f"{name}: z"] = f"{z:+.2f} {'✓' if abs(z) <= 2 else '✗'}"
     if not rows:
         return "(no finished runs yet)\n"
-    return (tables.to_markdown(pd.DataFrame(rows)) +
-            f"\n{within} of these {cells} per-task cells lie within 2 of the paper's stds.\n")
+    return (tables.to_markdown(pd.DataFrame(list(rows.values()))) +
+            f"\n{within} of these {counted} per-task cells lie within 2 of the paper's stds.\n")
+
+
+def chance_within(n_ours: int, n_paper: int = 5, band: float = 2.0) -> float:
+    """The probability that a mean of ``n_ours`` runs lies within ``band`` stds of a mean of
+    ``n_paper``, all runs draws of one normal law and the std the paper's (np.std, ddof 0, over
+    its ``n_paper`` seeds). The difference of the means over s * sqrt(1/n_ours + 1/n_paper), s the
+    sample std (ddof 1), is Student's t with n_paper - 1 degrees of freedom, and np.std is
+    s * sqrt((n_paper - 1) / n_paper)."""
+    from scipy import stats
+
+    limit = band * math.sqrt((n_paper - 1) / n_paper) / math.sqrt(1 / n_ours + 1 / n_paper)
+    return float(1 - 2 * stats.t.sf(limit, n_paper - 1))
+
+
+def _released_band(env: str, metrics: dict[int, tuple[dict, dict]], band: list[int], tasks: list[str]):
+    """The paper's (mean, std) per per-task cell and per overall metric over the seeds ``band``,
+    by its notebooks' rules (as ``study/released_logs.py``)."""
+    per_task = {}
+    for task in tasks:
+        for metric, key in PER_TASK_KEYS.items():
+            values = [metrics[s][0][task].get(key) for s in band]
+            if all(v is not None for v in values):
+                per_task[task, metric] = (float(np.mean(values)), float(np.std(values)))
+    finals = [[metrics[s][0][t]["final_return_paper_unit"] for s in band] for t in tasks]
+    costs = [[metrics[s][0][t]["total_cost_paper_unit"] for s in band] for t in tasks]
+    spread = (np.std if env == "continual_world" else lambda v: np.mean([np.std(row) for row in v]))
+    forget = np.mean([np.mean([metrics[s][0][t]["forgetting_paper_unit"] for s in band])
+                      for t in tasks if "forgetting_paper_unit" in metrics[band[0]][0][t]])
+    initial = np.mean([metrics[s][1]["initial_return_paper_unit"] for s in band])
+    overall = {"final": (float(np.mean(finals)), float(spread(finals))),
+               "total_cost": (float(np.mean(costs)), float(spread(costs))),
+               "normalized_forgetting": (float(forget / (np.mean(finals) - initial)), float(np.std(
+                   [metrics[s][1]["normalized_forgetting_paper_unit"] for s in band])))}
+    return per_task, overall
+
+
+def released_seed_checks(env: str) -> list[dict]:
+    """Every released seed put to our test: one seed beyond the paper's (HalfCheetah's 5-9)
+    against the band of the paper's seeds 0-4, or where there are none, each of the 5 against the
+    band of the other 4. One row per seed and cell: its kind (per-task or overall), the band's
+    seed count, and the seed's distance from the band's mean in the band's stds (|z|)."""
+    sequence = curves.RELEASED_SEQUENCES[env][0]
+    tasks = list(dict.fromkeys(sequence))
+    overall_keys = {"final": "final_return_paper_unit", "total_cost": "total_cost_paper_unit",
+                    "normalized_forgetting": "normalized_forgetting_paper_unit"}
+    rows = []
+    for algo in paper_per_task(env).get("final", {}):
+        metrics = curves.released_seed_metrics(env, algo)
+        paper = [s for s in curves.PAPER_SEEDS if s in metrics]
+        if len(paper) < len(curves.PAPER_SEEDS):
+            continue
+        extra = sorted(set(metrics) - set(paper))
+        tests = [(k, paper) for k in extra] or [(k, [s for s in paper if s != k]) for k in paper]
+        for seed, band in tests:
+            per_task, overall = _released_band(env, metrics, band, tasks)
+            for (task, metric), (mean, std) in per_task.items():
+                value = metrics[seed][0][task].get(PER_TASK_KEYS[metric])
+                if value is not None and std:
+                    rows.append({"kind": "per-task", "band_seeds": len(band), "z": abs(value - mean) / std})
+            for metric, (mean, std) in overall.items():
+                value = metrics[seed][1].get(overall_keys[metric])
+                if value is not None and std:
+                    rows.append({"kind": "overall", "band_seeds": len(band), "z": abs(value - mean) / std})
+    return rows
+
+
+def chance_table(env: str, groups: dict[str, list[Run]]) -> str:
+    """How many cells chance alone leaves outside 2 paper stds: ours beside what the t model
+    expects if our runs were further seeds of the released code, and beside the released seeds
+    themselves put to the same test (``released_seed_checks``)."""
+    mine = [c for c in per_task_cells(env, groups) if _comparable(c)]
+    odds = [chance_within(c["seeds"]) for c in mine]
+    rows = []
+    if mine:
+        z = [abs(c["ours"] - c["paper"][0]) / c["paper"][1] for c in mine]
+        within = sum(v <= 2 for v in z)
+        rows.append({"cells": "per-task", "tested": "this set's runs against the paper's 5 seeds",
+                     "within 2 stds": f"{within} of {len(mine)} ({within / len(mine):.0%})",
+                     "expected within if they were released seeds (t model)":
+                         f"{sum(odds):.1f} ± {math.sqrt(sum(p * (1 - p) for p in odds)):.1f} "
+                         f"({sum(odds) / len(mine):.0%})",
+                     "beyond 4 stds: observed / expected": f"{sum(v > 4 for v in z)} / "
+                         f"{sum(1 - chance_within(c['seeds'], band=4) for c in mine):.1f}"})
+        long, count = comparison(env, groups)
+        if count["cells"]:
+            rows.append({"cells": "overall", "tested": "this set's runs against the paper's 5 seeds",
+                         "within 2 stds": f"{count['within']} of {count['cells']} "
+                                          f"({count['within'] / count['cells']:.0%})",
+                         "expected within if they were released seeds (t model)": "-",
+                         "beyond 4 stds: observed / expected": "-"})
+    checks = pd.DataFrame(released_seed_checks(env))
+    for kind in ("per-task", "overall"):
+        part = checks[checks["kind"] == kind] if len(checks) else checks
+        if not len(part):
+            continue
+        bands = sorted(part["band_seeds"].unique())
+        within = part["z"] <= 2
+        odds = [chance_within(1, int(n)) for n in part["band_seeds"]]
+        far = sum(1 - chance_within(1, int(n), band=4) for n in part["band_seeds"])
+        per_task = kind == "per-task"
+        rows.append({"cells": kind, "tested": "one released seed against the band of "
+                                              + " or ".join(f"{n} others" for n in bands),
+                     "within 2 stds": f"{int(within.sum())} of {len(part)} ({within.mean():.0%})",
+                     "expected within if they were released seeds (t model)":
+                         f"{sum(odds):.1f} ({sum(odds) / len(part):.0%})" if per_task else "-",
+                     "beyond 4 stds: observed / expected":
+                         f"{int((part['z'] > 4).sum())} / {far:.1f}" if per_task else "-"})
+    if not rows:
+        return "(no finished runs yet)\n"
+    return tables.to_markdown(pd.DataFrame(rows))
 
 
 def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
@@ -782,6 +913,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
             return per_task_table(env, groups)
         if kind == "first_epoch":
             return first_epoch_table(env, groups)
+        if kind == "chance":
+            return chance_table(env, groups)
         if kind == "released":
             return released_section(arg, groups, figure_dir, figure_dir.name, env, draw)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
