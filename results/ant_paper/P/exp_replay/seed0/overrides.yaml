@@ -1,0 +1,8 @@
+- env=ant
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=exp_replay
+- seed=0
+- conventions=paper_code
+- num_envs=1
