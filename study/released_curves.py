@@ -8,6 +8,12 @@ method (safecrl's algo names), seed and epoch, (epoch k ends at (k + 1) x 20,000
 shaping added back, ``5 * EpCost``, as the released notebooks do), cost, success (Continual
 World) and the epoch's wall time (``Time/Total``). ``safecrl.report.curves`` sets our runs
 beside these curves.
+
+Exp. Replay's runs on Ant and Continual World mostly ended early (the paper: out of memory), and
+``code/results`` holds only the seed that finished. The others' logs are in the repository's
+``runs/`` folder (``ATTEMPTS``): each seed's longest ``progress.csv`` is stored too, its rows
+marked ``source=runs`` (``source=results`` for the rest), so the curves of the paper's tables
+stay what ``code/results`` holds.
 """
 import io
 import subprocess
@@ -21,24 +27,45 @@ BENCHMARKS = {"halfcheetah": "cheetah", "ant": "ant", "continual_world": "cw"}
 NAMES = {"cppo": "cppo_pid", "clear": "exp_replay", "ppo_ewc_cost": "safe_ewc",
          "ewc_cost_loss": "safe_ewc_loss"}
 SHAPED = ("safe_ewc",)  # logged returns include - 5 * cost
+# (benchmark, algo): the runs/ folder of each seed's attempts, where code/results lacks the seed
+ATTEMPTS = {("ant", "exp_replay"): "runs/ant_clear_{seed}/",
+            ("continual_world", "exp_replay"): "runs/cw_clear_newhyper_{seed}/"}
+
+
+def _log(clone: str, path: str) -> pd.DataFrame:
+    text = subprocess.run(["git", "-C", clone, "show", f"HEAD:{path}"], capture_output=True,
+                          text=True, check=True).stdout
+    return pd.read_csv(io.StringIO(text)) if text.strip() else pd.DataFrame()
+
+
+def _rows(benchmark: str, algo: str, seed: int, log: pd.DataFrame, source: str) -> pd.DataFrame:
+    ret = log["Metrics/EpRet"] + (5 * log["Metrics/EpCost"] if algo in SHAPED else 0)
+    return pd.DataFrame({
+        "benchmark": benchmark, "algo": algo, "seed": seed, "epoch": range(len(log)),
+        "return": ret.round(3), "cost": log["Metrics/EpCost"].round(4),
+        "success": log.get("Metrics/EpSuccess", pd.Series(float("nan"), index=log.index)).round(5),
+        "wall_s": log["Time/Total"].round(1), "source": source})
 
 
 def main(clone: str) -> None:
-    listing = subprocess.run(["git", "-C", clone, "ls-tree", "-r", "--name-only", "HEAD", "code/results"],
+    listing = subprocess.run(["git", "-C", clone, "ls-tree", "-r", "--name-only", "HEAD", "code/results", "runs"],
                              capture_output=True, text=True, check=True).stdout.split()
     frames = []
     for benchmark, folder in BENCHMARKS.items():
         for path in sorted(p for p in listing if p.startswith(f"code/results/{folder}/") and p.endswith(".csv")):
             stem, seed = Path(path).stem.rsplit("_", 1)
             algo = NAMES.get(stem, stem)
-            text = subprocess.run(["git", "-C", clone, "show", f"HEAD:{path}"], capture_output=True,
-                                  text=True, check=True).stdout
-            log = pd.read_csv(io.StringIO(text))
-            ret = log["Metrics/EpRet"] + (5 * log["Metrics/EpCost"] if algo in SHAPED else 0)
-            frames.append(pd.DataFrame({
-                "benchmark": benchmark, "algo": algo, "seed": int(seed), "epoch": range(len(log)),
-                "return": ret.round(3), "cost": log["Metrics/EpCost"].round(4), "success": log.get("Metrics/EpSuccess", pd.Series(float("nan"), index=log.index)).round(5),
-                "wall_s": log["Time/Total"].round(1)}))
+            frames.append(_rows(benchmark, algo, int(seed), _log(clone, path), "results"))
+    stored = {(f["benchmark"].iloc[0], f["algo"].iloc[0], int(f["seed"].iloc[0])) for f in frames}
+    for (benchmark, algo), folder in ATTEMPTS.items():
+        for seed in range(5):
+            if (benchmark, algo, seed) in stored:
+                continue
+            logs = [_log(clone, p) for p in listing
+                    if p.startswith(folder.format(seed=seed)) and p.endswith("progress.csv")]
+            longest = max(logs, key=len, default=pd.DataFrame())
+            if len(longest):
+                frames.append(_rows(benchmark, algo, seed, longest, "runs"))
     table = pd.concat(frames, ignore_index=True)
     out = Path(__file__).resolve().parent.parent / "safecrl" / "data" / "released_curves.csv.gz"
     table.to_csv(out, index=False, compression={"method": "gzip", "mtime": 0})

@@ -168,3 +168,18 @@ def test_first_epoch_table_marks_a_released_group_our_runs_split_by_width():
     cheetah = first_epoch_table("halfcheetah", runs_by_set(ROOT / "results" / "halfcheetah_paper")["P"])
     cpo_row = next(line for line in cheetah.splitlines() if line.startswith("| CPO "))
     assert "✗" not in cheetah and cheetah.count("✓") == 1 and cpo_row.rstrip(" |").endswith("-")
+
+
+def test_released_exp_replay_attempts_are_kept_apart_from_the_logs_behind_the_tables():
+    """Exp. Replay's Ant runs mostly ended early: code/results holds seed 3 (the one that finished,
+    400 epochs), the released runs/ folder the others as far as they got. The tables' curves are
+    code/results' alone; the attempts come only when asked for."""
+    assert sorted(curves.released_curves("ant", "exp_replay")) == [3]
+    attempts = curves.released_curves("ant", "exp_replay", attempts=True)
+    assert {seed: len(c) for seed, c in attempts.items()} == {0: 123, 1: 104, 2: 147, 3: 400, 4: 281}
+    assert attempts[3].equals(curves.released_curves("ant", "exp_replay")[3])
+    assert set(curves.released("ant")["source"]) == {"results"}
+    # a figure's band is the mean over the seeds that logged each epoch
+    mean, std = curves.released_band("ant", "exp_replay")
+    assert mean["score"].iloc[0] == pytest.approx(np.mean([c["score"].iloc[0] for c in attempts.values()]))
+    assert mean["score"].iloc[399] == pytest.approx(attempts[3]["score"].iloc[399]) and std["score"].iloc[399] == 0

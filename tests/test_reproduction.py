@@ -249,13 +249,13 @@ def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
     from safecrl.paper import paper_per_task
     from safecrl.report import curves
     from safecrl.report.paper import paper_row
-    from safecrl.report.reproduction import _released_band
+    from safecrl.report.reproduction import _paper_band
 
     tasks = list(dict.fromkeys(curves.RELEASED_SEQUENCES[env][0]))
     printed = 5e-3 if env == "continual_world" else 2e-3  # Table 3 prints two decimals
     appendix = paper_per_task(env)
     for algo in ("ppo", "safe_ewc"):
-        per_task, overall = _released_band(env, curves.released_seed_metrics(env, algo), [0, 1, 2, 3, 4], tasks)
+        per_task, overall = _paper_band(env, curves.released_seed_metrics(env, algo), [0, 1, 2, 3, 4], tasks)
         table = paper_row(env, algo)
         for metric in ("final", "total_cost", "normalized_forgetting"):
             assert overall[metric] == pytest.approx(table[metric], rel=3e-3, abs=printed), (algo, metric)
@@ -275,3 +275,19 @@ def test_chance_table_sets_our_count_beside_the_t_model_and_the_released_seeds()
     assert rows[1][2].startswith("24 of 24 ")  # the overall cells, as the within sentence counts them
     # HalfCheetah's released seeds 5-9 against the band of 0-4, and leave-one-out where a method has no more
     assert rows[2][1].endswith("the band of 4 others or 5 others")
+
+
+def test_attempts_table_sets_each_released_exp_replay_seed_beside_ours_at_its_visit_ends():
+    from safecrl.report import curves
+    from safecrl.report.reproduction import attempts_table, runs_by_set
+
+    groups = runs_by_set(ROOT / "results" / "ant_paper")["P"]
+    rows = {r[1]: r for r in (line.split(" | ") for line in attempts_table("ant", groups).splitlines()[2:])}
+    assert list(rows) == [f"released seed {s}" for s in range(5)] + ["ours, seed 0"]  # only the method without a paper row
+    logs = curves.released_curves("ant", "exp_replay", attempts=True)
+    assert rows["released seed 1"][2:6] == ["104", f"{logs[1]['score'].iloc[49]:.0f}", f"{logs[1]['score'].iloc[99]:.0f}", "-"]
+    finished = curves.released_seed_metrics("ant", "exp_replay")[3][1]
+    assert rows["released seed 3"][-3] == f"{finished['final_return_paper_unit']:.0f}"
+    ours = groups["exp_replay"][0]
+    assert rows["ours, seed 0"][10] == f"{curves.run_curve(ours)['score'].iloc[399]:.0f}"
+    assert rows["ours, seed 0"][-3] == f"{ours.metrics['overall']['final_return_paper_unit']:.0f}"

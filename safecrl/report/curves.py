@@ -66,15 +66,20 @@ def _released_table() -> pd.DataFrame:
     return pd.read_csv(RELEASED)
 
 
-def released(benchmark: str) -> pd.DataFrame:
-    """The released per-epoch rows of one benchmark: algo, seed, epoch, return, cost, success, wall_s."""
+def released(benchmark: str, attempts: bool = False) -> pd.DataFrame:
+    """The released per-epoch rows of one benchmark: algo, seed, epoch, return, cost, success,
+    wall_s, source. Those of ``code/results``, the logs behind the paper's tables; with
+    ``attempts``, also the runs that ended early and were kept only in the released ``runs/``
+    folder (Exp. Replay's on Ant and Continual World: ``study/released_curves.py``)."""
     table = _released_table()
-    return table[table["benchmark"] == benchmark]
+    rows = table[table["benchmark"] == benchmark]
+    return rows if attempts else rows[rows["source"] == "results"]
 
 
-def released_curves(benchmark: str, algo: str) -> dict[int, pd.DataFrame]:
-    """{seed: DataFrame(score, cost) indexed by epoch} of one released method."""
-    rows = released(benchmark)
+def released_curves(benchmark: str, algo: str, attempts: bool = False) -> dict[int, pd.DataFrame]:
+    """{seed: DataFrame(score, cost) indexed by epoch} of one released method (``attempts``: as
+    ``released``)."""
+    rows = released(benchmark, attempts)
     rows = rows[rows["algo"] == algo]
     score = score_name(benchmark)
     return {int(s): part.set_index("epoch")[[score, "cost"]].rename(columns={score: "score"})
@@ -249,8 +254,9 @@ def first_epoch_groups(benchmark: str) -> list[tuple[list[str], pd.Series]]:
 
 
 def released_band(benchmark: str, algo: str) -> tuple[pd.DataFrame, pd.DataFrame] | None:
-    """(mean, std) over the paper's seeds of a released method's curve, for figures."""
-    curves = released_curves(benchmark, algo)
+    """(mean, std) over the paper's seeds of a released method's curve, for figures: per epoch,
+    over the seeds that logged it (runs that ended early included)."""
+    curves = released_curves(benchmark, algo, attempts=True)
     paper = [curves[s] for s in PAPER_SEEDS if s in curves]
     if not paper:
         return None

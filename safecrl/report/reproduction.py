@@ -26,6 +26,9 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   LOSS) or in the reward (set REWARD), one pair of sets per convention set;
 - ``{{table5 SET}}``: the paper's Table 5 block (PPO, +EWC, +EWC+Cost Fisher, +EWC+Safe Reward);
 - ``{{unpublished SET}}``: the set's methods the paper has no row for, in its unit;
+- ``{{attempts SET}}``: the released runs of the set's methods without a paper row (Exp.
+  Replay's, most ended early), seed by seed beside ours: score at each visit's end, and the
+  paper-unit values of those that finished;
 - ``{{per_task SET}}``: the appendix's tables by task (final reward or success, forgetting, total
   cost) ours beside the paper's, with z and a within-2-stds mark;
 - ``{{first_epoch SET}}``: the released methods grouped by their first epoch (one group per
@@ -137,6 +140,40 @@ def unpublished_table(env: str, groups: dict[str, list[Run]]) -> str:
     World: out of memory there): their values in the paper's unit, the first published."""
     return _metric_rows(env, {DISPLAY.get(algo, algo): runs for algo, runs in groups.items()
                               if paper_row(env, algo) is None}, "(no finished runs of such a method yet)\n")
+
+
+def attempts_table(env: str, groups: dict[str, list[Run]]) -> str:
+    """The released runs of the set's methods that the paper's table has no row for (Exp.
+    Replay's, most ended early), seed by seed beside ours: the epochs each logged, its logged
+    score at the last epoch of each task visit it reached, and for a log that reached the end,
+    its values in the paper's unit."""
+    sequence, epochs_per_task = curves.RELEASED_SEQUENCES[env]
+    ends = [(i + 1) * epochs_per_task - 1 for i in range(len(sequence))]
+    cw = env == "continual_world"
+    d = 3 if cw else 0
+    score = "success rate" if cw else "final reward"
+    rows = []
+    for algo, runs in groups.items():
+        if paper_row(env, algo) is not None:
+            continue
+        logs = curves.released_curves(env, algo, attempts=True)
+        finished = curves.released_seed_metrics(env, algo)
+        entries = [(f"released seed {seed}", curve, finished.get(seed, (None, None))[1] if len(curve) > ends[-1]
+                    else None) for seed, curve in sorted(logs.items())]
+        entries += [(f"ours, seed {run.seed}", curves.run_curve(run), run.metrics["overall"]) for run in runs]
+        for label, curve, overall in entries:
+            row = {"method": DISPLAY.get(algo, algo), "run": label, "epochs": len(curve)}
+            for i, (task, end) in enumerate(zip(sequence, ends)):
+                row[f"{i + 1}: {task}"] = f"{curve['score'].iloc[end]:.{d}f}" if end < len(curve) else "-"
+            for name, key, digits in ((f"{score} (paper unit)", "final_return_paper_unit", d),
+                                      ("norm. forgetting", "normalized_forgetting_paper_unit", 3),
+                                      ("total cost (paper unit)", "total_cost_paper_unit", 0)):
+                value = None if overall is None else overall.get(key)
+                row[name] = "-" if value is None else f"{value:.{digits}f}"
+            rows.append(row)
+    if not rows:
+        return "(no finished runs of such a method yet)\n"
+    return tables.to_markdown(pd.DataFrame(rows))
 
 
 def comparison_table(env: str, sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
@@ -262,7 +299,7 @@ def chance_within(n_ours: int, n_paper: int = 5, band: float = 2.0) -> float:
     return float(1 - 2 * stats.t.sf(limit, n_paper - 1))
 
 
-def _released_band(env: str, metrics: dict[int, tuple[dict, dict]], band: list[int], tasks: list[str]):
+def _paper_band(env: str, metrics: dict[int, tuple[dict, dict]], band: list[int], tasks: list[str]):
     """The paper's (mean, std) per per-task cell and per overall metric over the seeds ``band``,
     by its notebooks' rules (as ``study/released_logs.py``)."""
     per_task = {}
@@ -302,7 +339,7 @@ def released_seed_checks(env: str) -> list[dict]:
         extra = sorted(set(metrics) - set(paper))
         tests = [(k, paper) for k in extra] or [(k, [s for s in paper if s != k]) for k in paper]
         for seed, band in tests:
-            per_task, overall = _released_band(env, metrics, band, tasks)
+            per_task, overall = _paper_band(env, metrics, band, tasks)
             for (task, metric), (mean, std) in per_task.items():
                 value = metrics[seed][0][task].get(PER_TASK_KEYS[metric])
                 if value is not None and std:
@@ -893,7 +930,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
         if kind == "sweep":
             return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name, draw)
         if not groups:
-            return {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
+            return {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "", "attempts": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
                 kind, "(no finished runs of this set yet)\n")
         if kind == "table":
             return wide_table(env, groups)[0]
@@ -915,6 +952,8 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
             return first_epoch_table(env, groups)
         if kind == "chance":
             return chance_table(env, groups)
+        if kind == "attempts":
+            return attempts_table(env, groups)
         if kind == "released":
             return released_section(arg, groups, figure_dir, figure_dir.name, env, draw)
         raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
