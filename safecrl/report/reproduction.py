@@ -612,8 +612,9 @@ def released_section(set_name: str, groups: dict[str, list[Run]], folder: Path, 
         "method": [DISPLAY.get(m, m) for m in dist["method"]], "seeds": dist["seeds"],
         "distance to the released mean": dist["distance"].map("{:.3f}".format),
         f"its {curves.score_name(env)} / cost parts": [f"{a:.3f} / {b:.3f}" for a, b in zip(dist["score part"], dist["cost part"])],
-        "released seed-to-seed (mean, max)": [f"{a:.3f}, {b:.3f}" for a, b in zip(dist["released seed-to-seed"], dist["released max"])],
-        "ratio": dist["ratio"].map("{:.2f}".format)})
+        "released seed-to-seed (mean, max)": [  # none where the released logs hold one seed
+            "-" if pd.isna(a) else f"{a:.3f}, {b:.3f}" for a, b in zip(dist["released seed-to-seed"], dist["released max"])],
+        "ratio": dist["ratio"].map(lambda v: "-" if pd.isna(v) else f"{v:.2f}")})
     nearest = pd.DataFrame({
         "method": [DISPLAY.get(m, m) for m in near["method"]],
         "nearest released method": [DISPLAY.get(m, m) for m in near["nearest released"]],
