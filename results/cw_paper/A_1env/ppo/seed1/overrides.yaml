@@ -1,0 +1,10 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=ppo
+- seed=1
+- conventions=paper_code
+- num_envs=1
+- task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]
+- algo.lr_schedule_steps=12000000
