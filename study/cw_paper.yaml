@@ -22,7 +22,7 @@ sets:
   # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,
   # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting, with set P's
   # learning rate at every step (its linear decay over the full 12M steps, not over these 8M)
-  A_1env:  # seed 1: whether seed 0's slow relearning of faucet-close is chance
+  A_1env:  # seed 1: whether seed 0's slow relearning of faucet-close is chance (it relearns)
     seeds: [0, 1]
     algos: [ppo]
     overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
