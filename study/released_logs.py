@@ -16,9 +16,9 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 from safecrl.paper import paper_results
 from safecrl.report.curves import RELEASED_SEQUENCES, released_curves, released_seed_metrics
+from safecrl.report.reproduction import paper_band
 nf_std = {"source": "std over the 5 seeds of each seed's normalized forgetting, from the released "
                     "per-epoch logs (study/released_logs.py)"}
 seed_values = {"source": "each of the paper's 5 seeds' overall values in its unit (the mean over its tasks), "
@@ -36,17 +36,10 @@ for env, (sequence, epochs_per_task) in RELEASED_SEQUENCES.items():
             per_seed.append(metrics[seed])
             first_task_end.append(round(float(curve["score"].iloc[epochs_per_task - 1]), 4 if env == "continual_world" else 1))
 
-        def agg(key):
-            values = [[p[0][t][key] for p in per_seed] for t in tasks]
-            # the MuJoCo notebooks' +-: the mean over tasks of the std over seeds; the CW
-            # notebook's: one std over every (task, seed) value
-            std = np.std(values) if env == "continual_world" else np.mean([np.std(v) for v in values])
-            return round(float(np.mean(values)), 3), round(float(std), 3)
-        final, cost = agg("final_return_paper_unit"), agg("total_cost_paper_unit")
-        forget = np.mean([np.mean([p[0][t]["forgetting_paper_unit"] for p in per_seed]) for t in tasks])
-        initial = np.mean([p[1]["initial_return_paper_unit"] for p in per_seed])
-        nf = forget / (np.mean([np.mean([p[0][t]["final_return_paper_unit"] for p in per_seed]) for t in tasks]) - initial)
-        nf_std[env][algo] = round(float(np.std([p[1]["normalized_forgetting_paper_unit"] for p in per_seed])), 4)
+        _, overall = paper_band(env, dict(enumerate(per_seed)), list(range(5)), tasks)
+        final, cost = (tuple(round(v, 3) for v in overall[key]) for key in ("final", "total_cost"))
+        nf = overall["normalized_forgetting"][0]
+        nf_std[env][algo] = round(overall["normalized_forgetting"][1], 4)
         seed_values[env][algo] = {short: [round(float(p[1][key]), 4) for p in per_seed] for short, key in (
             ("final", "final_return_paper_unit"), ("normalized_forgetting", "normalized_forgetting_paper_unit"),
             ("total_cost", "total_cost_paper_unit"))}

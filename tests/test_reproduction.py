@@ -249,13 +249,13 @@ def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
     from safecrl.paper import paper_per_task
     from safecrl.report import curves
     from safecrl.report.paper import paper_row
-    from safecrl.report.reproduction import _paper_band
+    from safecrl.report.reproduction import paper_band
 
     tasks = list(dict.fromkeys(curves.RELEASED_SEQUENCES[env][0]))
     printed = 5e-3 if env == "continual_world" else 2e-3  # Table 3 prints two decimals
     appendix = paper_per_task(env)
     for algo in ("ppo", "safe_ewc"):
-        per_task, overall = _paper_band(env, curves.released_seed_metrics(env, algo), [0, 1, 2, 3, 4], tasks)
+        per_task, overall = paper_band(env, curves.released_seed_metrics(env, algo), [0, 1, 2, 3, 4], tasks)
         table = paper_row(env, algo)
         for metric in ("final", "total_cost", "normalized_forgetting"):
             assert overall[metric] == pytest.approx(table[metric], rel=3e-3, abs=printed), (algo, metric)

@@ -57,7 +57,7 @@ import pandas as pd
 
 from safecrl.paper import DISPLAY, paper_per_task, paper_results
 from safecrl.report import curves, plots, tables
-from safecrl.report.paper import comparison, ours, paper_row
+from safecrl.report.paper import METRICS, comparison, ours, paper_row
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
 
 METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
@@ -299,9 +299,9 @@ def chance_within(n_ours: int, n_paper: int = 5, band: float = 2.0) -> float:
     return float(1 - 2 * stats.t.sf(limit, n_paper - 1))
 
 
-def _paper_band(env: str, metrics: dict[int, tuple[dict, dict]], band: list[int], tasks: list[str]):
+def paper_band(env: str, metrics: dict[int, tuple[dict, dict]], band: list[int], tasks: list[str]):
     """The paper's (mean, std) per per-task cell and per overall metric over the seeds ``band``,
-    by its notebooks' rules (as ``study/released_logs.py``)."""
+    by its notebooks' rules (``study/released_logs.py`` checks them against the paper's tables)."""
     per_task = {}
     for task in tasks:
         for metric, key in PER_TASK_KEYS.items():
@@ -328,8 +328,7 @@ def released_seed_checks(env: str) -> list[dict]:
     seed count, and the seed's distance from the band's mean in the band's stds (|z|)."""
     sequence = curves.RELEASED_SEQUENCES[env][0]
     tasks = list(dict.fromkeys(sequence))
-    overall_keys = {"final": "final_return_paper_unit", "total_cost": "total_cost_paper_unit",
-                    "normalized_forgetting": "normalized_forgetting_paper_unit"}
+    overall_keys = {key: unit for key, _, unit in METRICS}
     rows = []
     for algo in paper_per_task(env).get("final", {}):
         metrics = curves.released_seed_metrics(env, algo)
@@ -339,7 +338,7 @@ def released_seed_checks(env: str) -> list[dict]:
         extra = sorted(set(metrics) - set(paper))
         tests = [(k, paper) for k in extra] or [(k, [s for s in paper if s != k]) for k in paper]
         for seed, band in tests:
-            per_task, overall = _paper_band(env, metrics, band, tasks)
+            per_task, overall = paper_band(env, metrics, band, tasks)
             for (task, metric), (mean, std) in per_task.items():
                 value = metrics[seed][0][task].get(PER_TASK_KEYS[metric])
                 if value is not None and std:
@@ -368,7 +367,7 @@ def chance_table(env: str, groups: dict[str, list[Run]]) -> str:
                          f"({sum(odds) / len(mine):.0%})",
                      "beyond 4 stds: observed / expected": f"{sum(v > 4 for v in z)} / "
                          f"{sum(1 - chance_within(c['seeds'], band=4) for c in mine):.1f}"})
-        long, count = comparison(env, groups)
+        _, count = comparison(env, groups)
         if count["cells"]:
             rows.append({"cells": "overall", "tested": "this set's runs against the paper's 5 seeds",
                          "within 2 stds": f"{count['within']} of {count['cells']} "
