@@ -45,6 +45,17 @@ def test_every_set_of_a_study_has_a_place_in_its_document(study):
     assert not missing, f"study/{study}.md: no directive names the sets {', '.join(missing)}"
 
 
+def test_a_misspelt_marker_is_an_error_that_lists_the_markers_allowed(tmp_path):
+    """A typo in a template must not silently leave a section out of the document."""
+    template = tmp_path / "t.md"
+    template.write_text("# t\n\n{{per_tsak P}}\n")
+    with pytest.raises(ValueError, match=r"unknown marker \{\{per_tsak P\}\} \(allowed: .*per_task"):
+        build(tmp_path / "no_results", template, tmp_path / "out.md", draw=False)
+    template.write_text("# t\n\n{{per_task P}}\n\n{{claims P}}\n\n{{seeds P}}\n")
+    text = build(tmp_path / "no_results", template, tmp_path / "out.md", draw=False).read_text()
+    assert text == "# t\n\n(no finished runs of this set yet)\n\n(pending: no finished runs of this set yet)\n\n"
+
+
 def test_the_sweep_section_draws_its_trials_and_links_the_figure(tmp_path):
     from safecrl.report.reproduction import sweep_section
 

@@ -908,55 +908,48 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
     text = template.read_text()
     plots.FORMATS = ("png",)  # figures in the repository: PNG only
 
+    # markers that read several sets (their argument: set keys) or the study as a whole
+    study_markers = {
+        "ablation": lambda arg: ablation_table(sets, arg.split()),
+        "first_task": lambda arg: first_task_table(sets, arg.split(), env),
+        "table4": lambda arg: table4(sets, arg.split(), env),
+        "comparison": lambda arg: comparison_table(env, sets, arg.split()),
+        "runs": lambda arg: runs_table(sets),
+        "end_of_training": lambda arg: end_of_training_table(sets, arg.split()),
+        "visit_ends": lambda arg: visit_ends_table(sets, arg.split()),
+        "progress": lambda arg: progress_table(sets, arg.split()),
+        "sweep": lambda arg: sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name, draw),
+    }
+    # markers that read one set's runs (their argument: the set key)
+    set_markers = {
+        "table": lambda arg, groups: wide_table(env, groups)[0],
+        "within": lambda arg, groups: within_sentence(env, groups),
+        "claims": lambda arg, groups: claims(groups, env),
+        "seeds": lambda arg, groups: seeds_table(env, groups),
+        "figures": lambda arg, groups: figures(arg, groups, figure_dir, figure_dir.name, env, draw),
+        "table5": lambda arg, groups: table5(env, groups),
+        "unpublished": lambda arg, groups: unpublished_table(env, groups),
+        "per_task": lambda arg, groups: per_task_table(env, groups),
+        "first_epoch": lambda arg, groups: first_epoch_table(env, groups),
+        "chance": lambda arg, groups: chance_table(env, groups),
+        "attempts": lambda arg, groups: attempts_table(env, groups),
+        "released": lambda arg, groups: released_section(arg, groups, figure_dir, figure_dir.name, env, draw),
+    }
+    # what a set-marker says while its set has no finished run (the text around it reads on)
+    pending = {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "", "attempts": "",
+               "claims": "(pending: no finished runs of this set yet)\n"}
+
     def fill(match: re.Match) -> str:
         kind, _, arg = match.group(1).partition(" ")
+        if kind in study_markers:
+            return study_markers[kind](arg)
+        if kind not in set_markers:
+            allowed = ", ".join(sorted([*study_markers, *set_markers]))
+            raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}} (allowed: {allowed})")
         groups = sets.get(arg, {})
-        if kind == "ablation":
-            return ablation_table(sets, arg.split())
-        if kind == "first_task":
-            return first_task_table(sets, arg.split(), env)
-        if kind == "table4":
-            return table4(sets, arg.split(), env)
-        if kind == "comparison":
-            return comparison_table(env, sets, arg.split())
-        if kind == "runs":
-            return runs_table(sets)
-        if kind == "end_of_training":
-            return end_of_training_table(sets, arg.split())
-        if kind == "visit_ends":
-            return visit_ends_table(sets, arg.split())
-        if kind == "progress":
-            return progress_table(sets, arg.split())
-        if kind == "sweep":
-            return sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name, draw)
         if not groups:
-            return {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "", "attempts": "", "claims": "(pending: no finished runs of this set yet)\n"}.get(
-                kind, "(no finished runs of this set yet)\n")
-        if kind == "table":
-            return wide_table(env, groups)[0]
-        if kind == "within":
-            return within_sentence(env, groups)
-        if kind == "claims":
-            return claims(groups, env)
-        if kind == "seeds":
-            return seeds_table(env, groups)
-        if kind == "figures":
-            return figures(arg, groups, figure_dir, figure_dir.name, env, draw)
-        if kind == "table5":
-            return table5(env, groups)
-        if kind == "unpublished":
-            return unpublished_table(env, groups)
-        if kind == "per_task":
-            return per_task_table(env, groups)
-        if kind == "first_epoch":
-            return first_epoch_table(env, groups)
-        if kind == "chance":
-            return chance_table(env, groups)
-        if kind == "attempts":
-            return attempts_table(env, groups)
-        if kind == "released":
-            return released_section(arg, groups, figure_dir, figure_dir.name, env, draw)
-        raise ValueError(f"{template}: unknown marker {{{{{match.group(1)}}}}}")
+            return pending.get(kind, "(no finished runs of this set yet)\n")
+        return set_markers[kind](arg, groups)
 
     try:
         filled = re.sub(r"\{\{([a-z_0-9]+(?: [A-Za-z0-9_/]+)*)\}\}", fill, text)
