@@ -6,7 +6,8 @@ reads ``code/results/{cheetah,ant,cw}/<method>_<seed>.csv`` of the released repo
 per 20,000-step epoch) and writes ``safecrl/data/released_curves.csv.gz``: one row per benchmark,
 method (safecrl's algo names), seed and epoch, (epoch k ends at (k + 1) x 20,000 steps) with the logged return (Safe EWC's with its
 shaping added back, ``5 * EpCost``, as the released notebooks do), cost, success (Continual
-World) and the epoch's wall time (``Time/Total``). ``safecrl.report.curves`` sets our runs
+World), the epoch's wall time (``Time/Total``) and what its update did (``UPDATE_COLUMNS``: KL,
+passes, learning rate, Lagrange multiplier, EWC penalty). ``safecrl.report.curves`` sets our runs
 beside these curves.
 
 Exp. Replay's runs on Ant and Continual World mostly ended early (the paper: out of memory), and
@@ -27,6 +28,11 @@ BENCHMARKS = {"halfcheetah": "cheetah", "ant": "ant", "continual_world": "cw"}
 NAMES = {"cppo": "cppo_pid", "clear": "exp_replay", "ppo_ewc_cost": "safe_ewc",
          "ewc_cost_loss": "safe_ewc_loss"}
 SHAPED = ("safe_ewc",)  # logged returns include - 5 * cost
+# what each epoch's update did (NaN where a method does not log it): the KL of the update, the
+# passes it ran (KL early stop), the actor's learning rate, the Lagrange multiplier and the EWC
+# penalty's logged value (lambda x its sum; the released code's is logged, its gradient zero)
+UPDATE_COLUMNS = {"kl": ("Train/KL", 6), "passes": ("Train/StopIter", 0), "lr": ("Train/LR", 8),
+                  "multiplier": ("Train/LagragianMultiplier", 5), "ewc_penalty": ("Loss/Loss_ewc", 5)}
 # (benchmark, algo): the runs/ folder of each seed's attempts, where code/results lacks the seed
 ATTEMPTS = {("ant", "exp_replay"): "runs/ant_clear_{seed}/",
             ("continual_world", "exp_replay"): "runs/cw_clear_newhyper_{seed}/"}
@@ -44,7 +50,10 @@ def _rows(benchmark: str, algo: str, seed: int, log: pd.DataFrame, source: str) 
         "benchmark": benchmark, "algo": algo, "seed": seed, "epoch": range(len(log)),
         "return": ret.round(3), "cost": log["Metrics/EpCost"].round(4),
         "success": log.get("Metrics/EpSuccess", pd.Series(float("nan"), index=log.index)).round(5),
-        "wall_s": log["Time/Total"].round(1), "source": source})
+        "wall_s": log["Time/Total"].round(1),
+        **{name: log[column].round(digits) if column in log else float("nan")
+           for name, (column, digits) in UPDATE_COLUMNS.items()},
+        "source": source})
 
 
 def main(clone: str) -> None:

@@ -224,6 +224,34 @@ def test_ewc_gradient_is_zero_in_paper_code_mode_and_not_by_default():
     assert torch.count_nonzero(paper_grad) == 0
 
 
+def test_the_released_penalty_gradient_is_zero_only_up_to_a_rounding_that_depends_on_the_fisher():
+    """Why the released PPO+EWC and CF-EWC logs part once their Fishers differ, where safecrl's
+    paper_code makes the two one run: the released anchor is ``param.clone()`` without detach, so
+    the penalty's gradient through the parameter and through the anchor cancel, but only after
+    rounding into the policy loss's gradient."""
+    torch.manual_seed(0)
+    layer = torch.nn.Linear(39, 64)
+    anchor = {n: p.clone() for n, p in layer.named_parameters()}  # the released save_old_params
+    with torch.no_grad():
+        for p in layer.parameters():
+            p.add_(0.01 * torch.randn_like(p))  # the policy has moved since the consolidation
+    x = torch.randn(64, 39)
+
+    def weight_grad(fisher_scale):
+        layer.zero_grad()
+        loss_pi = layer(x).pow(2).mean()
+        penalty = sum((fisher_scale * (p - anchor[n]).pow(2)).sum() for n, p in layer.named_parameters())
+        (loss_pi + 23.125 * penalty).backward()
+        return layer.weight.grad.clone()
+
+    layer.zero_grad()
+    layer(x).pow(2).mean().backward()
+    alone = layer.weight.grad.clone()
+    one, other = weight_grad(1e-2), weight_grad(0.7e-2)
+    assert torch.allclose(one, alone, rtol=0, atol=1e-7)  # zero in exact arithmetic
+    assert torch.count_nonzero(one != alone) > 0 and torch.count_nonzero(one != other) > 0
+
+
 def test_per_task_memory_overwrites_a_revisit():
     from test_continual import task
 

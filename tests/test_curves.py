@@ -183,3 +183,33 @@ def test_released_exp_replay_attempts_are_kept_apart_from_the_logs_behind_the_ta
     mean, std = curves.released_band("ant", "exp_replay")
     assert mean["score"].iloc[0] == pytest.approx(np.mean([c["score"].iloc[0] for c in attempts.values()]))
     assert mean["score"].iloc[399] == pytest.approx(attempts[3]["score"].iloc[399]) and std["score"].iloc[399] == 0
+
+
+def test_released_ewc_consolidates_every_million_steps_twice_a_continual_world_task():
+    """The released EWC scripts consolidate every ``--task-length`` steps (default 1,000,000, the
+    MuJoCo tasks' length), whatever the env's own task length: on Continual World (2M-step tasks)
+    the logged penalty starts mid-way through the first task, at epoch 50, not at its end (100)."""
+    for benchmark in ("ant", "continual_world"):
+        for algo in ("ppo_ewc", "cf_ewc", "safe_ewc"):
+            for seed, log in curves.released_updates(benchmark, algo).items():
+                penalty = log["ewc_penalty"].fillna(0).to_numpy()
+                assert np.flatnonzero(penalty)[0] == 50, (benchmark, algo, seed)
+
+
+def test_released_ppo_ewc_and_cf_ewc_part_only_once_a_cost_weighted_fisher_differs():
+    """The released penalty's gradient is zero only up to rounding, and the rounding depends on
+    the Fisher. CF-EWC's Fisher weights each sample by 1 / (1 + cost), so it equals PPO+EWC's
+    until a consolidated epoch holds cost: the two logs are identical epoch for epoch until then
+    (seed 0 on Continual World: 400 epochs), and part within two epochs after it."""
+    for benchmark in ("ant", "continual_world"):
+        ewc, cf = curves.released_updates(benchmark, "ppo_ewc"), curves.released_updates(benchmark, "cf_ewc")
+        costs = {s: c["cost"].to_numpy() for s, c in curves.released_curves(benchmark, "ppo_ewc").items()}
+        parted = []
+        for seed in sorted(cf):
+            a, b = ewc[seed]["kl"].to_numpy(), cf[seed]["kl"].to_numpy()
+            first_cost = next(e for e in range(49, len(a), 50) if costs[seed][e] > 0)
+            first_apart = int(np.flatnonzero(a != b)[0])
+            assert first_cost + 1 <= first_apart <= first_cost + 2, (benchmark, seed, first_cost, first_apart)
+            parted.append(first_apart)
+        if benchmark == "continual_world":
+            assert parted == [400, 100, 50, 50, 50]

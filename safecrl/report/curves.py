@@ -68,7 +68,7 @@ def _released_table() -> pd.DataFrame:
 
 def released(benchmark: str, attempts: bool = False) -> pd.DataFrame:
     """The released per-epoch rows of one benchmark: algo, seed, epoch, return, cost, success,
-    wall_s, source. Those of ``code/results``, the logs behind the paper's tables; with
+    wall_s, the update's statistics (``UPDATE_COLUMNS``), source. Those of ``code/results``, the logs behind the paper's tables; with
     ``attempts``, also the runs that ended early and were kept only in the released ``runs/``
     folder (Exp. Replay's on Ant and Continual World: ``study/released_curves.py``)."""
     table = _released_table()
@@ -79,11 +79,25 @@ def released(benchmark: str, attempts: bool = False) -> pd.DataFrame:
 def released_curves(benchmark: str, algo: str, attempts: bool = False) -> dict[int, pd.DataFrame]:
     """{seed: DataFrame(score, cost) indexed by epoch} of one released method (``attempts``: as
     ``released``)."""
-    rows = released(benchmark, attempts)
-    rows = rows[rows["algo"] == algo]
     score = score_name(benchmark)
-    return {int(s): part.set_index("epoch")[[score, "cost"]].rename(columns={score: "score"})
-            for s, part in rows.groupby("seed")}
+    return {seed: part[[score, "cost"]].rename(columns={score: "score"})
+            for seed, part in _released_by_seed(benchmark, algo, attempts).items()}
+
+
+# what each released epoch's update did (study/released_curves.py's UPDATE_COLUMNS)
+UPDATE_COLUMNS = ("kl", "passes", "lr", "multiplier", "ewc_penalty")
+
+
+def released_updates(benchmark: str, algo: str) -> dict[int, pd.DataFrame]:
+    """{seed: DataFrame(kl, passes, lr, multiplier, ewc_penalty) indexed by epoch}: the released
+    logs' ``Train/KL``, ``Train/StopIter``, ``Train/LR``, ``Train/LagragianMultiplier`` and
+    ``Loss/Loss_ewc`` (NaN where the method logs none), beside our ``updates.csv``."""
+    return {seed: part[list(UPDATE_COLUMNS)] for seed, part in _released_by_seed(benchmark, algo).items()}
+
+
+def _released_by_seed(benchmark: str, algo: str, attempts: bool = False) -> dict[int, pd.DataFrame]:
+    rows = released(benchmark, attempts)
+    return {int(s): part.set_index("epoch") for s, part in rows[rows["algo"] == algo].groupby("seed")}
 
 
 @lru_cache(maxsize=None)
