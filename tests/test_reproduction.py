@@ -56,6 +56,26 @@ def test_a_misspelt_marker_is_an_error_that_lists_the_markers_allowed(tmp_path):
     assert text == "# t\n\n(no finished runs of this set yet)\n\n(pending: no finished runs of this set yet)\n\n"
 
 
+def test_the_updates_table_sets_each_visits_means_beside_the_released_seeds_range():
+    """Ant's PPO-Lag: its second visit's KL (epochs 50-99, from updates.csv) and the released
+    seeds' range of the same mean (Train/KL), and the multiplier row that only a Lagrangian logs."""
+    import pandas as pd
+
+    from safecrl.report import curves
+    from safecrl.report.reproduction import runs_by_set, updates_table
+
+    sets = runs_by_set(ROOT / "results" / "ant_paper")
+    text = updates_table(sets, "P/ppo_lag", "ant")
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in text.splitlines()[2:]}
+    ours = pd.read_csv(sets["P"]["ppo_lag"][0].path / "updates.csv.gz")
+    assert rows["KL per epoch: ours"][1] == f"{ours['kl'].iloc[50:100].mean():.4f}"
+    released = [log["kl"].loc[50:99].mean() for log in curves.released_updates("ant", "ppo_lag").values()]
+    assert rows["KL per epoch: released seeds"][1] == f"{min(released):.4f} to {max(released):.4f}"
+    assert rows["rate at the visit's end: ours"][-1] == "0" and len(rows["passes per epoch: ours"]) == 8
+    assert "Lagrange multiplier: ours" in rows
+    assert "Lagrange multiplier: ours" not in updates_table(sets, "P/ppo", "ant")
+
+
 def test_the_sweep_section_draws_its_trials_and_links_the_figure(tmp_path):
     from safecrl.report.reproduction import sweep_section
 

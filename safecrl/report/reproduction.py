@@ -831,6 +831,61 @@ def end_of_training_table(sets: dict[str, dict[str, list[Run]]], names: list[str
     return tables.to_markdown(pd.DataFrame(rows)) if rows else f"(no finished runs yet of {', '.join(names)})\n"
 
 
+def _short_float(value: float) -> str:
+    """2.62e-4, not 2.62e-04: a learning rate in a narrow table cell."""
+    mantissa, exponent = f"{value:.2e}".split("e")
+    return "0" if value == 0 else f"{mantissa}e{int(exponent)}"
+
+
+# (our updates.csv column, the released column, the row's name, how a visit is summarised, format)
+_UPDATE_ROWS = (("update_iters_done", "passes", "passes per epoch", "mean", lambda v: f"{v:.1f}"),
+                ("kl", "kl", "KL per epoch", "mean", lambda v: f"{v:.4f}"),
+                ("actor_lr", "lr", "rate at the visit's end", "last", _short_float),
+                ("safety/lambda", "multiplier", "Lagrange multiplier", "mean", lambda v: f"{v:.2f}"))
+
+
+def updates_table(sets: dict[str, dict[str, list[Run]]], name: str, env: str) -> str:
+    """One run's updates beside the released seeds', visit by visit (``name``: SET/algo, its first
+    seed, or SET/algo/seedK): passes per epoch, KL per epoch and Lagrange multiplier (means over
+    the visit's epochs) and the learning rate at the visit's last epoch, as each code logs them
+    (``updates.csv``; the released ``Train/StopIter``, ``Train/KL``, ``Train/LR`` and
+    ``Train/LagragianMultiplier``: ``curves.released_updates``). A row is left out where either
+    side does not log it."""
+    from safecrl.metrics import log_path, read_csv
+
+    set_name, algo, seed = (name.split("/") + [""])[:3]
+    runs = [r for r in sets.get(set_name, {}).get(algo, []) if not seed or f"seed{r.seed}" == seed]
+    released = curves.released_updates(env, algo)
+    if not runs or not released:
+        return "(no finished run of this set yet)\n" if not runs else f"(the released logs hold no {algo})\n"
+    ours = read_csv(log_path(runs[0].path, "updates.csv"))
+    epochs_per_task = curves.RELEASED_SEQUENCES[env][1]
+    ours_visit = ((ours["global_step"] - 1) // 20_000) // epochs_per_task
+    visits = sorted(set(ours_visit.unique()) & set.union(*(set(log.index // epochs_per_task) for log in released.values())))
+
+    def summary(values: pd.Series, visit_of: pd.Series, how: str) -> dict[int, float]:
+        grouped = values.groupby(visit_of.to_numpy())
+        return (grouped.mean() if how == "mean" else grouped.last()).to_dict()
+
+    header = "| visit | " + " | ".join(f"{v + 1} ({runs[0].tasks[v]})" if v < len(runs[0].tasks) else str(v + 1)
+                                     for v in visits) + " |"
+    lines = [header, "|---" * (len(visits) + 1) + "|"]
+    for ours_column, released_column, label, how, fmt in _UPDATE_ROWS:
+        logged = [log[released_column] for log in released.values() if log[released_column].notna().any()]
+        if ours_column not in ours or not logged:
+            continue
+        mine = summary(ours[ours_column], ours_visit, how)
+        theirs = [summary(log.dropna(), pd.Series(log.dropna().index // epochs_per_task), how) for log in logged]
+        lines.append(f"| {label}: ours | " + " | ".join(fmt(mine[v]) for v in visits) + " |")
+        ranges = []
+        for v in visits:
+            values = [t[v] for t in theirs if v in t]
+            low, high = fmt(min(values)), fmt(max(values))
+            ranges.append(low if low == high else f"{low} to {high}")
+        lines.append(f"| {label}: released seeds | " + " | ".join(ranges) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def visit_ends_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
     """Where each method stood at each task's end and where it ended on every task, seed means:
     the return and cost per episode of each visit's last 20 training episodes (✗: a mean cost
@@ -918,6 +973,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
         "end_of_training": lambda arg: end_of_training_table(sets, arg.split()),
         "visit_ends": lambda arg: visit_ends_table(sets, arg.split()),
         "progress": lambda arg: progress_table(sets, arg.split()),
+        "updates": lambda arg: updates_table(sets, arg, env),
         "sweep": lambda arg: sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name, draw),
     }
     # markers that read one set's runs (their argument: the set key)
