@@ -35,3 +35,11 @@ sets:
     overrides: [conventions=paper_code, num_envs=1,
                 "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close,button-press]",
                 algo.lr_schedule_steps=12000000]
+  # A_1env's two one-copy seeds forget faucet-close as the released runs do, and set P's one
+  # 8-copy seed forgets it less than all seven one-copy runs: a 1-in-8 draw if the copies did
+  # not matter. A_8env is set P's PPO on seed 1 over A_1env's four tasks: a second 8-copy draw
+  A_8env:
+    seeds: [1]
+    algos: [ppo]
+    overrides: [conventions=paper_code, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
+                algo.lr_schedule_steps=12000000]
