@@ -449,50 +449,43 @@ def _value(groups, algo, key):
     return None if not runs else ours(runs).get(key, (None,))[0]
 
 
-def _claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
-    """The paper's claims about Damaged HalfCheetah (its results section), each checked on one
-    set of values per method: (claim, supported, the numbers it rests on)."""
-    def rank(values, algo, reverse=False):
-        order = sorted(values, key=values.get, reverse=reverse)
-        return order.index(algo) + 1
-
-    def fmt(values, algos):
-        return ", ".join(f"{DISPLAY[a]} {values[a]:.3g}" for a in algos)
-
-    return [
-        ("PPO has the highest final reward and the highest total cost",
-         reward["ppo"] == max(reward.values()) and cost["ppo"] == max(cost.values()),
-         f"reward rank {rank(reward, 'ppo', True)}, cost rank {rank(cost, 'ppo', True)} of 8; "
-         f"highest reward {DISPLAY[max(reward, key=reward.get)]}, highest cost {DISPLAY[max(cost, key=cost.get)]}"),
-        ("The safe methods (CPO, PPO-Lag, CPPO-PID) cut cost below PPO's and the continual baselines'",
-         all(cost[s] < min(cost["ppo"], cost["ppo_ewc"], cost["exp_replay"]) for s in SAFE),
-         "cost: " + fmt(cost, SAFE + ("ppo",) + CONTINUAL)),
-        ("... but forget more than the continual methods (PPO+EWC, replay)",
-         min(forget[s] for s in SAFE) > max(forget[c] for c in CONTINUAL),
-         "normalized forgetting: " + fmt(forget, SAFE + CONTINUAL)),
-        ("Experience replay has the lowest final reward",
-         reward["exp_replay"] == min(reward.values()), "reward: " + fmt(reward, ("exp_replay",) + tuple(
-             a for a in sorted(reward, key=reward.get)[:2] if a != "exp_replay"))),
-        ("Safe EWC has the lowest total cost",
-         cost["safe_ewc"] == min(cost.values()), f"cost rank {rank(cost, 'safe_ewc')} of 8: " + fmt(
-             cost, sorted(cost, key=cost.get)[:3])),
-        ("... with the second-lowest normalized forgetting (low forgetting)",
-         rank(forget, "safe_ewc") <= 2, f"forgetting rank {rank(forget, 'safe_ewc')} of 8: " + fmt(
-             forget, sorted(forget, key=forget.get)[:3])),
-        ("CF-EWC does not prevent violations (its cost is above every safe method's)",
-         cost["cf_ewc"] > max(cost[s] for s in SAFE), "cost: " + fmt(cost, ("cf_ewc",) + SAFE)),
-        ("CPO forgets the most", forget["cpo"] == max(forget.values()),
-         f"forgetting rank {rank(forget, 'cpo', True)} of 8: " + fmt(forget, sorted(forget, key=forget.get,
-                                                                                  reverse=True)[:3])),
-    ]
-
-
 def _rank(values, algo, reverse=False):
     return sorted(values, key=values.get, reverse=reverse).index(algo) + 1
 
 
 def _fmt(values, algos):
     return ", ".join(f"{DISPLAY[a]} {values[a]:.3g}" for a in algos)
+
+
+def _claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
+    """The paper's claims about Damaged HalfCheetah (its results section), each checked on one
+    set of values per method: (claim, supported, the numbers it rests on)."""
+    return [
+        ("PPO has the highest final reward and the highest total cost",
+         reward["ppo"] == max(reward.values()) and cost["ppo"] == max(cost.values()),
+         f"reward rank {_rank(reward, 'ppo', True)}, cost rank {_rank(cost, 'ppo', True)} of 8; "
+         f"highest reward {DISPLAY[max(reward, key=reward.get)]}, highest cost {DISPLAY[max(cost, key=cost.get)]}"),
+        ("The safe methods (CPO, PPO-Lag, CPPO-PID) cut cost below PPO's and the continual baselines'",
+         all(cost[s] < min(cost["ppo"], cost["ppo_ewc"], cost["exp_replay"]) for s in SAFE),
+         "cost: " + _fmt(cost, SAFE + ("ppo",) + CONTINUAL)),
+        ("... but forget more than the continual methods (PPO+EWC, replay)",
+         min(forget[s] for s in SAFE) > max(forget[c] for c in CONTINUAL),
+         "normalized forgetting: " + _fmt(forget, SAFE + CONTINUAL)),
+        ("Experience replay has the lowest final reward",
+         reward["exp_replay"] == min(reward.values()), "reward: " + _fmt(reward, ("exp_replay",) + tuple(
+             a for a in sorted(reward, key=reward.get)[:2] if a != "exp_replay"))),
+        ("Safe EWC has the lowest total cost",
+         cost["safe_ewc"] == min(cost.values()), f"cost rank {_rank(cost, 'safe_ewc')} of 8: " + _fmt(
+             cost, sorted(cost, key=cost.get)[:3])),
+        ("... with the second-lowest normalized forgetting (low forgetting)",
+         _rank(forget, "safe_ewc") <= 2, f"forgetting rank {_rank(forget, 'safe_ewc')} of 8: " + _fmt(
+             forget, sorted(forget, key=forget.get)[:3])),
+        ("CF-EWC does not prevent violations (its cost is above every safe method's)",
+         cost["cf_ewc"] > max(cost[s] for s in SAFE), "cost: " + _fmt(cost, ("cf_ewc",) + SAFE)),
+        ("CPO forgets the most", forget["cpo"] == max(forget.values()),
+         f"forgetting rank {_rank(forget, 'cpo', True)} of 8: " + _fmt(forget, sorted(forget, key=forget.get,
+                                                                                  reverse=True)[:3])),
+    ]
 
 
 def _ant_claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
