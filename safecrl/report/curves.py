@@ -47,8 +47,8 @@ from safecrl.report.runs import Run
 RELEASED = Path(__file__).resolve().parent.parent / "data" / "released_curves.csv.gz"
 PAPER_SEEDS = (0, 1, 2, 3, 4)  # the seeds behind the paper's tables
 # released methods that are one computation under the released code: its EWC penalty has no
-# gradient, so PPO+EWC and CF-EWC (the same tuned numbers on every benchmark) both train as PPO
-# at those numbers; Table 4's "loss" Safe EWC adds a constant to PPO+EWC's loss
+# gradient (but for a rounding that depends on the Fisher: docs/conventions.md), so PPO+EWC and
+# CF-EWC (the same tuned numbers on every benchmark) both train as PPO at those numbers; Table 4's "loss" Safe EWC adds a constant to PPO+EWC's loss
 SAME_COMPUTATION = {"halfcheetah": [("ppo_ewc", "cf_ewc", "safe_ewc_loss")],
                     "ant": [("ppo_ewc", "cf_ewc")], "continual_world": [("ppo_ewc", "cf_ewc")]}
 # the task sequence behind each benchmark's released logs, and the epochs each task lasts there
