@@ -48,7 +48,8 @@ RELEASED = Path(__file__).resolve().parent.parent / "data" / "released_curves.cs
 PAPER_SEEDS = (0, 1, 2, 3, 4)  # the seeds behind the paper's tables
 # released methods that are one computation under the released code: its EWC penalty has no
 # gradient (but for a rounding that depends on the Fisher: docs/conventions.md), so PPO+EWC and
-# CF-EWC (the same tuned numbers on every benchmark) both train as PPO at those numbers; Table 4's "loss" Safe EWC adds a constant to PPO+EWC's loss
+# CF-EWC (the same tuned numbers on every benchmark) both train as PPO at those numbers; Table
+# 4's "loss" Safe EWC adds a constant to PPO+EWC's loss
 SAME_COMPUTATION = {"halfcheetah": [("ppo_ewc", "cf_ewc", "safe_ewc_loss")],
                     "ant": [("ppo_ewc", "cf_ewc")], "continual_world": [("ppo_ewc", "cf_ewc")]}
 # the task sequence behind each benchmark's released logs, and the epochs each task lasts there
@@ -68,9 +69,9 @@ def _released_table() -> pd.DataFrame:
 
 def released(benchmark: str, attempts: bool = False) -> pd.DataFrame:
     """The released per-epoch rows of one benchmark: algo, seed, epoch, return, cost, success,
-    wall_s, the update's statistics (``UPDATE_COLUMNS``), source. Those of ``code/results``, the logs behind the paper's tables; with
-    ``attempts``, also the runs that ended early and were kept only in the released ``runs/``
-    folder (Exp. Replay's on Ant and Continual World: ``study/released_curves.py``)."""
+    wall_s, the update's statistics (``UPDATE_COLUMNS``), source. Those of ``code/results``, the
+    logs behind the paper's tables; with ``attempts``, also the runs that ended early and were
+    kept only in the released ``runs/`` folder (Exp. Replay's on Ant and Continual World: ``study/released_curves.py``)."""
     table = _released_table()
     rows = table[table["benchmark"] == benchmark]
     return rows if attempts else rows[rows["source"] == "results"]

@@ -853,7 +853,7 @@ def updates_table(sets: dict[str, dict[str, list[Run]]], name: str, env: str) ->
         return "(no finished run of this set yet)\n" if not runs else f"(the released logs hold no {algo})\n"
     ours = read_csv(log_path(runs[0].path, "updates.csv"))
     epochs_per_task = curves.RELEASED_SEQUENCES[env][1]
-    ours_visit = ((ours["global_step"] - 1) // 20_000) // epochs_per_task
+    ours_visit = ours["task_index"]  # the position in the task sequence: the visit
     visits = sorted(set(ours_visit.unique()) & set.union(*(set(log.index // epochs_per_task) for log in released.values())))
 
     def summary(values: pd.Series, visit_of: pd.Series, how: str) -> dict[int, float]:
