@@ -43,3 +43,14 @@ sets:
     algos: [ppo]
     overrides: [conventions=paper_code, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
                 algo.lr_schedule_steps=12000000]
+  # Set P adds the critics' L2 term after the gradient clip (Adam's weight decay); the released code
+  # adds it to the loss, inside the clip. The two part only where the clip binds, and for Safe EWC
+  # on Continual World it binds at every step (a joint gradient norm of about 3e5 at the start of
+  # button-press, against 40: its critic fits returns of r - 5 x tilt). A_l2 is set P's Safe EWC
+  # with the released placement over A_1env's four tasks
+  A_l2:
+    seeds: [0]
+    algos: [safe_ewc]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=in_loss,
+                "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
+                algo.lr_schedule_steps=12000000]

@@ -49,6 +49,8 @@ def assert_same_state(a, b):
     ({"hidden_sizes": [32], "activation": "relu"}, "plain"),
     ({"hidden_sizes": [16, 8, 8], "entropy_coef": 0.01}, "plain"),
     ({"hidden_sizes": [32, 32], "grad_clip": "joint", "max_grad_norm": 0.3}, "plain"),
+    ({"hidden_sizes": [32, 32], "grad_clip": "joint", "max_grad_norm": 0.3,
+      "critic_l2_placement": "in_loss"}, "plain"),                    # the L2 term clipped too
     ({"hidden_sizes": [32, 32], "max_grad_norm": 0.3}, "partial"),   # a last, partial minibatch
     ({"hidden_sizes": [32, 32]}, "replay"),                          # extra actor samples
     ({"hidden_sizes": [32, 32]}, "replay_targets"),                  # ... the critics fit them too
@@ -80,8 +82,10 @@ def test_compiled_steps_equal_eager_steps(kw, case):
             assert torch.equal(compiled.nets.actor_params[mask == 0], frozen)
 
 
-def test_compiled_critic_steps_equal_eager_and_leave_the_actor_alone():
-    compiled, eager = pair(hidden_sizes=[32, 32], critic_lr=1e-3)
+@pytest.mark.parametrize("kw", [{}, {"critic_l2_placement": "in_loss", "critic_l2": 1e-2,
+                                   "grad_clip": "joint", "max_grad_norm": 0.3}])
+def test_compiled_critic_steps_equal_eager_and_leave_the_actor_alone(kw):
+    compiled, eager = pair(hidden_sizes=[32, 32], critic_lr=1e-3, **kw)
     actor = compiled.nets.actor_params.clone()
     for i in range(10):
         mb = {k: v for k, v in batch(i, 128, eager).items() if k in ("obs", "ret_r", "ret_c")}

@@ -91,6 +91,61 @@ def test_fused_steps_equal_clip_grad_norm_and_torch_adam(grad_clip):
             torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("grad_clip", ["per_network", "joint"])
+def test_critic_l2_in_loss_equals_the_papers_code_l2_term_clipped_with_the_loss(grad_clip):
+    """The paper's code (and OmniSafe): loss += c * sum(w^2) over the critics, then the clip, then
+    Adam without weight decay. The clip binds here (max_grad_norm 0.5)."""
+    ppo = learner(max_grad_norm=0.5, critic_lr=1e-3, critic_l2=1e-2, grad_clip=grad_clip,
+                  critic_l2_placement="in_loss")
+    nets = [ppo.actor, ppo.reward_critic, ppo.cost_critic]
+    ref_nets = [copy.deepcopy(net) for net in nets]
+    ref_opt = torch.optim.Adam([
+        {"params": list(ref_nets[0].parameters()), "lr": 3e-4},
+        {"params": [*ref_nets[1].parameters(), *ref_nets[2].parameters()], "lr": 1e-3}])
+    ref_ppo = copy.copy(ppo)
+    ref_ppo.actor, ref_ppo.reward_critic, ref_ppo.cost_critic = ref_nets
+    for i in range(5):
+        mb = batch(30 + i)
+        l2 = sum(p.pow(2).sum() for net in ref_nets[1:] for p in net.parameters())
+        loss = sum(ppo_loss(ref_ppo, mb, 0.2)) + 1e-2 * l2
+        ref_opt.zero_grad()
+        loss.backward()
+        groups = [[p for net in ref_nets for p in net.parameters()]] if grad_clip == "joint" else \
+            [list(net.parameters()) for net in ref_nets]
+        for group in groups:
+            torch.nn.utils.clip_grad_norm_(group, 0.5)
+        ref_opt.step()
+        ppo.nets.ppo_gradients(mb, 0.2)
+        ppo.nets.step()
+    for net, ref in zip(nets, ref_nets):
+        for p, q in zip(net.parameters(), ref.parameters()):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("max_grad_norm,same", [(1e6, True), (0.05, False)])
+def test_the_l2_placements_part_only_where_the_clip_binds(max_grad_norm, same):
+    """Unclipped, the L2 term's gradient is the same wherever it enters; clipped, in_loss scales
+    it with the data's gradient, while after_clip adds it whole, so the critics part."""
+    runs = {}
+    for placement in ("after_clip", "in_loss"):
+        ppo = learner(max_grad_norm=max_grad_norm, critic_l2=1e-2, grad_clip="joint",
+                      critic_l2_placement=placement)
+        for i in range(5):
+            ppo.nets.ppo_gradients(batch(40 + i), 0.2)
+            ppo.nets.step()
+        runs[placement] = ppo.nets.params.clone()
+    critics = slice(ppo.nets.segment, None)
+    close = torch.allclose(runs["after_clip"][critics], runs["in_loss"][critics], rtol=1e-5, atol=1e-7)
+    assert close == same
+    if not same:  # after_clip's whole decay pulls the critics' weights further toward 0
+        assert runs["after_clip"][critics].norm() < runs["in_loss"][critics].norm()
+
+
+def test_an_unknown_critic_l2_placement_is_refused_naming_the_key():
+    with pytest.raises(ValueError, match=r"algo\.critic_l2_placement='adam'.*allowed: after_clip, in_loss"):
+        learner(critic_l2_placement="adam")
+
+
 def test_a_masked_step_is_torch_adam_on_the_masked_gradient_and_leaves_frozen_entries_alone():
     """PackNet's mask: the frozen entries' gradient is zeroed before the norm is clipped, so the
     free entries step as torch's Adam does on the masked gradient (with its clip binding)."""

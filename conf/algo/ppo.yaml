@@ -32,5 +32,6 @@ algo:
   action_clip: ${oc.select:conventions.algo.action_clip,true}   # clip actions to the bounds before env.step (false: raw sample)
   weight_init: ${oc.select:conventions.algo.weight_init,orthogonal}   # orthogonal | torch_default
   grad_clip: ${oc.select:conventions.algo.grad_clip,per_network}   # max_grad_norm per network | joint
+  critic_l2_placement: ${oc.select:conventions.algo.critic_l2_placement,after_clip}   # where critic_l2 enters: after_clip (Adam's weight decay) | in_loss (clipped with the loss's gradient: the paper's code, OmniSafe)
   timeout_bootstrap: ${oc.select:conventions.algo.timeout_bootstrap,normalized}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
   compile: auto           # the compiled minibatch step (C++, built once per machine) where available | true | false

@@ -68,6 +68,7 @@ class OnPolicyBase:
         action_clip: bool = True,
         weight_init: str = "orthogonal",
         grad_clip: str = "per_network",
+        critic_l2_placement: str = "after_clip",
         timeout_bootstrap: str = "normalized",
         compile: bool | str = False,
         seed: int = 0,
@@ -97,12 +98,12 @@ class OnPolicyBase:
         self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init, weight_init)
         self.reward_critic = Critic(obs_dim, hidden, activation, weight_init)
         self.cost_critic = Critic(obs_dim, hidden, activation, weight_init)
-        # one flat buffer and one Adam for all three networks (fused.py); Adam's weight decay
-        # 2c is the gradient of the reference library's L2 term c*|w|^2 on the critics
+        # one flat buffer and one Adam for all three networks (fused.py); the weight decay 2c is
+        # the gradient of the reference library's L2 term c*|w|^2 on the critics
         self.nets = FlatNetworks(self.actor, self.reward_critic, self.cost_critic,
                                  lrs=(actor_lr, critic_lr), critic_weight_decay=2 * critic_l2,
                                  max_grad_norm=max_grad_norm, activation=activation, grad_clip=grad_clip,
-                                 compile=compile)
+                                 critic_l2_placement=critic_l2_placement, compile=compile)
         self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
         # OmniSafe's (2023) RewardNormalize / CostNormalize: each step's value standardised by the
         # running mean and std of all steps so far, clipped to +-5; the critics and advantages

@@ -49,6 +49,11 @@ CRITICS = slice(1, 3)  # rows of the flat tensors: 0 actor, 1 reward critic, 2 c
 # per_network: each network's gradient norm clipped on its own (OmniSafe); joint: one norm over
 # every network stepped together (the paper's code: clip_grad_norm_(policy.parameters()))
 GRAD_CLIPS = ("per_network", "joint")
+# where the critics' L2 term c*|w|^2 enters: after_clip, as torch's Adam(weight_decay=2c) adds it
+# to the clipped gradient; in_loss, as a term of the loss (the paper's code and OmniSafe), so its
+# gradient is clipped with the rest. They differ only where the clip binds: there, after_clip's
+# decay outweighs the critics' clipped data gradient.
+CRITIC_L2_PLACEMENTS = ("after_clip", "in_loss")
 COMPILE_MODES = ("auto", True, False)
 _SOURCE = Path(__file__).with_name("fused_step.cpp")
 _CFLAGS = ["-O3"]
@@ -180,10 +185,15 @@ class FlatNetworks:
     def __init__(self, actor: nn.Module, reward_critic: nn.Module, cost_critic: nn.Module,
                  lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
                  activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
-                 grad_clip: str = "per_network", compile: bool | str = False):
+                 grad_clip: str = "per_network", critic_l2_placement: str = "after_clip",
+                 compile: bool | str = False):
         if grad_clip not in GRAD_CLIPS:
             raise ValueError(f"algo.grad_clip={grad_clip!r}: allowed: {', '.join(GRAD_CLIPS)}")
+        if critic_l2_placement not in CRITIC_L2_PLACEMENTS:
+            raise ValueError(f"algo.critic_l2_placement={critic_l2_placement!r}: allowed: "
+                             f"{', '.join(CRITIC_L2_PLACEMENTS)}")
         self.grad_clip = grad_clip
+        self.l2_in_loss = critic_l2_placement == "in_loss"
         self.act_dim = actor.log_std.numel()
         self.activation = activation
         layers = [_linears(net) for net in (actor, reward_critic, cost_critic)]
@@ -423,7 +433,7 @@ class FlatNetworks:
             *(samples[k].contiguous() for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")), n,
             self._no_penalty if penalty_grad is None else penalty_grad.contiguous(),
             self._no_penalty if self.actor_grad_mask is None else self.actor_grad_mask,
-            clip, entropy_coef, self.max_grad_norm, self.grad_clip == "joint", self.lr,
+            clip, entropy_coef, self.max_grad_norm, self.grad_clip == "joint", self.l2_in_loss, self.lr,
             self._weight_decay, *self.betas, self.eps, self.steps, critics_only)
         ok = result[4] == 1.0
         if ok:
@@ -512,6 +522,10 @@ class FlatNetworks:
             self.actor_grads.mul_(self.actor_grad_mask)
         params = self.params.view(3, self.segment)[networks]
         grads = self.grads.view(3, self.segment)[networks]
+        decay = self.weight_decay[networks]
+        if self.l2_in_loss:  # the L2 term's gradient joins the data's before the clip; Adam adds none
+            grads.addcmul_(params, decay)
+            decay = torch.zeros_like(decay)
         if self.grad_clip == "joint":
             norms = torch.linalg.vector_norm(grads)
         else:
@@ -527,7 +541,7 @@ class FlatNetworks:
         bc1 = [1.0 - beta1 ** self.steps[row] for row in rows]
         bc2_sqrt = [math.sqrt(1.0 - beta2 ** self.steps[row]) for row in rows]
         coefs = torch.tensor([[self.lr[row] * s / b, self.eps * s] for row, s, b in zip(rows, bc2_sqrt, bc1)])
-        grad = grads.addcmul(params, self.weight_decay[networks])
+        grad = grads.addcmul(params, decay)
         m, v = self.exp_avg[networks], self.exp_avg_sq[networks]
         m.lerp_(grad, 1.0 - beta1)
         v.lerp_(grad * grad, 1.0 - beta2)

@@ -24,7 +24,7 @@ std::vector<double> ppo_step(
     int64_t segment, int64_t act_dim, bool tanh_activation, at::Tensor obs, at::Tensor act,
     at::Tensor logp, at::Tensor adv, at::Tensor ret_r, at::Tensor ret_c, int64_t n_own,
     at::Tensor penalty, at::Tensor actor_mask, double clip, double entropy_coef,
-    double max_grad_norm, bool joint_clip, std::vector<double> lr, std::vector<double> weight_decay,
+    double max_grad_norm, bool joint_clip, bool l2_in_loss, std::vector<double> lr, std::vector<double> weight_decay,
     double beta1, double beta2, double eps, std::vector<int64_t> steps, bool critics_only) {
   at::NoGradGuard no_grad;
   const int64_t n_layers = static_cast<int64_t>(weights.size());
@@ -136,6 +136,13 @@ std::vector<double> ppo_step(
 
   // the finite check, then clipping and Adam (torch's formula, L2 weight decay per row)
   const int64_t first = critics_only ? 1 : 0;  // the rows stepped: 0 actor, 1-2 critics
+  const float* p_in = params.data_ptr<float>();
+  if (l2_in_loss) {  // the L2 term's gradient joins the data's before the clip; Adam adds none
+    for (int64_t row = first; row < 3; ++row) {
+      const float wd = static_cast<float>(weight_decay[row]);
+      for (int64_t j = row * S; j < (row + 1) * S; ++j) grad[j] += wd * p_in[j];
+    }
+  }
   double norms[3] = {0.0, 0.0, 0.0};
   bool finite = std::isfinite(loss_pi) && std::isfinite(loss_v) && std::isfinite(loss_c);
   for (int64_t row = first; row < 3; ++row) {
@@ -164,7 +171,8 @@ std::vector<double> ppo_step(
     const double bc2_sqrt = std::sqrt(1.0 - std::pow(beta2, t));
     const float step_size = static_cast<float>(lr[row] * bc2_sqrt / bc1);
     const float eps_hat = static_cast<float>(eps * bc2_sqrt);
-    const float s = static_cast<float>(scale[row]), wd = static_cast<float>(weight_decay[row]);
+    const float s = static_cast<float>(scale[row]);
+    const float wd = l2_in_loss ? 0.0f : static_cast<float>(weight_decay[row]);
     const float w1 = static_cast<float>(1.0 - beta1), w2 = static_cast<float>(1.0 - beta2);
     float* pr = p + row * S;
     float* mr = m + row * S;
