@@ -63,57 +63,33 @@ def test_mechanism_terms_accumulate_into_the_flat_gradient():
         torch.testing.assert_close(p.grad, g, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("placement", ["after_clip", "in_loss"])
 @pytest.mark.parametrize("grad_clip", ["per_network", "joint"])
-def test_fused_steps_equal_clip_grad_norm_and_torch_adam(grad_clip):
-    ppo = learner(max_grad_norm=0.5, critic_lr=1e-3, critic_l2=1e-2, grad_clip=grad_clip)
+def test_fused_steps_equal_clip_grad_norm_and_torch_adam(grad_clip, placement):
+    """after_clip: torch's Adam(weight_decay=2c) on the clipped gradient. in_loss (the paper's code,
+    OmniSafe): loss += c * sum(w^2) over the critics, then the clip, then Adam without decay. The
+    clip binds here (max_grad_norm 0.5)."""
+    ppo = learner(max_grad_norm=0.5, critic_lr=1e-3, critic_l2=1e-2, grad_clip=grad_clip,
+                  critic_l2_placement=placement)
     nets = [ppo.actor, ppo.reward_critic, ppo.cost_critic]
     ref_nets = [copy.deepcopy(net) for net in nets]
     ref_opt = torch.optim.Adam([
         {"params": list(ref_nets[0].parameters()), "lr": 3e-4},
         {"params": [*ref_nets[1].parameters(), *ref_nets[2].parameters()], "lr": 1e-3,
-         "weight_decay": 2e-2}])
+         "weight_decay": 2e-2 if placement == "after_clip" else 0.0}])
     ref_ppo = copy.copy(ppo)
     ref_ppo.actor, ref_ppo.reward_critic, ref_ppo.cost_critic = ref_nets
     for i in range(5):
         mb = batch(10 + i)
         loss = sum(ppo_loss(ref_ppo, mb, 0.2))
+        if placement == "in_loss":
+            loss = loss + 1e-2 * sum(p.pow(2).sum() for net in ref_nets[1:] for p in net.parameters())
         ref_opt.zero_grad()
         loss.backward()
         if grad_clip == "joint":  # the paper's code: clip_grad_norm_(policy.parameters())
             torch.nn.utils.clip_grad_norm_([p for net in ref_nets for p in net.parameters()], 0.5)
         for net in ref_nets if grad_clip == "per_network" else ():
             torch.nn.utils.clip_grad_norm_(net.parameters(), 0.5)  # the clip binds: norms are larger
-        ref_opt.step()
-        ppo.nets.ppo_gradients(mb, 0.2)
-        ppo.nets.step()
-    for net, ref in zip(nets, ref_nets):
-        for p, q in zip(net.parameters(), ref.parameters()):
-            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
-
-
-@pytest.mark.parametrize("grad_clip", ["per_network", "joint"])
-def test_critic_l2_in_loss_equals_the_papers_code_l2_term_clipped_with_the_loss(grad_clip):
-    """The paper's code (and OmniSafe): loss += c * sum(w^2) over the critics, then the clip, then
-    Adam without weight decay. The clip binds here (max_grad_norm 0.5)."""
-    ppo = learner(max_grad_norm=0.5, critic_lr=1e-3, critic_l2=1e-2, grad_clip=grad_clip,
-                  critic_l2_placement="in_loss")
-    nets = [ppo.actor, ppo.reward_critic, ppo.cost_critic]
-    ref_nets = [copy.deepcopy(net) for net in nets]
-    ref_opt = torch.optim.Adam([
-        {"params": list(ref_nets[0].parameters()), "lr": 3e-4},
-        {"params": [*ref_nets[1].parameters(), *ref_nets[2].parameters()], "lr": 1e-3}])
-    ref_ppo = copy.copy(ppo)
-    ref_ppo.actor, ref_ppo.reward_critic, ref_ppo.cost_critic = ref_nets
-    for i in range(5):
-        mb = batch(30 + i)
-        l2 = sum(p.pow(2).sum() for net in ref_nets[1:] for p in net.parameters())
-        loss = sum(ppo_loss(ref_ppo, mb, 0.2)) + 1e-2 * l2
-        ref_opt.zero_grad()
-        loss.backward()
-        groups = [[p for net in ref_nets for p in net.parameters()]] if grad_clip == "joint" else \
-            [list(net.parameters()) for net in ref_nets]
-        for group in groups:
-            torch.nn.utils.clip_grad_norm_(group, 0.5)
         ref_opt.step()
         ppo.nets.ppo_gradients(mb, 0.2)
         ppo.nets.step()
