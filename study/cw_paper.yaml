@@ -12,12 +12,15 @@ doc:  # python -m safecrl.study doc cw_paper
 # Evaluation every 250,000 steps (8 per task, and at every task end): one evaluation is 3 tasks x
 # 5 episodes x 500 steps, 3% extra env steps (the default 100,000 would add 7.5%).
 common: [env=continual_world, progress=false, tensorboard=false, eval.every_steps=250000]
+# algo.critic_l2_placement=after_clip in the sets below: they ran before conventions=paper_code
+# took the released code's in_loss (the critics' L2 term inside the gradient clip; found
+# 2026-12-21, docs/conventions.md). The pin keeps each set one computation.
 # Exp. Replay is not in the paper's Continual World table (it ran out of memory there): its numbers here are new.
 algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
   P:  # reproduction: what the paper's released code ran
     seeds: [0]
-    overrides: [conventions=paper_code]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip]
   # Ablation. On Damaged Ant, 8 env copies made PPO learn faster than the released one-copy runs
   # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,
   # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting, with set P's
@@ -25,14 +28,14 @@ sets:
   A_1env:  # seed 1: whether seed 0's slow relearning of faucet-close is chance (it relearns)
     seeds: [0, 1]
     algos: [ppo]
-    overrides: [conventions=paper_code, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
                 algo.lr_schedule_steps=12000000]
   # One copy explains PPO's faucet-close forgetting (A_1env); A_1env_cpo tests it on CPO's
   # button-press forgetting, which its fifth task (the button-press revisit) reads
   A_1env_cpo:
     seeds: [0]
     algos: [cpo]
-    overrides: [conventions=paper_code, num_envs=1,
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1,
                 "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close,button-press]",
                 algo.lr_schedule_steps=12000000]
   # A_1env's two one-copy seeds forget faucet-close as the released runs do, and set P's one
@@ -41,7 +44,7 @@ sets:
   A_8env:
     seeds: [1]
     algos: [ppo]
-    overrides: [conventions=paper_code, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
                 algo.lr_schedule_steps=12000000]
   # Set P adds the critics' L2 term after the gradient clip (Adam's weight decay); the released code
   # adds it to the loss, inside the clip. The two part only where the clip binds, and for Safe EWC

@@ -8,21 +8,24 @@ doc:  # python -m safecrl.study doc halfcheetah_paper
   env: halfcheetah
   out: docs/reproduction.md
 common: [env=halfcheetah, progress=false, tensorboard=false]
+# algo.critic_l2_placement=after_clip in the sets below: they ran before conventions=paper_code
+# took the released code's in_loss (the critics' L2 term inside the gradient clip; found
+# 2026-12-21, docs/conventions.md). The pin keeps each set one computation.
 algos: [ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc]
 sets:
   P:  # reproduction: what the paper's released code ran
     seeds: [0, 1, 2]
-    overrides: [conventions=paper_code]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip]
   # Ablations (issue 14, item 5): one convention at a time on the first three tasks (3 x 1M
   # steps), which is where a working EWC penalty at the paper's lambda already shows (FACTS 10).
   A_paper:  # set P's conventions on the short sequence: the baseline of the next one
     seeds: [0]
     algos: [safe_ewc]
-    overrides: [conventions=paper_code, "task_sequence.tasks=[nominal,back,nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[nominal,back,nominal]"]
   A_paper_grad:  # ... with only the EWC penalty's gradient switched on
     seeds: [0]
     algos: [safe_ewc]
-    overrides: [conventions=paper_code, continual_mechanism.penalty_gradient=true,
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.penalty_gradient=true,
                 "task_sequence.tasks=[nominal,back,nominal]"]
   A_safecrl:  # set L's settings (safecrl's defaults, the paper's lambda) on the short sequence
     seeds: [0]
@@ -35,17 +38,17 @@ sets:
   A_replay_1env:  # set P's Exp. Replay stepping one env copy, as the released code did (the whole protocol)
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, num_envs=1]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1]
   # The first task alone (1M steps, the intact body: no damage, nothing to remember), where set S
   # learns less than set P: action clipping flipped under either convention set, PPO.
   A_first_paper:  # the released code's conventions (raw actions)
     seeds: [0]
     algos: [ppo]
-    overrides: [conventions=paper_code, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[nominal]"]
   A_first_paper_clip:  # ... with only the actions clipped
     seeds: [0]
     algos: [ppo]
-    overrides: [conventions=paper_code, algo.action_clip=true, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, algo.action_clip=true, "task_sequence.tasks=[nominal]"]
   A_first_safecrl:  # safecrl's defaults (clipped actions)
     seeds: [0]
     algos: [ppo]
@@ -59,23 +62,23 @@ sets:
   A_first_replay:  # the released code's conventions
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[nominal]"]
   A_first_replay_critic:  # ... with the critics fitting current data only
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, continual_mechanism.critic_targets=false, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.critic_targets=false, "task_sequence.tasks=[nominal]"]
   A_first_replay_obs:  # ... with raw observations stored, normalised with the current statistics when replayed
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, continual_mechanism.stored_obs=raw, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.stored_obs=raw, "task_sequence.tasks=[nominal]"]
   A_first_replay_draw:  # ... with a fresh replayed draw for every minibatch
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, continual_mechanism.draw=per_minibatch, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.draw=per_minibatch, "task_sequence.tasks=[nominal]"]
   A_first_replay_none:  # ... with no replayed samples at all (the same preset otherwise)
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, continual_mechanism.replay_fraction=0, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.replay_fraction=0, "task_sequence.tasks=[nominal]"]
   A_first_replay_safecrl:  # Exp. Replay under safecrl's defaults, on the first task alone
     seeds: [0]
     algos: [exp_replay]
@@ -140,7 +143,7 @@ sets:
   T4_P:  # the released code's loss penalty: - 5 x mean episode cost, a constant (no gradient)
     seeds: [0, 1, 2]
     algos: [safe_ewc]
-    overrides: [conventions=paper_code, safety_mechanism.location=loss]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, safety_mechanism.location=loss]
   T4_S:  # safecrl's: 5 x the cost surrogate E[ratio * A_c], a penalty that acts; set S's lambda
     seeds: [0, 1]
     algos: [safe_ewc]

@@ -12,6 +12,7 @@ algo:
   episode_stats: epoch_running_mean  # ... averaged over the epoch's episode ends (logger.get_stats)
   weight_init: torch_default       # nn.Linear's own init (kaiming_uniform, a=sqrt(5))
   grad_clip: joint                 # clip_grad_norm_(policy.parameters(), 40): all networks at once
+  critic_l2_placement: in_loss     # loss += 0.001 * sum(w^2) over the critics, before that clip
   kl_action_dims: mean             # TRPO/CPO: KL averaged over states and action dims
   timeout_bootstrap: raw_obs       # Gymnasium's final_observation, never normalised, fed to the critics
 cpo:
