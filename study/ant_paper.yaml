@@ -41,3 +41,11 @@ sets:
     algos: [cppo_pid]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[nominal,back]",
                 algo.lr_schedule_steps=8000000, "algo.hidden_sizes=[64,64]", algo.batch_size=64]
+  # conventions=paper_code now puts the critics' L2 term inside the gradient clip, as the released
+  # code does; set P ran it after the clip, and on Ant the clip shrinks every gradient 4 to 10
+  # times (docs/conventions.md). A_l2: the full protocol with the released placement, for the
+  # methods whose gaps are not yet explained (PPO's last visits, PPO-Lag's lead, Safe EWC's front)
+  A_l2:
+    seeds: [0]
+    algos: [ppo, ppo_lag, safe_ewc]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=in_loss, num_envs=1]
