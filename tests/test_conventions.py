@@ -395,6 +395,7 @@ def test_paper_code_composes_with_every_algo_and_env(compose_cfg, env):
         cfg = compose_cfg([f"env={env}", f"algo={algo}", "conventions=paper_code"])
         resolved = OmegaConf.to_container(cfg, resolve=True)
         assert resolved["algo"]["action_clip"] is False and resolved["algo"]["lr_schedule"] == "linear"
+        assert resolved["algo"]["critic_l2_placement"] == "in_loss"  # the L2 term inside the clip
         for group in ("safety_mechanism", "continual_mechanism"):
             instantiate(cfg[group], _execution_whitelist_=["safecrl.*"])  # accepts what the preset gives
         if algo == "cpo":
@@ -404,6 +405,7 @@ def test_paper_code_composes_with_every_algo_and_env(compose_cfg, env):
             assert resolved["env"]["damage_mode"] == "shrink"
     ours = OmegaConf.to_container(compose_cfg([f"env={env}", "algo=cpo"]), resolve=True)
     assert ours["algo"]["action_clip"] is True and ours["safety_mechanism"]["closed_form"] == "safecrl"
+    assert ours["algo"]["critic_l2_placement"] == "after_clip"
 
 
 @pytest.mark.parametrize("algo", ["cpo", "ppo_lag", "cppo_pid", "exp_replay", "safe_ewc"])
