@@ -138,7 +138,7 @@ std::vector<double> ppo_step(
   const int64_t first = critics_only ? 1 : 0;  // the rows stepped: 0 actor, 1-2 critics
   const float* p_in = params.data_ptr<float>();
   if (l2_in_loss) {  // the L2 term's gradient joins the data's before the clip; Adam adds none
-    for (int64_t row = first; row < 3; ++row) {
+    for (int64_t row = 1; row < 3; ++row) {  // the critics' rows: the actor has no L2 term
       const float wd = static_cast<float>(weight_decay[row]);
       for (int64_t j = row * S; j < (row + 1) * S; ++j) grad[j] += wd * p_in[j];
     }
