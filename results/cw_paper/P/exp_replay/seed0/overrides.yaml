@@ -1,0 +1,7 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=exp_replay
+- seed=0
+- conventions=paper_code
