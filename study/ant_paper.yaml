@@ -15,13 +15,15 @@ common: [env=ant, progress=false, tensorboard=false, eval.every_steps=250000]
 # algo.critic_l2_placement=after_clip in the sets below: they ran before conventions=paper_code
 # took the released code's in_loss (the critics' L2 term inside the gradient clip; found
 # 2026-12-21, docs/conventions.md). The pin keeps each set one computation.
+# conventions.replay.stored_advantage=epoch in the sets with Exp. Replay: they ran before
+# paper_code took the released replay's advantage standardisation (episode_end).
 # Exp. Replay is not in the paper's Ant table (it ran out of memory there): its numbers here are new.
 algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
   P:  # reproduction: what the paper's released code ran, its one env copy included (on Ant the
       # copies change how fast PPO learns: A_8env against P's PPO; docs/reproduction_ant.md)
     seeds: [0]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, num_envs=1]
   # Ablations. PPO with safecrl's 8 env copies learned faster than the released runs from the
   # second task on (A_8env, the whole protocol); one copy, as the released code (A_1env, the
   # first four tasks), puts it back within the released seeds' spread. A_1env's rate decayed over its

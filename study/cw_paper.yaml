@@ -15,12 +15,14 @@ common: [env=continual_world, progress=false, tensorboard=false, eval.every_step
 # algo.critic_l2_placement=after_clip in the sets below: they ran before conventions=paper_code
 # took the released code's in_loss (the critics' L2 term inside the gradient clip; found
 # 2026-12-21, docs/conventions.md). The pin keeps each set one computation.
+# conventions.replay.stored_advantage=epoch in the sets with Exp. Replay: they ran before
+# paper_code took the released replay's advantage standardisation (episode_end).
 # Exp. Replay is not in the paper's Continual World table (it ran out of memory there): its numbers here are new.
 algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
   P:  # reproduction: what the paper's released code ran
     seeds: [0]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch]
   # Ablation. On Damaged Ant, 8 env copies made PPO learn faster than the released one-copy runs
   # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,
   # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting, with set P's
@@ -56,4 +58,18 @@ sets:
     algos: [safe_ewc]
     overrides: [conventions=paper_code, algo.critic_l2_placement=in_loss,
                 "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
+                algo.lr_schedule_steps=12000000]
+  # Set P's Exp. Replay never learned the first faucet-close visit, which every released attempt
+  # learns in part. A_er: that visit alone (set P's schedule over 12M steps) on two more seeds,
+  # stored as set P stored it. A_er_adv: seed 0 with the released storage of the advantage
+  # (episode_end, conventions=paper_code's now), paired with set P's seed 0
+  A_er:
+    seeds: [1, 2]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch,
+                "task_sequence.tasks=[faucet-close]", algo.lr_schedule_steps=12000000]
+  A_er_adv:
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[faucet-close]",
                 algo.lr_schedule_steps=12000000]

@@ -11,11 +11,13 @@ common: [env=halfcheetah, progress=false, tensorboard=false]
 # algo.critic_l2_placement=after_clip in the sets below: they ran before conventions=paper_code
 # took the released code's in_loss (the critics' L2 term inside the gradient clip; found
 # 2026-12-21, docs/conventions.md). The pin keeps each set one computation.
+# conventions.replay.stored_advantage=epoch in the sets with Exp. Replay: they ran before
+# paper_code took the released replay's advantage standardisation (episode_end).
 algos: [ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc]
 sets:
   P:  # reproduction: what the paper's released code ran
     seeds: [0, 1, 2]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch]
   # Ablations (issue 14, item 5): one convention at a time on the first three tasks (3 x 1M
   # steps), which is where a working EWC penalty at the paper's lambda already shows (FACTS 10).
   A_paper:  # set P's conventions on the short sequence: the baseline of the next one
@@ -38,7 +40,7 @@ sets:
   A_replay_1env:  # set P's Exp. Replay stepping one env copy, as the released code did (the whole protocol)
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, num_envs=1]
   # The first task alone (1M steps, the intact body: no damage, nothing to remember), where set S
   # learns less than set P: action clipping flipped under either convention set, PPO.
   A_first_paper:  # the released code's conventions (raw actions)
@@ -62,23 +64,23 @@ sets:
   A_first_replay:  # the released code's conventions
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, "task_sequence.tasks=[nominal]"]
   A_first_replay_critic:  # ... with the critics fitting current data only
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.critic_targets=false, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, continual_mechanism.critic_targets=false, "task_sequence.tasks=[nominal]"]
   A_first_replay_obs:  # ... with raw observations stored, normalised with the current statistics when replayed
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.stored_obs=raw, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, continual_mechanism.stored_obs=raw, "task_sequence.tasks=[nominal]"]
   A_first_replay_draw:  # ... with a fresh replayed draw for every minibatch
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.draw=per_minibatch, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, continual_mechanism.draw=per_minibatch, "task_sequence.tasks=[nominal]"]
   A_first_replay_none:  # ... with no replayed samples at all (the same preset otherwise)
     seeds: [0]
     algos: [exp_replay]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, continual_mechanism.replay_fraction=0, "task_sequence.tasks=[nominal]"]
+    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, continual_mechanism.replay_fraction=0, "task_sequence.tasks=[nominal]"]
   A_first_replay_safecrl:  # Exp. Replay under safecrl's defaults, on the first task alone
     seeds: [0]
     algos: [exp_replay]

@@ -19,7 +19,7 @@ from safecrl.algos.networks import RunningNormalizer
 from safecrl.algos.ppo import PPO
 from safecrl.algos.trpo import TRPO
 from safecrl.continual.ewc import EWC
-from safecrl.continual.replay import ExperienceReplay
+from safecrl.continual.replay import ExperienceReplay, standardized_at_episode_ends
 from safecrl.envs.task_sequence import TaskInfo
 from safecrl.envs.vector import TaskVectorEnv
 from safecrl.metrics import compute_metrics, epoch_table
@@ -295,6 +295,61 @@ def test_default_replay_waits_for_the_update_and_keeps_raw_observations():
     assert "ret_r" not in mech.buffer.data
 
 
+def released_clear_storage(raw_epochs, done_epochs):
+    """What the released clear.py stores as each sample's advantage, step by step as it ran:
+    SafePO's per-env buffers (zeroed once, never cleared), each path written at its end (or the
+    epoch's), then ``buffer.get(dont_reset=True)`` standardises over all of them."""
+    rows, n_envs = raw_epochs[0].shape
+    slots = [torch.zeros(rows) for _ in range(n_envs)]
+    stored = []
+    for raw, done in zip(raw_epochs, done_epochs):
+        out, start = np.zeros((rows, n_envs), np.float32), [0] * n_envs
+        for t in range(rows):
+            for idx in range(n_envs):
+                if done[t, idx] or t == rows - 1:
+                    path = slice(start[idx], t + 1)
+                    slots[idx][path] = torch.from_numpy(raw[path, idx])
+                    data = torch.cat(slots)
+                    out[path, idx] = ((slots[idx][path] - data.mean()) / (data.std() + 1e-8)).numpy()
+                    start[idx] = t + 1
+        stored.append(out)
+    return stored
+
+
+def test_episode_end_advantages_equal_the_released_buffers_standardisation():
+    rng = np.random.default_rng(0)
+    rows, n_envs = 40, 3
+    raws = [rng.normal(3.0, 2.0 + e, (rows, n_envs)).astype(np.float32) for e in range(3)]
+    dones = [rng.random((rows, n_envs)) < 0.08 for _ in range(3)]
+    expected = released_clear_storage(raws, dones)
+    valid, previous = np.ones((rows, n_envs), bool), np.zeros((rows, n_envs), np.float32)
+    for raw, done, want in zip(raws, dones, expected):
+        np.testing.assert_allclose(standardized_at_episode_ends(raw, valid, done, previous), want,
+                                   rtol=1e-4, atol=1e-4)
+        previous = raw
+    # the first epoch's first path is standardised against mostly zeros: a std far below its own
+    first_end = int(np.flatnonzero(dones[0][:, 0])[0]) + 1
+    epoch_scale = (raws[0] - raws[0].mean()) / raws[0].std(ddof=1)
+    assert np.abs(expected[0][:first_end, 0]).mean() > 2 * np.abs(epoch_scale[:first_end, 0]).mean()
+
+
+def test_replay_stores_the_released_advantages_and_carries_the_last_epoch():
+    mech = ExperienceReplay(capacity=1000, insert="during_collection", stored_advantage="episode_end")
+    learner, vec = toy(mechanisms=[mech])
+    stored = []
+    for _ in range(2):
+        buf, _ = learner.collect(vec, 60)
+        previous = np.zeros_like(buf.reward) if mech._previous_adv is None else mech._previous_adv.copy()
+        learner.update(buf)
+        stored.append(mech.buffer.data["adv"][mech.buffer.size - 60:mech.buffer.size].copy())
+        want = standardized_at_episode_ends(buf.adv_r, buf.valid, buf.done, previous)[buf.valid]
+        np.testing.assert_allclose(stored[-1], want, rtol=1e-6)
+        assert not np.allclose(stored[-1], learner.last_batch["adv"].numpy(), atol=1e-3)  # not the epoch's
+    np.testing.assert_array_equal(mech._previous_adv, buf.adv_r)
+    with pytest.raises(ValueError, match="continual_mechanism.stored_advantage='step': allowed: epoch, episode_end"):
+        ExperienceReplay(stored_advantage="step")
+
+
 # --- damage and Gymnasium's own options ---------------------------------------------------------
 def test_shrink_damage_keeps_the_limb_joints_and_their_observations_move():
     removed = gym.make(HC, damage="back").unwrapped
@@ -396,6 +451,8 @@ def test_paper_code_composes_with_every_algo_and_env(compose_cfg, env):
         resolved = OmegaConf.to_container(cfg, resolve=True)
         assert resolved["algo"]["action_clip"] is False and resolved["algo"]["lr_schedule"] == "linear"
         assert resolved["algo"]["critic_l2_placement"] == "in_loss"  # the L2 term inside the clip
+        if algo == "exp_replay":  # the released standardisation of the stored advantage
+            assert resolved["continual_mechanism"]["stored_advantage"] == "episode_end"
         for group in ("safety_mechanism", "continual_mechanism"):
             instantiate(cfg[group], _execution_whitelist_=["safecrl.*"])  # accepts what the preset gives
         if algo == "cpo":
@@ -406,6 +463,8 @@ def test_paper_code_composes_with_every_algo_and_env(compose_cfg, env):
     ours = OmegaConf.to_container(compose_cfg([f"env={env}", "algo=cpo"]), resolve=True)
     assert ours["algo"]["action_clip"] is True and ours["safety_mechanism"]["closed_form"] == "safecrl"
     assert ours["algo"]["critic_l2_placement"] == "after_clip"
+    replay = OmegaConf.to_container(compose_cfg([f"env={env}", "algo=exp_replay"]), resolve=True)
+    assert replay["continual_mechanism"]["stored_advantage"] == "epoch"
 
 
 @pytest.mark.parametrize("algo", ["cpo", "ppo_lag", "cppo_pid", "exp_replay", "safe_ewc"])

@@ -62,8 +62,10 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     (["algo=cppo_pid", "continual_mechanism=mas", "algo.compile=false"], "step_000000003000.pt"),
     # CUP's projection (it draws from the base's rng) with L2's anchors
     (["algo=cup", "continual_mechanism=l2"], "step_000000003000.pt"),
-    # Saute's budget entry (a wrapper's state, mid-episode) with a replay reservoir storing it
-    (["algo=ppo_saute", "continual_mechanism=replay"], "step_000000004000.pt"),
+    # Saute's budget entry (a wrapper's state, mid-episode) with a replay reservoir storing it,
+    # its advantages standardised as the released code's (the last epoch's advantages kept)
+    (["algo=ppo_saute", "continual_mechanism=replay", "continual_mechanism.stored_advantage=episode_end"],
+     "step_000000004000.pt"),
     # PackNet's owners, views and frozen entries (the compiled step's mask), killed mid-task
     # between two prunes
     (["algo=ppo_lag", "continual_mechanism=packnet", "task_sequence.tasks=[nominal,back,nominal]"],

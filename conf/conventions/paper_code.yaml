@@ -36,6 +36,7 @@ replay:
   draw: per_epoch                  # one epoch-sized draw, reused (reshuffled) over all passes
   insert: during_collection        # samples enter the reservoir as episodes finish
   stored_obs: normalized           # observations stored as normalised when collected
+  stored_advantage: episode_end    # standardised at each episode's end over the epoch buffer then
 env:
   damage_mode: shrink              # geoms (and HalfCheetah's masses) x 1e-4, joints kept
   ant_contact_forces: false        # Ant-v4 default: 27-entry observation

@@ -299,6 +299,7 @@ class OnPolicyBase:
                                       self.gamma, self.gae_lambda)
         adv_c, ret_c = buf.advantages(costs, buf.value_c, buf.bootstrap_c,
                                       self.cost_gamma, self.cost_gae_lambda)
+        buf.adv_r = adv_r
         batch = buf.flat(obs=buf.obs, raw_obs=buf.raw_obs, act=buf.act, act_mean=buf.act_mean, logp=buf.logp,
                          adv_r=adv_r, adv_c=adv_c, ret_r=ret_r, ret_c=ret_c, cost=buf.cost,
                          value_r=buf.value_r[:-1], value_c=buf.value_c[:-1])  # the critics' at collection

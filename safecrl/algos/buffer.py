@@ -33,6 +33,7 @@ class RolloutBuffer:
         self.bootstrap_c = np.zeros(shape, dtype=np.float32)
         self.valid = np.zeros(shape, dtype=bool)
         self.log_std = None  # actor log-std at collection time
+        self.adv_r = None  # [T, N] GAE advantages before standardisation, set by the update
 
     def next_values(self, values: np.ndarray, bootstrap: np.ndarray) -> np.ndarray:
         """V(s_{t+1}) per entry: the next row's value, or the final obs's value at a truncation."""

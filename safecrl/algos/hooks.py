@@ -104,7 +104,7 @@ class Learner(Protocol):
     nets: Any  # FlatNetworks: the three networks' flat parameters, Adam, closed forms
     normalizer: Any  # RunningNormalizer (state_dict, load_state_dict), or None: no normalisation
     batch: dict[str, torch.Tensor] | None  # the epoch's batch, during its update
-    rollout: Any  # the epoch's RolloutBuffer ([T, N] arrays: raw_obs, cost, ...), during its update
+    rollout: Any  # the epoch's RolloutBuffer ([T, N] arrays: raw_obs, cost, adv_r, ...), during its update
     last_batch: dict[str, torch.Tensor] | None  # the last updated batch
 
     def normalize(self, obs: np.ndarray, update: bool = False) -> np.ndarray: ...

@@ -18,7 +18,13 @@ Conventions (docs/conventions.md; the paper's code, ``clear.py``, in brackets):
 - ``insert``: the epoch's samples enter the reservoir after the update [safecrl: after_update]
   or before it, so an epoch can replay its own samples [during_collection];
 - ``stored_obs``: raw observations, normalised with the current statistics when replayed
-  [safecrl: raw], or as normalised when collected [normalized].
+  [safecrl: raw], or as normalised when collected [normalized];
+- ``stored_advantage``: the advantage the actor maximised, standardised over its finished epoch
+  [safecrl: epoch], or the reward advantage standardised when its episode ended, over the
+  whole epoch buffer as it was then [episode_end]: ``clear.py`` stores each finished path from
+  ``buffer.get(dont_reset=True)``, whose statistics span this epoch's finished paths and, in
+  every other slot, the previous epoch's advantages (zeros in the first epoch). The released
+  replay has no safety mechanism, so episode_end stores no safety term.
 
 CLEAR (Rolnick et al. 2019) adds behaviour cloning on the replayed samples, which the paper's
 replay leaves out (``algo=exp_replay`` is the paper's method, ``algo=clear`` the full one):
@@ -41,6 +47,35 @@ from safecrl.algos.hooks import Mechanism
 DRAWS = ("per_minibatch", "per_epoch")
 INSERTS = ("after_update", "during_collection")
 STORED_OBS = ("raw", "normalized")
+STORED_ADVANTAGES = ("epoch", "episode_end")
+
+
+def standardized_at_episode_ends(raw: np.ndarray, valid: np.ndarray, done: np.ndarray,
+                                 previous: np.ndarray) -> np.ndarray:
+    """[T, N] advantages as the released ``clear.py`` stored them. Each env's path is standardised
+    when it ends (the epoch's last step for a path still running; envs in index order within a
+    step) by the mean and unbiased std of the whole buffer then: this epoch's raw advantages in
+    the slots of the paths ended so far, ``previous`` (the last epoch's) in the others."""
+    slots = np.where(valid, previous, 0.0).astype(np.float64)
+    n = int(valid.sum())
+    total, squares = slots[valid].sum(), np.square(slots[valid]).sum()  # kept as slots change
+    out = np.zeros(raw.shape, dtype=np.float32)
+    start = np.zeros(raw.shape[1], dtype=np.int64)
+    ends = list(zip(*np.nonzero(done & valid)))  # row-major: by step, then env
+    ends += [(int(np.flatnonzero(valid[:, i])[-1]), i) for i in range(raw.shape[1]) if valid[:, i].any()]
+    for t, i in ends:
+        if start[i] > t:  # the path ended at the epoch's last step: already stored
+            continue
+        rows = slice(start[i], t + 1)
+        new, old = raw[rows, i].astype(np.float64), slots[rows, i]
+        total += new.sum() - old.sum()
+        squares += np.square(new).sum() - np.square(old).sum()
+        slots[rows, i] = new
+        mean = total / n
+        std = np.sqrt(max(squares - total * mean, 0.0) / max(n - 1, 1))
+        out[rows, i] = (new - mean) / (std + 1e-8)
+        start[i] = t + 1
+    return out
 
 
 class ReservoirBuffer:
@@ -115,7 +150,7 @@ class ExperienceReplay(Mechanism):
 
     def __init__(self, capacity: int = 5_000_000, replay_fraction: float = 0.5, seed: int = 0,
                  critic_targets: bool = False, draw: str = "per_minibatch",
-                 insert: str = "after_update", stored_obs: str = "raw",
+                 insert: str = "after_update", stored_obs: str = "raw", stored_advantage: str = "epoch",
                  policy_cloning: float = 0.0, value_cloning: bool = False):
         if not 0.0 <= replay_fraction < 1.0:
             raise ValueError(f"continual_mechanism.replay_fraction={replay_fraction}: must be in [0, 1)")
@@ -125,12 +160,15 @@ class ExperienceReplay(Mechanism):
             raise ValueError("continual_mechanism.value_cloning=true: the critics' replayed targets are "
                              "either stored returns (critic_targets) or stored values (value_cloning), not both")
         for key, value, allowed in (("draw", draw, DRAWS), ("insert", insert, INSERTS),
-                                    ("stored_obs", stored_obs, STORED_OBS)):
+                                    ("stored_obs", stored_obs, STORED_OBS),
+                                    ("stored_advantage", stored_advantage, STORED_ADVANTAGES)):
             if value not in allowed:
                 raise ValueError(f"continual_mechanism.{key}={value!r}: allowed: {', '.join(allowed)}")
         self.capacity, self.replay_fraction, self.seed = capacity, replay_fraction, seed
         self.critic_targets, self.draw, self.insert, self.stored_obs = (
             bool(critic_targets), draw, insert, stored_obs)
+        self.stored_advantage = stored_advantage
+        self._previous_adv: np.ndarray | None = None  # episode_end: the last epoch's [T, N] raw advantages
         self.policy_cloning, self.value_cloning = float(policy_cloning), bool(value_cloning)
         self._behaviour: dict[str, torch.Tensor] | None = None  # this step's replayed behaviour policy
         self.last_policy_kl = 0.0
@@ -205,6 +243,8 @@ class ExperienceReplay(Mechanism):
     def _store(self, batch: dict[str, torch.Tensor]) -> None:
         fields = {"obs": batch["raw_obs" if self.stored_obs == "raw" else "obs"],
                   "act": batch["act"], "logp": batch["logp"], "adv": batch["adv"]}
+        if self.stored_advantage == "episode_end":
+            fields["adv"] = torch.from_numpy(self._released_advantages())
         if self.critic_targets:
             fields.update(ret_r=batch["ret_r"], ret_c=batch["ret_c"])
         if self.value_cloning:  # the critics' own values at collection, as their replayed targets
@@ -212,6 +252,17 @@ class ExperienceReplay(Mechanism):
         if self.policy_cloning:
             fields.update(act_mean=batch["act_mean"], log_std=batch["log_std"].expand_as(batch["act_mean"]))
         self.buffer.add(**{k: v.numpy() for k, v in fields.items()})
+
+    def _released_advantages(self) -> np.ndarray:
+        """This epoch's stored advantages under ``stored_advantage=episode_end``, flattened as the
+        batch is (its valid entries, row-major)."""
+        rollout = self.learner.rollout
+        previous = self._previous_adv
+        if previous is None or previous.shape != rollout.adv_r.shape:
+            previous = np.zeros_like(rollout.adv_r)  # the released buffer starts zeroed
+        out = standardized_at_episode_ends(rollout.adv_r, rollout.valid, rollout.done, previous)
+        self._previous_adv = np.where(rollout.valid, rollout.adv_r, previous).astype(np.float32)
+        return out[rollout.valid]
 
     def before_update(self, stats) -> None:
         self._pool = None  # the buffer and the normaliser changed since the last update
@@ -225,11 +276,16 @@ class ExperienceReplay(Mechanism):
             self._store(self.learner.last_batch)
 
     def state_dict(self):
-        return {"buffer": self.buffer.state_dict()}
+        state = {"buffer": self.buffer.state_dict()}
+        if self._previous_adv is not None:
+            state["previous_adv"] = torch.from_numpy(self._previous_adv)
+        return state
 
     def load_state_dict(self, state):
         if state:
             self.buffer.load_state_dict(state["buffer"])
+            if "previous_adv" in state:
+                self._previous_adv = state["previous_adv"].numpy().copy()
 
     def log_values(self) -> dict[str, float]:
         total = self.replayed + self.current
