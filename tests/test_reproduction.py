@@ -313,7 +313,7 @@ def test_attempts_table_sets_each_released_exp_replay_seed_beside_ours_at_its_vi
     from safecrl.report.reproduction import attempts_table, runs_by_set
 
     groups = runs_by_set(ROOT / "results" / "ant_paper")["P"]
-    rows = {r[1]: r for r in (line.split(" | ") for line in attempts_table("ant", groups).splitlines()[2:])}
+    rows = {r[1]: r for r in (line.split(" | ") for line in attempts_table("ant", {"P": groups}).splitlines()[2:])}
     assert list(rows) == [f"released seed {s}" for s in range(5)] + ["ours, seed 0"]  # only the method without a paper row
     logs = curves.released_curves("ant", "exp_replay", attempts=True)
     assert rows["released seed 1"][2:6] == ["104", f"{logs[1]['score'].iloc[49]:.0f}", f"{logs[1]['score'].iloc[99]:.0f}", "-"]
@@ -322,3 +322,7 @@ def test_attempts_table_sets_each_released_exp_replay_seed_beside_ours_at_its_vi
     ours = groups["exp_replay"][0]
     assert rows["ours, seed 0"][10] == f"{curves.run_curve(ours)['score'].iloc[399]:.0f}"
     assert rows["ours, seed 0"][-3] == f"{ours.metrics['overall']['final_return_paper_unit']:.0f}"
+    # two sets named: the released seeds once, each of ours labelled by its set
+    both = attempts_table("ant", {"P": groups, "A": groups}).splitlines()[2:]
+    assert [r.split(" | ")[1] for r in both][-7:] == [f"released seed {s}" for s in range(5)] + [
+        "ours (P), seed 0", "ours (A), seed 0"]

@@ -26,9 +26,9 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   LOSS) or in the reward (set REWARD), one pair of sets per convention set;
 - ``{{table5 SET}}``: the paper's Table 5 block (PPO, +EWC, +EWC+Cost Fisher, +EWC+Safe Reward);
 - ``{{unpublished SET}}``: the set's methods the paper has no row for, in its unit;
-- ``{{attempts SET}}``: the released runs of the set's methods without a paper row (Exp.
-  Replay's, most ended early), seed by seed beside ours: score at each visit's end, and the
-  paper-unit values of those that finished;
+- ``{{attempts SET ...}}``: the released runs of the sets' methods without a paper row (Exp.
+  Replay's, most ended early), seed by seed beside ours (labelled by set when several are
+  named): score at each visit's end, and the paper-unit values of those that finished;
 - ``{{per_task SET}}``: the appendix's tables by task (final reward or success, forgetting, total
   cost) ours beside the paper's, with z and a within-2-stds mark;
 - ``{{first_epoch SET}}``: the released methods grouped by their first epoch (one group per
@@ -142,25 +142,32 @@ def unpublished_table(env: str, groups: dict[str, list[Run]]) -> str:
                               if paper_row(env, algo) is None}, "(no finished runs of such a method yet)\n")
 
 
-def attempts_table(env: str, groups: dict[str, list[Run]]) -> str:
-    """The released runs of the set's methods that the paper's table has no row for (Exp.
-    Replay's, most ended early), seed by seed beside ours: the epochs each logged, its logged
-    score at the last epoch of each task visit it reached, and for a log that reached the end,
-    its values in the paper's unit."""
+def attempts_table(env: str, named: dict[str, dict[str, list[Run]]]) -> str:
+    """The released runs of the named sets' methods that the paper's table has no row for (Exp.
+    Replay's, most ended early), seed by seed beside ours (each set's, labelled by set when
+    there are several): the epochs each logged, its logged score at the last epoch of each task
+    visit it reached, and for a log that reached the end, its values in the paper's unit."""
+    if not named:  # none of the sets has a finished run yet: the text around reads on
+        return ""
+    methods: dict[str, list[tuple[str, Run]]] = {}
+    for set_name, groups in named.items():
+        for algo, runs in groups.items():
+            label = "ours" if len(named) == 1 else f"ours ({set_name})"
+            methods.setdefault(algo, []).extend((f"{label}, seed {run.seed}", run) for run in runs)
     sequence, epochs_per_task = curves.RELEASED_SEQUENCES[env]
     ends = [(i + 1) * epochs_per_task - 1 for i in range(len(sequence))]
     cw = env == "continual_world"
     d = 3 if cw else 0
     score = "success rate" if cw else "final reward"
     rows = []
-    for algo, runs in groups.items():
+    for algo, labelled in methods.items():
         if paper_row(env, algo) is not None:
             continue
         logs = curves.released_curves(env, algo, attempts=True)
         finished = curves.released_seed_metrics(env, algo)
         entries = [(f"released seed {seed}", curve, finished.get(seed, (None, None))[1] if len(curve) > ends[-1]
                     else None) for seed, curve in sorted(logs.items())]
-        entries += [(f"ours, seed {run.seed}", curves.run_curve(run), run.metrics["overall"]) for run in runs]
+        entries += [(label, curves.run_curve(run), run.metrics["overall"]) for label, run in labelled]
         for label, curve, overall in entries:
             row = {"method": DISPLAY.get(algo, algo), "run": label, "epochs": len(curve)}
             for i, (task, end) in enumerate(zip(sequence, ends)):
@@ -965,6 +972,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
         "runs": lambda arg: runs_table(sets),
         "end_of_training": lambda arg: end_of_training_table(sets, arg.split()),
         "visit_ends": lambda arg: visit_ends_table(sets, arg.split()),
+        "attempts": lambda arg: attempts_table(env, {n: sets[n] for n in arg.split() if sets.get(n)}),
         "progress": lambda arg: progress_table(sets, arg.split()),
         "updates": lambda arg: updates_table(sets, arg, env),
         "sweep": lambda arg: sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name, draw),
@@ -981,11 +989,10 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
         "per_task": lambda arg, groups: per_task_table(env, groups),
         "first_epoch": lambda arg, groups: first_epoch_table(env, groups),
         "chance": lambda arg, groups: chance_table(env, groups),
-        "attempts": lambda arg, groups: attempts_table(env, groups),
         "released": lambda arg, groups: released_section(arg, groups, figure_dir, figure_dir.name, env, draw),
     }
     # what a set-marker says while its set has no finished run (the text around it reads on)
-    pending = {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "", "attempts": "",
+    pending = {"within": "", "seeds": "", "figures": "", "released": "", "unpublished": "",
                "claims": "(pending: no finished runs of this set yet)\n"}
 
     def fill(match: re.Match) -> str:
