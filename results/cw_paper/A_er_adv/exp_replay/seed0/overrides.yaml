@@ -1,0 +1,10 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=exp_replay
+- seed=0
+- conventions=paper_code
+- algo.critic_l2_placement=after_clip
+- task_sequence.tasks=[faucet-close]
+- algo.lr_schedule_steps=12000000
