@@ -62,7 +62,8 @@ sets:
   # Set P's Exp. Replay never learned the first faucet-close visit, which every released attempt
   # learns in part. A_er: that visit alone (set P's schedule over 12M steps) on two more seeds,
   # stored as set P stored it. A_er_adv: seed 0 with the released storage of the advantage
-  # (episode_end, conventions=paper_code's now), paired with set P's seed 0
+  # (episode_end, conventions=paper_code's now), paired with set P's seed 0. A_er_l2: seed 0 under
+  # today's conventions=paper_code, the critics' L2 term inside the clip too (as A_l2 for Safe EWC)
   A_er:
     seeds: [1, 2]
     algos: [exp_replay]
@@ -73,3 +74,7 @@ sets:
     algos: [exp_replay]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[faucet-close]",
                 algo.lr_schedule_steps=12000000]
+  A_er_l2:
+    seeds: [0]
+    algos: [exp_replay]
+    overrides: [conventions=paper_code, "task_sequence.tasks=[faucet-close]", algo.lr_schedule_steps=12000000]
