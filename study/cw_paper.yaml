@@ -74,7 +74,7 @@ sets:
     algos: [exp_replay]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, "task_sequence.tasks=[faucet-close]",
                 algo.lr_schedule_steps=12000000]
-  A_er_l2:
-    seeds: [0]
+  A_er_l2:  # seed 1: whether seed 0's learning with the term inside the clip holds on another seed
+    seeds: [0, 1]
     algos: [exp_replay]
     overrides: [conventions=paper_code, "task_sequence.tasks=[faucet-close]", algo.lr_schedule_steps=12000000]
