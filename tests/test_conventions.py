@@ -321,6 +321,7 @@ def test_episode_end_advantages_equal_the_released_buffers_standardisation():
     rows, n_envs = 40, 3
     raws = [rng.normal(3.0, 2.0 + e, (rows, n_envs)).astype(np.float32) for e in range(3)]
     dones = [rng.random((rows, n_envs)) < 0.08 for _ in range(3)]
+    dones[1][-1] = [False, True, False]  # an episode ends at the epoch's last step, after env 0's cut
     expected = released_clear_storage(raws, dones)
     valid, previous = np.ones((rows, n_envs), bool), np.zeros((rows, n_envs), np.float32)
     for raw, done, want in zip(raws, dones, expected):

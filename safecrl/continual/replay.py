@@ -61,11 +61,9 @@ def standardized_at_episode_ends(raw: np.ndarray, valid: np.ndarray, done: np.nd
     total, squares = slots[valid].sum(), np.square(slots[valid]).sum()  # kept as slots change
     out = np.zeros(raw.shape, dtype=np.float32)
     start = np.zeros(raw.shape[1], dtype=np.int64)
-    ends = list(zip(*np.nonzero(done & valid)))  # row-major: by step, then env
-    ends += [(int(np.flatnonzero(valid[:, i])[-1]), i) for i in range(raw.shape[1]) if valid[:, i].any()]
-    for t, i in ends:
-        if start[i] > t:  # the path ended at the epoch's last step: already stored
-            continue
+    ends = {(int(t), int(i)) for t, i in zip(*np.nonzero(done & valid))}
+    ends |= {(int(np.flatnonzero(valid[:, i])[-1]), i) for i in range(raw.shape[1]) if valid[:, i].any()}
+    for t, i in sorted(ends):  # by step, then env: the released loop's order
         rows = slice(start[i], t + 1)
         new, old = raw[rows, i].astype(np.float64), slots[rows, i]
         total += new.sum() - old.sum()
