@@ -246,6 +246,32 @@ def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_append
     assert [line.split(" | ")[0] for line in block[2:]] == ["| PPO", "| +EWC", "| +EWC+Cost Fisher", "| +EWC+Safe Reward"]
 
 
+def test_the_outside_list_holds_every_cell_the_tables_mark_and_every_ratio_above_its_bar():
+    """HalfCheetah's set S: each ✗ of the overall and per-task tables is one row of the list, each
+    method whose curve distance ratio passes 1.5 one more, and nothing else is."""
+    from safecrl.report import curves
+    from safecrl.paper import DISPLAY
+    from safecrl.report.reproduction import RATIO_WELL_ABOVE, outside_table, per_task_table, runs_by_set, wide_table
+
+    groups = runs_by_set(RESULTS)["S"]
+    rows = [[c.strip() for c in line.split("|")[1:-1]] for line in outside_table("halfcheetah", groups).splitlines()[2:]]
+    per_task = [[c.strip() for c in line.split("|")[1:-1]] for line in per_task_table("halfcheetah", groups).splitlines()[2:]
+                if line.startswith("| ")]
+    marked = {(r[0], r[1], name) for r in per_task
+              for name, z in (("final reward", r[4]), ("forgetting", r[7]), ("total cost", r[10])) if z.endswith("✗")}
+    assert {(r[0], r[1], r[2]) for r in rows if r[1] not in ("overall", "whole run")} == marked
+    wide = [[c.strip() for c in line.split("|")[1:-1]] for line in wide_table("halfcheetah", groups)[0].splitlines()[2:]]
+    overall = {(r[0], name) for r in wide for name, z in (("Final reward", r[4]), ("Normalized forgetting", r[7]),
+                                                           ("Total cost (paper unit)", r[10])) if z.endswith("✗")}
+    assert {(r[0], r[2]) for r in rows if r[1] == "overall"} == overall and overall
+    dist = curves.distance_table("halfcheetah", groups)
+    above = {DISPLAY[m] for m in dist.loc[dist["ratio"] > RATIO_WELL_ABOVE, "method"]}
+    assert {r[0] for r in rows if r[1] == "whole run"} == above and above
+    order = [r[0] for r in rows]
+    assert order == sorted(order, key=[DISPLAY[m] for m in groups].index)  # grouped by method, in the tables' order
+    assert outside_table("halfcheetah", {}).startswith("(no method")
+
+
 def test_table4_sets_each_location_beside_the_papers_row():
     from safecrl.report.reproduction import runs_by_set, table4
 

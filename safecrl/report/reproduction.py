@@ -39,6 +39,8 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 - ``{{released SET}}``: the set's per-epoch curves beside the paper's released logs, each method's
   curve distance against the released code's own seed-to-seed distance, and the nearest
   released method of each (``safecrl.report.curves``);
+- ``{{outside SET}}``: what the set's analysis must account for: every cell beyond 2 paper
+  stds, overall and by task, and every curve distance ratio above 1.5;
 - ``{{runs}}``: every run's start date, wall time, training time and speed, and peak memory.
 
 The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
@@ -266,13 +268,18 @@ def _comparable(cell: dict) -> bool:
     return cell["paper"] is not None and cell["ours"] is not None and bool(cell["paper"][1])
 
 
+def _per_task_format(env: str) -> tuple[dict[str, str], dict[str, int]]:
+    """The appendix's name and printed digits of each per-task metric on ``env``."""
+    cw = env == "continual_world"
+    names = {"final": "success" if cw else "final reward", "forgetting": "forgetting", "total_cost": "total cost"}
+    return names, {"final": 3 if cw else 1, "forgetting": 3 if cw else 1, "total_cost": 1}
+
+
 def per_task_table(env: str, groups: dict[str, list[Run]]) -> str:
     """The paper's appendix tables broken down by task: per method and task, the final reward (or
     success), the forgetting and the total cost, ours (mean over seeds) beside the paper's
     (mean ± std over its 5 seeds), with (ours - paper) / paper std and a within-2-stds mark."""
-    cw = env == "continual_world"
-    digits = {"final": 3 if cw else 1, "forgetting": 3 if cw else 1, "total_cost": 1}
-    names = {"final": "success" if cw else "final reward", "forgetting": "forgetting", "total_cost": "total cost"}
+    names, digits = _per_task_format(env)
     rows: dict[tuple[str, str], dict] = {}
     within = counted = 0
     for cell in per_task_cells(env, groups):
@@ -292,6 +299,46 @@ def per_task_table(env: str, groups: dict[str, list[Run]]) -> str:
         return "(no finished runs yet)\n"
     return (tables.to_markdown(pd.DataFrame(list(rows.values()))) +
             f"\n{within} of these {counted} per-task cells lie within 2 of the paper's stds.\n")
+
+
+RATIO_WELL_ABOVE = 1.5  # a curve distance ratio the analysis must account for
+
+
+def outside_table(env: str, groups: dict[str, list[Run]]) -> str:
+    """What the analysis of a set must account for, one row each: every cell beyond 2 paper stds,
+    overall (the paper's Tables 1-3) and by task (its appendix), and every curve distance ratio
+    above ``RATIO_WELL_ABOVE``, ordered by method."""
+    rows = []
+    long, count = comparison(env, groups)
+    compared = count["cells"]
+    for _, cell in (long[long["within 2 stds"] == "no"].iterrows() if len(long) else ()):
+        rows.append({"method": cell["method"], "where": "overall", "what": cell["metric"],
+                     "ours": cell["ours"].replace(" ± n/a", ""), "paper": cell["paper"],
+                     "z or ratio": f"z {cell['(ours - paper) / paper std']}"})
+    names, digits = _per_task_format(env)
+    for cell in per_task_cells(env, groups):
+        if not _comparable(cell):
+            continue
+        compared += 1
+        (mean, std), d = cell["paper"], digits[cell["metric"]]
+        z = (cell["ours"] - mean) / std
+        if abs(z) > 2:
+            rows.append({"method": DISPLAY.get(cell["algo"], cell["algo"]), "where": cell["task"],
+                         "what": names[cell["metric"]], "ours": f"{cell['ours']:.{d}f}",
+                         "paper": f"{mean:.{d}f} ± {std:.{d}f}", "z or ratio": f"z {z:+.2f}"})
+    dist = curves.distance_table(env, groups)
+    for _, method in (dist[dist["ratio"] > RATIO_WELL_ABOVE].iterrows() if len(dist) else ()):
+        rows.append({"method": DISPLAY.get(method["method"], method["method"]), "where": "whole run",
+                     "what": "curve distance to the released mean", "ours": f"{method['distance']:.3f}",
+                     "paper": f"{method['released seed-to-seed']:.3f} (released seed-to-seed)",
+                     "z or ratio": f"ratio {method['ratio']:.2f}"})
+    if not compared and not (len(dist) and dist["ratio"].notna().any()):
+        return "(no method of this set has a paper value or a distance ratio to compare with)\n"
+    if not rows:
+        return f"None: every cell lies within 2 paper stds and every ratio is {RATIO_WELL_ABOVE} or below.\n"
+    order = {DISPLAY.get(m, m): i for i, m in enumerate(METHODS)}
+    rows.sort(key=lambda row: order.get(row["method"], len(order)))  # stable: overall, by task, ratio
+    return tables.to_markdown(pd.DataFrame(rows))
 
 
 def chance_within(n_ours: int, n_paper: int = 5, band: float = 2.0) -> float:
@@ -627,8 +674,8 @@ def released_section(set_name: str, groups: dict[str, list[Run]], folder: Path, 
     return (f"![set {set_name} beside the released logs]({link}/{set_name}_released.png)\n\n"
             f"Distances (scales on this benchmark: {curves.score_name(env)} {scale_s:.4g}, cost {scale_c:.4g}); "
             f"ratio = ours / the released code's own mean seed-to-seed distance at as many seeds "
-            f"(ratios {ratios.min():.2f} to {ratios.max():.2f}; above 1.5: "
-            f"{', '.join(DISPLAY.get(m, m) for m in dist.loc[dist['ratio'] > 1.5, 'method']) or 'none'}):\n\n"
+            f"(ratios {ratios.min():.2f} to {ratios.max():.2f}; above {RATIO_WELL_ABOVE}: "
+            f"{', '.join(DISPLAY.get(m, m) for m in dist.loc[dist['ratio'] > RATIO_WELL_ABOVE, 'method']) or 'none'}):\n\n"
             f"{tables.to_markdown(shown)}\n\nThe nearest released method of each of ours:\n\n"
             f"{tables.to_markdown(nearest)}")
 
@@ -989,6 +1036,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
         "per_task": lambda arg, groups: per_task_table(env, groups),
         "first_epoch": lambda arg, groups: first_epoch_table(env, groups),
         "chance": lambda arg, groups: chance_table(env, groups),
+        "outside": lambda arg, groups: outside_table(env, groups),
         "released": lambda arg, groups: released_section(arg, groups, figure_dir, figure_dir.name, env, draw),
     }
     # what a set-marker says while its set has no finished run (the text around it reads on)
