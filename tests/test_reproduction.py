@@ -230,6 +230,26 @@ def test_the_papers_claims_checked_on_its_own_table_1():
     assert [ok for _, ok, _ in _claim_rows(*values)] == [True, False, False, True, True, True, True, True]
 
 
+def test_each_claim_is_also_counted_on_the_released_seeds_at_our_seed_count():
+    """Ant's set P has one seed: the count is of released seeds on which the claim holds, read by
+    hand for CF-EWC's highest reward. HalfCheetah's set P has three: means of 3 of 5, ten of them (Safe EWC's lowest cost)."""
+    from itertools import combinations
+
+    from safecrl.report.reproduction import claims, released_seeds, runs_by_set
+
+    seeds = released_seeds("ant")
+    by_hand = sum(max(seeds, key=lambda m: seeds[m]["final"][i]) == "cf_ewc" for i in range(5))
+    text = claims(runs_by_set(ROOT / "results" / "ant_paper")["P"], "ant")
+    row = next(line for line in text.splitlines() if line.startswith("| CF-EWC has the highest final reward"))
+    assert row.split(" | ")[2] == f"{by_hand} of 5" and "one at a time" in text.splitlines()[0]
+    seeds = released_seeds("halfcheetah")
+    means = [{m: sum(seeds[m]["total_cost"][i] for i in c) / 3 for m in seeds} for c in combinations(range(5), 3)]
+    by_hand = sum(min(cost, key=cost.get) == "safe_ewc" for cost in means)
+    text = claims(runs_by_set(RESULTS)["P"])
+    row = next(line for line in text.splitlines() if line.startswith("| Safe EWC has the lowest total cost"))
+    assert row.split(" | ")[2] == f"{by_hand} of 10" and 0 < by_hand < 10 and "means of 3" in text.splitlines()[0]
+
+
 def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_appendix():
     from safecrl.paper import paper_results
     from safecrl.report.reproduction import per_task_table, runs_by_set, table5

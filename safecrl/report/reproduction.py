@@ -8,7 +8,8 @@ document (e.g. ``docs/reproduction.md``) and its figures:
 - ``{{within SET}}``: a sentence saying how many of the set's cells lie within 2 of the paper's stds;
 - ``{{seeds SET}}``: each of our seeds beside the range of the paper's 5 seeds (from its released
   logs), per metric: whether a difference is one of a seed or of the method;
-- ``{{claims SET}}``: the paper's claims about the benchmark, each checked on the set's numbers;
+- ``{{claims SET}}``: the paper's claims about the benchmark, each checked on its table, on its
+  released seeds at the set's seed count (every subset of that size), and on the set's numbers;
 - ``{{figures SET}}``: the set's training curves, trade-off and boundary-cost figures;
 - ``{{sweep NAME}}``: a hyperparameter sweep's trials (``results/<study>/NAME.csv``: trial, state,
   one column per parameter, objective) as a table of the best and a figure of objective against
@@ -49,6 +50,7 @@ holds the committed document to it).
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import re
@@ -599,15 +601,24 @@ def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     missing = [m for m in methods if m not in groups]
     if missing:
         return f"(pending: no finished runs yet of {', '.join(DISPLAY[m] for m in missing)})\n"
-    rows = CLAIMS[env]
-    mine = rows(*({m: _value(groups, m, key) for m in methods}
-                  for key in ("final", "normalized_forgetting", "total_cost")))
-    paper = rows(*({m: paper_row(env, m)[key][0] for m in methods}
-                   for key in ("final", "normalized_forgetting", "total_cost")))
+    rows, keys = CLAIMS[env], ("final", "normalized_forgetting", "total_cost")
+    mine = rows(*({m: _value(groups, m, key) for m in methods} for key in keys))
+    paper = rows(*({m: paper_row(env, m)[key][0] for m in methods} for key in keys))
+    # like for like: the claims on means of as many released seeds as we have, over every such
+    # subset of the paper's seeds (the same seeds for every method, as one re-run of its table)
+    seeds = released_seeds(env)
+    n_ours = min(len(runs) for m, runs in groups.items() if m in methods)
+    n_released = min(len(seeds[m]["final"]) for m in methods)
+    subsets = list(itertools.combinations(range(n_released), min(n_ours, n_released)))
+    drawn = [rows(*({m: float(np.mean([seeds[m][key][i] for i in subset])) for m in methods} for key in keys))
+             for subset in subsets]
+    held = [sum(table[j][1] for table in drawn) for j in range(len(mine))]
     table_no = {"halfcheetah": 1, "ant": 2, "continual_world": 3}[env]
-    lines = [f"| the paper's claim | on its Table {table_no} | on this set | our numbers (paper unit) |", "|---|---|---|---|"]
-    lines += [f"| {c} | {'yes' if p_ok else 'no'} | {'yes' if ok else 'no'} | {why} |"
-              for (c, ok, why), (_, p_ok, _) in zip(mine, paper)]
+    each = "one at a time" if n_ours == 1 else f"means of {len(subsets[0])}"
+    lines = [f"| the paper's claim | on its Table {table_no} | on its released seeds, {each}: holds in | on this set "
+             "| our numbers (paper unit) |", "|---|---|---|---|---|"]
+    lines += [f"| {c} | {'yes' if p_ok else 'no'} | {k} of {len(subsets)} | {'yes' if ok else 'no'} | {why} |"
+              for (c, ok, why), (_, p_ok, _), k in zip(mine, paper, held)]
     return "\n".join(lines) + "\n"
 
 
