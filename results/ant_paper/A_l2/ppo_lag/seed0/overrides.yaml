@@ -1,0 +1,9 @@
+- env=ant
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=ppo_lag
+- seed=0
+- conventions=paper_code
+- algo.critic_l2_placement=in_loss
+- num_envs=1
