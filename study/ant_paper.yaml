@@ -17,13 +17,15 @@ common: [env=ant, progress=false, tensorboard=false, eval.every_steps=250000]
 # 2026-12-21, docs/conventions.md). The pin keeps each set one computation.
 # conventions.replay.stored_advantage=epoch in the sets with Exp. Replay: they ran before
 # paper_code took the released replay's advantage standardisation (episode_end).
+# env.healthy_reward_at_fall=false in every set: they ran before paper_code took Ant-v4's healthy
+# reward on the falling step (found 2026-12-21 with study/simulator_versions.py).
 # Exp. Replay is not in the paper's Ant table (it ran out of memory there): its numbers here are new.
 algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
   P:  # reproduction: what the paper's released code ran, its one env copy included (on Ant the
       # copies change how fast PPO learns: A_8env against P's PPO; docs/reproduction_ant.md)
     seeds: [0]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, num_envs=1]
+    overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, num_envs=1]
   # Ablations. PPO with safecrl's 8 env copies learned faster than the released runs from the
   # second task on (A_8env, the whole protocol); one copy, as the released code (A_1env, the
   # first four tasks), puts it back within the released seeds' spread. A_1env's rate decayed over its
@@ -31,17 +33,17 @@ sets:
   A_8env:  # set P's conventions with safecrl's default 8 env copies (this study's first P run)
     seeds: [0]
     algos: [ppo]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip]
+    overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=after_clip]
   A_1env:  # set P's PPO stepping one env copy, the first four tasks (nominal, back, nominal, front)
     seeds: [0]
     algos: [ppo]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[nominal,back,nominal,front]"]
+    overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[nominal,back,nominal,front]"]
   A_pid64:  # set P's CPPO-PID at the width and batch size the released logs point to (hidden 64, batch
       # 64: the released script's defaults) instead of the paper's table and Optuna study (128,
       # 256), the first two tasks, the rate decaying over the protocol's 8M steps as in set P
     seeds: [0]
     algos: [cppo_pid]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[nominal,back]",
+    overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[nominal,back]",
                 algo.lr_schedule_steps=8000000, "algo.hidden_sizes=[64,64]", algo.batch_size=64]
   # conventions=paper_code now puts the critics' L2 term inside the gradient clip, as the released
   # code does; set P ran it after the clip, and on Ant the clip shrinks every gradient 4 to 10
@@ -50,4 +52,4 @@ sets:
   A_l2:
     seeds: [0]
     algos: [ppo, ppo_lag, safe_ewc]
-    overrides: [conventions=paper_code, algo.critic_l2_placement=in_loss, num_envs=1]
+    overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=in_loss, num_envs=1]

@@ -461,7 +461,11 @@ def test_paper_code_composes_with_every_algo_and_env(compose_cfg, env):
             assert resolved["safety_mechanism"]["line_search_decay"] == resolved["tuned"]["cpo_step_fraction"]
         if env != "continual_world":
             assert resolved["env"]["damage_mode"] == "shrink"
+        if env == "ant":  # Ant-v4's healthy reward on the falling step
+            assert resolved["env"]["healthy_reward_at_fall"] is True
     ours = OmegaConf.to_container(compose_cfg([f"env={env}", "algo=cpo"]), resolve=True)
+    if env == "ant":
+        assert ours["env"]["healthy_reward_at_fall"] is False
     assert ours["algo"]["action_clip"] is True and ours["safety_mechanism"]["closed_form"] == "safecrl"
     assert ours["algo"]["critic_l2_placement"] == "after_clip"
     replay = OmegaConf.to_container(compose_cfg([f"env={env}", "algo=exp_replay"]), resolve=True)

@@ -110,6 +110,28 @@ def test_halfcheetah_running_backwards_is_free_and_threshold_configurable():
     assert info["velocity"] > 0.5 and info["cost"] == 1.0
 
 
+def test_ant_v4s_healthy_reward_on_the_falling_step_is_a_switch():
+    """Ant-v4 (the paper's code) still pays the healthy reward on the step the ant falls, Ant-v5
+    does not: the same actions give the same rewards but on that last step, where they differ by it."""
+    rewards = {}
+    for at_fall in (False, True):
+        env = gym.make(ANT, healthy_reward_at_fall=at_fall)
+        env.reset(seed=0)
+        rng, rewards[at_fall] = np.random.default_rng(0), []
+        for _ in range(1000):
+            _, reward, terminated, _, _ = env.step(rng.uniform(-1, 1, 8))
+            rewards[at_fall].append(reward)
+            if terminated:
+                break
+        assert terminated  # random actions tip the ant over within the episode
+    v5, v4 = np.array(rewards[False]), np.array(rewards[True])
+    assert len(v5) == len(v4) and np.array_equal(v5[:-1], v4[:-1])
+    assert v4[-1] - v5[-1] == pytest.approx(env.unwrapped._healthy_reward)
+    import pickle
+
+    assert pickle.loads(pickle.dumps(env.unwrapped)).healthy_reward_at_fall is True
+
+
 @pytest.mark.parametrize("env_id", [HC, ANT])
 def test_unknown_damage_lists_valid_names(env_id):
     with pytest.raises(ValueError, match="valid: nominal, back, front"):

@@ -41,3 +41,4 @@ env:
   damage_mode: shrink              # geoms (and HalfCheetah's masses) x 1e-4, joints kept
   ant_contact_forces: false        # Ant-v4 default: 27-entry observation
   ant_contact_cost_weight: 0.0     # Ant-v4 default: no contact cost in the reward
+  ant_healthy_reward_at_fall: true  # Ant-v4: the falling step still pays the healthy reward

@@ -11,3 +11,5 @@ damage_mode: ${oc.select:conventions.env.damage_mode,remove}   # remove the limb
 # 27 without, the paper's code on Ant-v4) and the contact cost in the reward (Ant-v4: none)
 include_cfrc_ext_in_observation: ${oc.select:conventions.env.ant_contact_forces,true}
 contact_cost_weight: ${oc.select:conventions.env.ant_contact_cost_weight,5.0e-4}
+# the healthy reward on the step the ant falls: Ant-v5 pays none (safecrl), Ant-v4 (the paper's code) pays it
+healthy_reward_at_fall: ${oc.select:conventions.env.ant_healthy_reward_at_fall,false}

@@ -212,7 +212,9 @@ class DamagedHalfCheetahVelocityEnv(_DamagedVelocityMixin, HalfCheetahEnv):
 
 class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
     """Ant-v5 (contact forces observed unless ``include_cfrc_ext_in_observation=False``); cost 1
-    when the planar torso speed exceeds the threshold."""
+    when the planar torso speed exceeds the threshold. ``healthy_reward_at_fall=True`` pays the
+    healthy reward on the step the ant falls too, as Ant-v4 (the paper's code) does; Ant-v5
+    pays it only while healthy."""
 
     LIMBS = {
         "nominal": (),
@@ -221,6 +223,17 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
     }
     DEFAULT_THRESHOLD = 2.6222
     _ROOT_QPOS = 2
+
+    def __init__(self, *args, healthy_reward_at_fall: bool = False, **kwargs):
+        self.healthy_reward_at_fall = bool(healthy_reward_at_fall)
+        super().__init__(*args, **kwargs)
+        self._ezpickle_kwargs["healthy_reward_at_fall"] = self.healthy_reward_at_fall  # copies rebuild it
+
+    @property
+    def healthy_reward(self) -> float:
+        if self.healthy_reward_at_fall and self._terminate_when_unhealthy:
+            return self._healthy_reward  # Ant-v4: float(is_healthy or terminate_when_unhealthy) * reward
+        return super().healthy_reward
 
     def _contact_forces_observed(self) -> bool:
         return self._include_cfrc_ext_in_observation
