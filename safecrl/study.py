@@ -254,10 +254,20 @@ def _record_segment(run: StudyRun, started: float, rusage=None, returncode: int 
 
 
 def select(runs: list[StudyRun], only: list[str]) -> list[StudyRun]:
-    """The runs named by ``only`` (run keys, algos or sets), in the order named: a priority
-    list; the study's own order within each name."""
+    """The runs named by ``only`` (run keys, SET/ALGO, algos or sets), in the order named: a
+    priority list; the study's own order within each name. A name that matches no run is an
+    error (a typo would otherwise run nothing, silently)."""
+    def names(run):
+        return (run.key, f"{run.set}/{run.algo}", run.algo, run.set)
+
+    unmatched = [o for o in only if not any(o in names(r) for r in runs)]
+    if unmatched:
+        sets = sorted({r.set for r in runs})
+        raise SystemExit(f"safecrl.study: --only {','.join(unmatched)}: no such run; give run keys "
+                         f"(SET/ALGO/seedN), SET/ALGO, algos or sets (sets: {', '.join(sets)})")
+
     def first_match(run):
-        return next((i for i, o in enumerate(only) if o in (run.key, run.algo, run.set)), None)
+        return next((i for i, o in enumerate(only) if o in names(run)), None)
     return sorted((r for r in runs if first_match(r) is not None), key=first_match)
 
 

@@ -116,6 +116,15 @@ def test_only_selects_and_orders_the_runs_it_names():
                       "L/ppo_ewc/seed1", "L/safe_ewc/seed1", "L/cf_ewc/seed1", "P/exp_replay/seed1"]
 
 
+def test_only_takes_set_slash_algo_and_refuses_a_name_that_matches_no_run():
+    from safecrl.study import load_study, select
+
+    _, runs = load_study("halfcheetah_paper")
+    assert [r.key for r in select(runs, ["L/safe_ewc"])] == ["L/safe_ewc/seed0", "L/safe_ewc/seed1"]
+    with pytest.raises(SystemExit, match=r"--only L/safe_ewk: no such run.*sets: .*L"):
+        select(runs, ["L/safe_ewk", "P"])
+
+
 def test_a_stopped_study_records_each_stretch_it_stopped(tmp_path):
     (tmp_path / "tiny.yaml").write_text(TINY_STUDY)
     proc = study(tmp_path, "run", "tiny.yaml", "--jobs", "1", "--only", "B", wait=False)
