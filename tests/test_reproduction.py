@@ -115,8 +115,18 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     assert runs[0].split(" | ")[7] == "training steps/s (median)"
     speed = read_csv(source / "updates.csv")["steps_per_s"].median()
     assert runs[2].split(" | ")[4:8:3] == ["2026-12-15", f"{speed:,.0f}"]  # start date, speed
+    assert runs[2].rstrip(" |").split(" | ")[-1] == "-"  # it ran before runs recorded their CPU
     # its final reward is 5.3 paper stds below Safe EWC's: the sentence names that cell
     assert "outside: Safe EWC's final reward (-5.29 stds)" in within_sentence("halfcheetah", sets["A_x"])
+
+
+def test_each_run_names_the_cpu_it_ran_on_and_its_widest_vector_unit():
+    from safecrl.report.reproduction import cpu_label
+
+    assert cpu_label({"cpu": "AMD EPYC", "cpu_vector_flags": ["sse4_2", "avx2", "fma", "avx512f"]}) == "AMD EPYC, AVX-512"
+    assert cpu_label({"cpu": "AMD EPYC", "cpu_vector_flags": ["sse4_2", "avx", "avx2", "fma"]}) == "AMD EPYC, AVX2"
+    assert cpu_label({"cpu": "Neoverse-N1", "cpu_vector_flags": []}) == "Neoverse-N1"
+    assert cpu_label({}) == "-"
 
 
 def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):

@@ -982,10 +982,18 @@ def visit_ends_table(sets: dict[str, dict[str, list[Run]]], names: list[str]) ->
     return tables.to_markdown(pd.DataFrame(rows)) if rows else f"(no finished runs yet of {', '.join(names)})\n"
 
 
+def cpu_label(platform: dict) -> str:
+    """The CPU a run started on and its widest vector unit: speeds compare only on like CPUs (an
+    AVX2-only core trains the 128-wide Continual World networks at about half an AVX-512 one's)."""
+    flags = platform.get("cpu_vector_flags") or []
+    width = next((name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2")) if flag in flags), None)
+    return ", ".join(x for x in (platform.get("cpu"), width) if x) or "-"
+
+
 def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     """Every run's start date, wall clock (the sum of its stretches; "≥" where a stretch's end was
     not seen, its study process killed), its training time and median training speed (from its
-    own updates.csv, always known) and its peak memory."""
+    own updates.csv, always known), its peak memory and the CPU it started on."""
     from safecrl.metrics import log_path, read_csv
     from safecrl.metrics import training_seconds
 
@@ -1008,7 +1016,8 @@ def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
                              "training (min)": "-" if training is None else f"{training / 60:.1f}",
                              "training steps/s (median)": f"{speed:,.0f}",
                              "peak RSS (MB)": f"{info['peak_rss_mb']:.0f}" if info.get("peak_rss_mb") else "-",
-                             "stretches": len(walls) if info else "-"})
+                             "stretches": len(walls) if info else "-",
+                             "CPU": cpu_label(info.get("platform", {}))})
     return tables.to_markdown(pd.DataFrame(rows)) if rows else "(no finished runs yet)\n"
 
 
