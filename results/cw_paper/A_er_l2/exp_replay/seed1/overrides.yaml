@@ -1,0 +1,9 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=exp_replay
+- seed=1
+- conventions=paper_code
+- task_sequence.tasks=[faucet-close]
+- algo.lr_schedule_steps=12000000
