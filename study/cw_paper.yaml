@@ -64,8 +64,8 @@ sets:
   # stored as set P stored it. A_er_adv: seed 0 with the released storage of the advantage
   # (episode_end, conventions=paper_code's now), paired with set P's seed 0. A_er_l2: seed 0 under
   # today's conventions=paper_code, the critics' L2 term inside the clip too (as A_l2 for Safe EWC)
-  A_er:
-    seeds: [1, 2]
+  A_er:  # seed 3: whether first-visit failures after the clip are seed 0's alone
+    seeds: [1, 2, 3]
     algos: [exp_replay]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch,
                 "task_sequence.tasks=[faucet-close]", algo.lr_schedule_steps=12000000]
