@@ -260,6 +260,22 @@ def test_each_claim_is_also_counted_on_the_released_seeds_at_our_seed_count():
     assert row.split(" | ")[2] == f"{by_hand} of 10" and 0 < by_hand < 10 and "means of 3" in text.splitlines()[0]
 
 
+def test_a_claim_waits_for_a_missing_method_only_where_its_numbers_could_turn_it():
+    """Ant's set P without CF-EWC: only "the safe methods cut cost below PPO's and PPO+EWC's"
+    names no CF-EWC value and cannot be turned by one; the other five read pending, and the
+    decided one keeps the whole set's verdict."""
+    from safecrl.report.reproduction import claims, runs_by_set
+
+    whole = runs_by_set(ROOT / "results" / "ant_paper")["P"]
+    full = [line.split(" | ") for line in claims(whole, "ant").splitlines()[2:8]]
+    part = claims({m: runs for m, runs in whole.items() if m != "cf_ewc"}, "ant").splitlines()
+    rows = [line.split(" | ") for line in part[2:8]]
+    assert [r[3] for r in rows] == ["pending", "pending", full[2][3], "pending", "pending", "pending"]
+    assert rows[2] == full[2] and rows[0][1:3] == full[0][1:3]  # the paper's and released columns stay
+    assert part[-1] == ("No finished run yet of CF-EWC: a claim that its numbers could turn reads "
+                        "pending on this set.")
+
+
 def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_appendix():
     from safecrl.paper import paper_results
     from safecrl.report.reproduction import per_task_table, runs_by_set, table5

@@ -599,10 +599,11 @@ def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     (the methods of the paper's table; Exp. Replay has none on Ant and Continual World)."""
     methods = [m for m in METHODS if paper_row(env, m) is not None]
     missing = [m for m in methods if m not in groups]
-    if missing:
-        return f"(pending: no finished runs yet of {', '.join(DISPLAY[m] for m in missing)})\n"
+    if len(missing) == len(methods):
+        return "(pending: no finished runs yet)\n"
     rows, keys = CLAIMS[env], ("final", "normalized_forgetting", "total_cost")
-    mine = rows(*({m: _value(groups, m, key) for m in methods} for key in keys))
+    mine = _claims_without(rows, {key: {m: _value(groups, m, key) for m in methods if m not in missing}
+                                  for key in keys}, missing)
     paper = rows(*({m: paper_row(env, m)[key][0] for m in methods} for key in keys))
     # like for like: the claims on means of as many released seeds as we have, over every such
     # subset of the paper's seeds (the same seeds for every method, as one re-run of its table)
@@ -617,9 +618,38 @@ def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     each = "one at a time" if n_ours == 1 else f"means of {len(subsets[0])}"
     lines = [f"| the paper's claim | on its Table {table_no} | on its released seeds, {each}: holds in | on this set "
              "| our numbers (paper unit) |", "|---|---|---|---|---|"]
-    lines += [f"| {c} | {'yes' if p_ok else 'no'} | {k} of {len(subsets)} | {'yes' if ok else 'no'} | {why} |"
+    lines += [f"| {c} | {'yes' if p_ok else 'no'} | {k} of {len(subsets)} | "
+              f"{'pending' if ok is None else 'yes' if ok else 'no'} | {why} |"
               for (c, ok, why), (_, p_ok, _), k in zip(mine, paper, held)]
+    if missing:
+        lines.append(f"\nNo finished run yet of {', '.join(DISPLAY[m] for m in missing)}: a claim that "
+                     "its numbers could turn reads pending on this set.")
     return "\n".join(lines) + "\n"
+
+
+def _claims_without(rows, values: dict[str, dict[str, float]], missing: list[str]) -> list[tuple]:
+    """The claims on these values, where methods in ``missing`` have none yet: a claim is decided
+    when it comes out the same whatever extreme values those methods take on each metric (every
+    claim compares, ranks or bounds values), else (claim, None, "(pending)")."""
+    if not missing:
+        return rows(*values.values())
+    if len(values) * len(missing) > 12:  # too many unknowns to try every extreme: wait for them
+        return [(claim, None, "(pending)") for claim, _, _ in rows(*({m: 0.0 for m in list(v) + missing}
+                                                                    for v in values.values()))]
+    extremes = itertools.product((-1e300, 1e300), repeat=len(values) * len(missing))
+    outcomes = []
+    for choice in extremes:
+        filled, picks = {}, iter(choice)
+        for key, per_method in values.items():
+            filled[key] = {**per_method, **{m: next(picks) for m in missing}}
+        outcomes.append(rows(*filled.values()))
+    names = [DISPLAY[m] for m in missing]
+    out = []
+    for j, (claim, _, why) in enumerate(outcomes[0]):
+        verdicts = {table[j][1] for table in outcomes}
+        decided = len(verdicts) == 1 and not any(name in why for name in names)
+        out.append((claim, verdicts.pop(), why) if decided else (claim, None, "(pending)"))
+    return out
 
 
 def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str, env: str,
