@@ -1,0 +1,11 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=exp_replay
+- seed=3
+- conventions=paper_code
+- algo.critic_l2_placement=after_clip
+- conventions.replay.stored_advantage=epoch
+- task_sequence.tasks=[faucet-close]
+- algo.lr_schedule_steps=12000000
