@@ -60,7 +60,7 @@ sets:
                 "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
                 algo.lr_schedule_steps=12000000]
   # Set P's Exp. Replay never learned the first faucet-close visit, which every released attempt
-  # learns in part. A_er: that visit alone (set P's schedule over 12M steps) on two more seeds,
+  # learns in part. A_er: that visit alone (set P's schedule over 12M steps) on more seeds,
   # stored as set P stored it. A_er_adv: seed 0 with the released storage of the advantage
   # (episode_end, conventions=paper_code's now), paired with set P's seed 0. A_er_l2: seed 0 under
   # today's conventions=paper_code, the critics' L2 term inside the clip too (as A_l2 for Safe EWC)
