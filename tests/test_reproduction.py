@@ -274,6 +274,8 @@ def test_a_claim_waits_for_a_missing_method_only_where_its_numbers_could_turn_it
     assert rows[2] == full[2] and rows[0][1:3] == full[0][1:3]  # the paper's and released columns stay
     assert part[-1] == ("No finished run yet of CF-EWC: a claim that its numbers could turn reads "
                         "pending on this set.")
+    few = claims({m: whole[m] for m in ("ppo", "cpo")}, "ant").splitlines()  # 15 unknowns: too many to try
+    assert [line.split(" | ")[3] for line in few[2:8]] == ["pending"] * 6
 
 
 def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_appendix():

@@ -633,21 +633,19 @@ def _claims_without(rows, values: dict[str, dict[str, float]], missing: list[str
     claim compares, ranks or bounds values), else (claim, None, "(pending)")."""
     if not missing:
         return rows(*values.values())
-    if len(values) * len(missing) > 12:  # too many unknowns to try every extreme: wait for them
-        return [(claim, None, "(pending)") for claim, _, _ in rows(*({m: 0.0 for m in list(v) + missing}
-                                                                    for v in values.values()))]
-    extremes = itertools.product((-1e300, 1e300), repeat=len(values) * len(missing))
+    unknowns = len(values) * len(missing)
+    tried = unknowns <= 12  # beyond that, too many extremes to try: every claim waits
+    choices = itertools.product((-1e300, 1e300), repeat=unknowns) if tried else [(0.0,) * unknowns]
     outcomes = []
-    for choice in extremes:
-        filled, picks = {}, iter(choice)
-        for key, per_method in values.items():
-            filled[key] = {**per_method, **{m: next(picks) for m in missing}}
-        outcomes.append(rows(*filled.values()))
+    for choice in choices:
+        picks = iter(choice)
+        outcomes.append(rows(*({**per_method, **{m: next(picks) for m in missing}}
+                               for per_method in values.values())))
     names = [DISPLAY[m] for m in missing]
     out = []
     for j, (claim, _, why) in enumerate(outcomes[0]):
         verdicts = {table[j][1] for table in outcomes}
-        decided = len(verdicts) == 1 and not any(name in why for name in names)
+        decided = tried and len(verdicts) == 1 and not any(name in why for name in names)
         out.append((claim, verdicts.pop(), why) if decided else (claim, None, "(pending)"))
     return out
 
