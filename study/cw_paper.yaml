@@ -32,8 +32,9 @@ sets:
     algos: [ppo]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
                 algo.lr_schedule_steps=12000000]
-  # One copy explains PPO's faucet-close forgetting (A_1env); A_1env_cpo tests it on CPO's
-  # button-press forgetting, which its fifth task (the button-press revisit) reads
+  # Queued when one copy seemed to explain PPO's faucet-close forgetting (A_8env later showed
+  # it did not); A_1env_cpo is a second draw of CPO's button-press forgetting at the released
+  # layout, which its fifth task (the button-press revisit) reads
   A_1env_cpo:
     seeds: [0]
     algos: [cpo]
