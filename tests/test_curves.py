@@ -1,6 +1,7 @@
 """Curves beside the released logs: the stored logs are the paper's (they give back its
 tables), the distance is what its formula says, and it tells methods apart."""
 
+import importlib.util
 import itertools
 import math
 from pathlib import Path
@@ -213,3 +214,27 @@ def test_released_ppo_ewc_and_cf_ewc_part_only_once_a_cost_weighted_fisher_diffe
             parted.append(first_apart)
         if benchmark == "continual_world":
             assert parted == [400, 100, 50, 50, 50]
+
+
+def _study_module(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "study" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_released_seed_ranks_read_the_visit_ends_and_test_the_seeds_as_groups():
+    """study/released_seed_ranks.py: a cell is the mean of the curve at the visits' last epochs,
+    and the Friedman test asks whether the seeds rank alike across the methods (not the methods
+    across the seeds)."""
+    ranks = _study_module("released_seed_ranks")
+    means = ranks.visit_end_means("ant", 5, 8)
+    assert means.shape == (5, 7)
+    curve = curves.released_curves("ant", "ppo")[2]["score"]
+    assert means.loc[2, "ppo"] == pytest.approx(np.mean([curve.iloc[e] for e in (249, 299, 349, 399)]))
+    # seeds ranked alike by every method, methods in a different order for every seed
+    rng = np.random.default_rng(0)
+    alike = pd.DataFrame([[10.0 * seed + rng.random() for _ in range(7)] for seed in range(5)])
+    assert ranks.seed_rank_agreement(alike).pvalue < 0.001
+    # the same table read the other way (methods as the groups) shows no agreement
+    assert ranks.seed_rank_agreement(alike.T).pvalue > 0.05
