@@ -21,12 +21,13 @@ from safecrl.report.curves import RELEASED_SEQUENCES, released_curves
 
 
 def visit_end_means(benchmark: str, first_visit: int, last_visit: int) -> pd.DataFrame:
-    """Rows: released seeds; columns: the paper's methods on the benchmark; values: the mean
-    running score at the last epoch of visits first_visit..last_visit (1-based)."""
+    """Rows: the paper's released seeds 0-4 (HalfCheetah's later re-runs left out); columns: the
+    paper's methods on the benchmark; values: the mean running score at the last epoch of visits
+    first_visit..last_visit (1-based)."""
     _, epochs_per_task = RELEASED_SEQUENCES[benchmark]
     ends = [visit * epochs_per_task - 1 for visit in range(first_visit, last_visit + 1)]
     return pd.DataFrame({algo: {seed: float(curve["score"].iloc[ends].mean())
-                                for seed, curve in released_curves(benchmark, algo).items()}
+                                for seed, curve in released_curves(benchmark, algo).items() if seed < 5}
                          for algo in paper_results()["main"][benchmark]})
 
 
