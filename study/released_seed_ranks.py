@@ -2,7 +2,7 @@
 methods starts from the same first rollout (the same initial policy where the widths agree), as
 ours do. Ranks the five released seeds of every method by the mean running score at the ends of
 the chosen visits and asks, with a Friedman test over the methods, whether the seeds' ranks agree
-more than chance gives. docs/reproduction_ant.md quotes its output.
+more than chance gives. docs/reproduction_ant.md and docs/reproduction.md quote its output.
 
     python study/released_seed_ranks.py [BENCHMARK] [FIRST_VISIT LAST_VISIT]
     python study/released_seed_ranks.py ant 5 8

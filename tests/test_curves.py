@@ -232,6 +232,9 @@ def test_released_seed_ranks_read_the_visit_ends_and_test_the_seeds_as_groups():
     assert means.shape == (5, 7)
     curve = curves.released_curves("ant", "ppo")[2]["score"]
     assert means.loc[2, "ppo"] == pytest.approx(np.mean([curve.iloc[e] for e in (249, 299, 349, 399)]))
+    # HalfCheetah's released re-runs (seeds 5-9) are not the paper's seeds and stay out
+    assert list(ranks.visit_end_means("halfcheetah", 5, 8).index) == [0, 1, 2, 3, 4]
+    assert len(curves.released_curves("halfcheetah", "ppo")) > 5
     # seeds ranked alike by every method, methods in a different order for every seed
     rng = np.random.default_rng(0)
     alike = pd.DataFrame([[10.0 * seed + rng.random() for _ in range(7)] for seed in range(5)])
