@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: install system-deps run quickstart test image test-container clean
+.PHONY: install system-deps run quickstart test golden image test-container clean
 
 # what some tests need beyond Python, installed where apt and root allow (else they skip):
 # OSMesa for offscreen rendering, a single-node Slurm (slurm-wlm, munge) and a PostgreSQL server
@@ -38,6 +38,9 @@ quickstart: install  ## the same 8-task cycle with tiny budgets (about a minute)
 
 test: $(TEST_STAMP) system-deps  ## the suite, one worker per core (tests sharing a live server stay on one worker)
 	$(PY) -m pytest -q -n auto --dist loadgroup
+
+golden: install  ## regenerate the golden tiny runs (tests/data/golden/) on purpose: say why in the commit
+	$(PY) tests/golden.py
 
 image:  ## the container image with podman, its base made with debootstrap where no registry is reachable
 	bash docker/build_image.sh

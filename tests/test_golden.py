@@ -1,0 +1,45 @@
+"""The golden tiny runs (tests/golden.py): every benchmark, the paper's presets under both
+conventions, across a task switch, byte for byte as the commit that made them computed them.
+
+A speed-up or a refactor that changes any bit of any episode, evaluation, update or metric fails
+here. A change meant to alter the numbers regenerates them (`make golden`) and says why in its
+commit message. On a platform other than the one that made them (another CPU's vector units,
+other package versions) floating-point results differ from the first steps on, so the cases skip
+there with that reason (regenerate at a trusted commit on that machine to use them).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import golden
+
+MANIFEST = json.loads((golden.GOLDEN_DIR / "manifest.json").read_text())
+
+
+def test_the_golden_cases_cover_every_benchmark_and_both_conventions():
+    names = list(MANIFEST["cases"])
+    assert names == list(golden.cases())  # the files match the case list: none missing, none stale
+    for env in golden.TASKS:
+        for preset in golden.PAPER_PRESETS:
+            assert f"{env}-{preset}-paper_code" in names
+        assert any(n.startswith(env) and n.endswith("-safecrl") for n in names)
+    for name in names:
+        files = golden.read_golden(name)
+        assert set(files) == {*golden.LOGS, "metrics.json"}
+        updates = files["updates.csv"].decode().splitlines()
+        assert len(updates) == 1 + 4  # four updates, two on each side of the switch
+        assert "steps_per_s" not in updates[0]  # wall-clock columns are left out
+
+
+@pytest.mark.parametrize("name", list(golden.cases()))
+def test_a_golden_run_is_reproduced_byte_for_byte(name, tmp_path):
+    if golden.platform_signature() != MANIFEST["platform"]:
+        pytest.skip(f"golden files made on another platform ({MANIFEST['platform']}); "
+                    "regenerate with `make golden` at a trusted commit to use them here")
+    golden.run_case(name, tmp_path / name)
+    got, want = golden.canonical(tmp_path / name), golden.read_golden(name)
+    for file_name in want:
+        assert got[file_name] == want[file_name], f"{name}: {file_name} differs from the golden run"
