@@ -49,9 +49,10 @@ from omegaconf import OmegaConf
 from safecrl import checkpoint
 from safecrl.metrics import training_seconds
 
-STUDY_DIR = Path(__file__).resolve().parent.parent / "study"
+CODE_ROOT = Path(__file__).resolve().parent.parent  # the checkout this code (and its runs) come from
+STUDY_DIR = CODE_ROOT / "study"
 RUNS_ROOT = Path("study_runs")
-RESULTS_ROOT = Path("results")
+RESULTS_ROOT = Path("results")  # --results: e.g. main's results/ while the runs go on in a pinned worktree
 LOGS = ("episodes.csv", "eval.csv", "updates.csv")
 
 
@@ -190,6 +191,11 @@ def export(run: StudyRun) -> Path:
             "wall_s": round(sum(walls), 1) if walls and None not in walls else None,
             "training_s": round(training_seconds(src) or 0.0, 1),
             "peak_rss_mb": max((s["peak_rss_mb"] for s in segments if s["peak_rss_mb"]), default=None)}
+    # the commits its stretches ran from (a resume may come from another checkout); dirty: any
+    # stretch ran with tracked files changed from its commit
+    commits = list(dict.fromkeys(s["commit"] for s in segments if s.get("commit")))
+    info["commits"] = commits
+    info["dirty"] = any(s.get("dirty") for s in segments) if commits else None
     platform_file = saved / "platform.json"  # versions and CPU: bit-exactness holds on one platform
     if platform_file.exists():
         info["platform"] = json.loads(platform_file.read_text())
@@ -197,39 +203,62 @@ def export(run: StudyRun) -> Path:
     return dst
 
 
+def results_repo() -> Path:
+    """The checkout the results go to: the one holding RESULTS_ROOT (this directory's, by default).
+    The study's document is built there, with that checkout's report code, and committed there."""
+    top = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True, text=True,
+                         cwd=RESULTS_ROOT if RESULTS_ROOT.is_dir() else RESULTS_ROOT.parent)
+    return Path(top.stdout.strip()) if top.returncode == 0 else Path.cwd()
+
+
 def publish(name: str, run: StudyRun, do_commit: bool) -> None:
     """Export a finished run; rebuild the study's document (its data changed); commit both."""
-    exported = export(run)
+    exported = export(run).resolve()
     paths = [exported]
+    repo = results_repo()
     spec = OmegaConf.load(study_file(name))
     if "doc" in spec:  # in a fresh process: a study runs for days, its report code may change meanwhile
-        built = subprocess.run([sys.executable, "-m", "safecrl.study", "doc", name], capture_output=True, text=True)
+        built = subprocess.run([sys.executable, "-m", "safecrl.study", "doc", str(study_file(name).resolve()),
+                                "--results", str(RESULTS_ROOT.resolve())], capture_output=True,
+                               text=True, cwd=repo)
         if built.returncode:
             print(f"safecrl.study: the document did not build:\n{built.stderr}", flush=True)
         else:
-            out = Path(spec.doc.out)
+            out = repo / spec.doc.out
             paths += [out, out.parent / out.stem]
     if do_commit:
-        commit(paths, f"results: {run.study}/{run.key}")
+        commit(paths, f"results: {run.study}/{run.key}", cwd=repo)
 
 
 def uncommitted(path: Path) -> bool:
     """Whether git holds changes under ``path`` that are not committed (new files included)."""
-    status = subprocess.run(["git", "status", "--porcelain", "--", str(path)], capture_output=True, text=True)
+    status = subprocess.run(["git", "status", "--porcelain", "--", str(path.resolve())], capture_output=True,
+                            text=True, cwd=results_repo())
     return status.returncode == 0 and bool(status.stdout.strip())
 
 
-def commit(paths: list[Path], message: str, attempts: int = 20) -> bool:
-    """``git add`` + ``git commit`` of just these paths; retried while git's index is locked. A
-    path that neither exists nor is tracked (a document's figure folder before it has figures) is
-    left out: git would refuse the whole command for it."""
+def code_version(root: Path = CODE_ROOT) -> dict:
+    """The git commit of the checkout the runs' code comes from, and whether its tracked files
+    differ from it (both null outside a git checkout, e.g. an installed wheel)."""
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=root)
+    if head.returncode != 0:
+        return {"commit": None, "dirty": None}
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                            text=True, cwd=root)
+    return {"commit": head.stdout.strip(), "dirty": bool(status.stdout.strip())}
+
+
+def commit(paths: list[Path], message: str, attempts: int = 20, cwd: Path | None = None) -> bool:
+    """``git add`` + ``git commit`` of just these paths (in the checkout ``cwd``); retried while
+    git's index is locked. A path that neither exists nor is tracked (a document's figure folder
+    before it has figures) is left out: git would refuse the whole command for it."""
     paths = [p for p in paths if Path(p).exists() or subprocess.run(
-        ["git", "ls-files", "--error-unmatch", "--", str(p)], capture_output=True).returncode == 0]
+        ["git", "ls-files", "--error-unmatch", "--", str(p)], capture_output=True, cwd=cwd).returncode == 0]
     for attempt in range(attempts):
-        add = subprocess.run(["git", "add", "--", *map(str, paths)], capture_output=True, text=True)
+        add = subprocess.run(["git", "add", "--", *map(str, paths)], capture_output=True, text=True, cwd=cwd)
         done = add.returncode == 0 and subprocess.run(
             ["git", "commit", "-q", "-m", message, "--", *map(str, paths)],
-            capture_output=True, text=True).returncode == 0
+            capture_output=True, text=True, cwd=cwd).returncode == 0
         if done:
             return True
         time.sleep(3 + attempt)
@@ -238,6 +267,9 @@ def commit(paths: list[Path], message: str, attempts: int = 20) -> bool:
 
 
 # --- running -----------------------------------------------------------------------------------
+CODE_VERSION: dict = {}  # filled once by the study process that runs the stretches
+
+
 def _record_segment(run: StudyRun, started: float, rusage=None, returncode: int | None = None) -> None:
     """One stretch of a run: written when it starts (wall time unknown: a stretch whose study
     process was killed keeps null there) and completed when it ends."""
@@ -246,7 +278,7 @@ def _record_segment(run: StudyRun, started: float, rusage=None, returncode: int 
     stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started))
     if segments and segments[-1]["started"] == stamp and segments[-1]["wall_s"] is None:
         segments.pop()
-    segments.append({"started": stamp, "host": socket.gethostname(),
+    segments.append({"started": stamp, "host": socket.gethostname(), **CODE_VERSION,
                      "wall_s": None if rusage is None else round(time.time() - started, 1),
                      "peak_rss_mb": None if rusage is None else round(rusage.ru_maxrss / 1024, 1),
                      "returncode": returncode})
@@ -372,6 +404,7 @@ class StudyJob:
 
     def __init__(self, run: StudyRun, workdir: str):
         self.run, self.workdir = run, workdir
+        self.code = dict(CODE_VERSION)  # the submitting checkout's commit, for the job's stretches
 
     def __call__(self) -> str:
         import resource
@@ -384,6 +417,7 @@ class StudyJob:
         except BlockingIOError:
             raise SystemExit(f"safecrl.study: {self.run.key} is running elsewhere; this job stops") from None
         started, returncode = time.time(), 0
+        CODE_VERSION.update(self.code)
         _record_segment(self.run, started)
         try:
             from safecrl.__main__ import main
@@ -492,6 +526,54 @@ def run_study_on_slurm(name: str, sets: list[str] | None, do_commit: bool, only:
     return 1 if failed else 0
 
 
+# --- is this checkout the same computation as a committed run? -----------------------------------
+def _lines(path: Path, until_step: int, drop: tuple[str, ...] = ("steps_per_s",)) -> list[str]:
+    """A run log's lines up to ``until_step`` (its first column), without the timing columns."""
+    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
+    rows = [line.split(",") for line in text.splitlines()]
+    if not rows:
+        return []
+    keep = [i for i, col in enumerate(rows[0]) if col not in drop]
+    body = [r for r in rows[1:] if len(r) == len(rows[0]) and int(float(r[0])) <= until_step]
+    return [",".join(r[i] for i in keep) for r in [rows[0], *body]]
+
+
+def check_run(run: StudyRun, epochs: int, workdir: Path) -> dict:
+    """Train the first ``epochs`` epochs of ``run`` from this checkout as the study would, and
+    compare its episodes and updates with the committed results, line by line."""
+    committed = run.results_dir
+    if not (committed / "updates.csv.gz").exists():
+        raise SystemExit(f"safecrl.study: check {run.key}: no committed results in {committed}")
+    run_dir = workdir / run.key
+    proc = subprocess.Popen([sys.executable, "-m", "safecrl", *run.overrides, f"hydra.run.dir={run_dir}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    updates = run_dir / "updates.csv"
+    stopped = False
+    while proc.poll() is None:  # a stop signal ends the run at the end of the epoch in progress
+        done = max(0, len(updates.read_text().splitlines()) - 1) if updates.exists() else 0
+        if done >= epochs and not stopped:
+            proc.send_signal(signal.SIGTERM)
+            stopped = True
+        time.sleep(0.5)
+    if not updates.exists():
+        raise SystemExit(f"safecrl.study: check {run.key}: the run failed: {proc.stderr.read()[-2000:]}")
+    mine = _lines(updates, 10**12)
+    until = int(mine[-1].split(",")[0]) if len(mine) > 1 else 0
+    result = {"run": run.key, "epochs": len(mine) - 1, "until_step": until}
+    for name in ("updates.csv", "episodes.csv"):
+        ours, theirs = _lines(run_dir / name, until), _lines(committed / f"{name}.gz", until)
+        first = next((i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b), None)
+        if first is None and len(ours) != len(theirs):
+            first = min(len(ours), len(theirs))
+        result[name] = {"lines": len(ours) - 1, "identical": first is None,
+                        "first_difference": None if first is None else {"ours": ours[first] if first < len(ours) else None,
+                                                                        "committed": theirs[first] if first < len(theirs) else None}}
+    info = committed / "run_info.json"
+    result["committed_cpu_flags"] = json.loads(info.read_text()).get("platform", {}).get("cpu_vector_flags") \
+        if info.exists() else None
+    return result
+
+
 def print_status(name: str, sets: list[str] | None) -> None:
     study, runs = load_study(name, sets)
     counts: dict[str, int] = {}
@@ -512,17 +594,25 @@ def print_status(name: str, sets: list[str] | None) -> None:
 
 
 def main(argv=None) -> None:
+    global RESULTS_ROOT
     parser = argparse.ArgumentParser(prog="python -m safecrl.study", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name, help_text in (("run", "start or continue the study's runs"),
                             ("status", "list every run: finished, partial (the step it reached) or new"),
                             ("export", "copy every finished run's results to results/"),
-                            ("doc", "build the study's document from its committed results alone")):
+                            ("doc", "build the study's document from its committed results alone"),
+                            ("check", "rerun the first epochs of committed runs from this checkout and compare")):
         p = sub.add_parser(name, help=help_text)
         p.add_argument("study", help="a study in study/ (e.g. halfcheetah_paper) or a YAML path")
         p.add_argument("--sets", help="comma-separated sets to include (default: all)")
+        p.add_argument("--results", default=str(RESULTS_ROOT), metavar="DIR",
+                       help="where results are kept (default: results/); e.g. main's results/ while the runs go "
+                            "on in a pinned worktree: --commit then commits there (docs/runs.md)")
         if name in ("run", "export"):
             p.add_argument("--commit", action="store_true", help="git-commit each run's results as they land")
+        if name == "check":
+            p.add_argument("--only", required=True, help="comma-separated run keys (P/ppo/seed0) to check")
+            p.add_argument("--epochs", type=int, default=2, help="epochs to rerun (default 2)")
         if name == "run":
             p.add_argument("--jobs", type=int, help="runs at a time (here: one core each, default 2; "
                                                     "on Slurm: jobs queued at once, default all)")
@@ -535,6 +625,10 @@ def main(argv=None) -> None:
             p.add_argument("--poll", type=float, default=30.0, help="seconds between looks at the jobs (slurm)")
     args = parser.parse_args(argv)
     sets = args.sets.split(",") if args.sets else None
+    RESULTS_ROOT = Path(args.results)
+    if args.command != "status" and args.results != "results" and not RESULTS_ROOT.is_dir():
+        raise SystemExit(f"safecrl.study: --results {args.results}: no such directory")
+    CODE_VERSION.update(code_version())
     if args.command == "status":
         try:
             print_status(args.study, sets)
@@ -548,6 +642,18 @@ def main(argv=None) -> None:
             raise SystemExit(f"safecrl.study: {args.study} has no doc: (template, out) to build")
         print(build(RESULTS_ROOT / spec.name, Path(spec.doc.template), Path(spec.doc.out),
                     env=spec.doc.get("env", "halfcheetah")))
+    elif args.command == "check":
+        import tempfile
+
+        study, runs = load_study(args.study, sets)
+        chosen = select(runs, args.only.split(","))
+        same = True
+        with tempfile.TemporaryDirectory() as tmp:
+            for run in chosen:
+                result = check_run(run, args.epochs, Path(tmp))
+                print(json.dumps(result), flush=True)
+                same &= result["updates.csv"]["identical"] and result["episodes.csv"]["identical"]
+        sys.exit(0 if same else 1)
     elif args.command == "export":
         study, runs = load_study(args.study, sets)
         for run in runs:

@@ -24,7 +24,7 @@ algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
   P:  # reproduction: what the paper's released code ran, its one env copy included (on Ant the
       # copies change how fast PPO learns: A_8env against P's PPO; docs/reproduction_ant.md)
-    seeds: [0]
+    seeds: [0, 1, 2]
     overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch, num_envs=1]
   # Ablations. PPO with safecrl's 8 env copies learned faster than the released runs from the
   # second task on (A_8env, the whole protocol); one copy, as the released code (A_1env, the

@@ -21,7 +21,7 @@ common: [env=continual_world, progress=false, tensorboard=false, eval.every_step
 algos: [ppo, ppo_lag, cpo, cppo_pid, ppo_ewc, safe_ewc, cf_ewc, exp_replay]
 sets:
   P:  # reproduction: what the paper's released code ran
-    seeds: [0]
+    seeds: [0, 1, 2]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch]
   # Ablation. On Damaged Ant, 8 env copies made PPO learn faster than the released one-copy runs
   # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,

@@ -16,7 +16,7 @@ common: [env=halfcheetah, progress=false, tensorboard=false]
 algos: [ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc]
 sets:
   P:  # reproduction: what the paper's released code ran
-    seeds: [0, 1, 2]
+    seeds: [0, 1, 2, 3, 4]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, conventions.replay.stored_advantage=epoch]
   # Ablations (issue 14, item 5): one convention at a time on the first three tasks (3 x 1M
   # steps), which is where a working EWC penalty at the paper's lambda already shows (FACTS 10).
@@ -143,7 +143,7 @@ sets:
       cf_ewc: [continual_mechanism.lam=0.0326]
   # The paper's Table 4: Safe EWC with its cost penalty in the actor's loss instead of the reward.
   T4_P:  # the released code's loss penalty: - 5 x mean episode cost, a constant (no gradient)
-    seeds: [0, 1, 2]
+    seeds: [0, 1, 2, 3, 4]
     algos: [safe_ewc]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, safety_mechanism.location=loss]
   T4_S:  # safecrl's: 5 x the cost surrogate E[ratio * A_c], a penalty that acts; set S's lambda

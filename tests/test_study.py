@@ -217,3 +217,37 @@ def test_a_stop_during_an_export_lets_the_export_end_then_stops_the_other_run(tm
     assert status == "partial" and 0 < reached < 90000  # stopped by the forwarded signal, checkpointed
     segment = json.loads(long_run.beside("segments.json").read_text())[-1]
     assert segment["wall_s"] > 0 and segment["returncode"] is not None
+
+
+def test_runs_from_a_pinned_checkout_record_its_commit_and_land_in_another_checkouts_results(tmp_path):
+    """docs/runs.md's workflow: the study runs in one checkout (a worktree pinned at a commit),
+    its results go to main's results/ and are committed there; each run records the commit (and
+    whether the tree was dirty) its code came from."""
+    from safecrl.study import CODE_ROOT, code_version
+
+    main_repo, work = tmp_path / "main", tmp_path / "work"
+    (main_repo / "results").mkdir(parents=True)
+    work.mkdir()
+    (work / "tiny.yaml").write_text(TINY_STUDY)
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=main_repo, capture_output=True, text=True, check=True).stdout
+
+    git("init", "-q")
+    git("config", "user.email", "study@example.org")
+    git("config", "user.name", "study")
+    git("commit", "-q", "--allow-empty", "-m", "start")
+    done = study(work, "run", "tiny.yaml", "--only", "P", "--commit", "--results", str(main_repo / "results"))
+    assert done.returncode == 0, done.stdout + done.stderr
+    run = "results/tiny/P/ppo_ewc/seed1"
+    assert "metrics.json" in git("ls-files", run)
+    assert git("log", "-1", "--format=%s").strip() == "results: tiny/P/ppo_ewc/seed1"
+    assert not (work / "results").exists()
+    info = json.loads((main_repo / run / "run_info.json").read_text())
+    version = code_version()
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=CODE_ROOT, capture_output=True, text=True).stdout.strip()
+    assert version["commit"] == head and info["commits"] == [head]
+    assert info["dirty"] is version["dirty"] and info["segments"][0]["commit"] == head
+
+    missing = study(work, "run", "tiny.yaml", "--results", str(tmp_path / "nowhere"))
+    assert missing.returncode != 0 and "--results" in missing.stderr and "no such directory" in missing.stderr
