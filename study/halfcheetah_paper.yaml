@@ -143,7 +143,7 @@ sets:
       cf_ewc: [continual_mechanism.lam=0.0326]
   # The paper's Table 4: Safe EWC with its cost penalty in the actor's loss instead of the reward.
   T4_P:  # the released code's loss penalty: - 5 x mean episode cost, a constant (no gradient)
-    seeds: [0, 1, 2, 3, 4]
+    seeds: [0, 1, 2]
     algos: [safe_ewc]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, safety_mechanism.location=loss]
   T4_S:  # safecrl's: 5 x the cost surrogate E[ratio * A_c], a penalty that acts; set S's lambda
