@@ -2,6 +2,8 @@
 
     python -m safecrl.bench [--envs halfcheetah,ant] [--presets ppo,ppo_lag,...]
                             [--steps 40000] [--no-sb3] [--out bench-results]
+    python -m safecrl.bench protocol OVERRIDES [--study FILE:SET] [--steps 60000]   # a paper run's
+        first steps, phase by phase, beside the simulator alone (safecrl/protocol_bench.py)
 
 Every run trains for ``--steps`` env steps in its own process, at the same settings for
 everyone: 20,000 steps per rollout, 40 passes, minibatch 64, 64x64 tanh networks, one env
@@ -127,6 +129,11 @@ def markdown(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> None:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "protocol":  # a paper run's first steps, phase by phase (protocol_bench.py)
+        from safecrl.protocol_bench import main as protocol_main
+
+        return protocol_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m safecrl.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--envs", default="halfcheetah,ant")
     parser.add_argument("--presets", default=",".join(PRESETS))

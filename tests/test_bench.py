@@ -14,3 +14,53 @@ def test_ratios_to_sb3_and_to_ppo():
     lines = markdown(rows).splitlines()
     assert "| halfcheetah | ppo | 2,000 | 4.00 | +0% | 450 | 10% | 20% | 60% | 10% |" in lines
     assert "| halfcheetah | ppo_lag | 1,800 | 3.60 | -10% |" in lines[4]
+
+
+def test_the_phase_clock_counts_nested_time_once():
+    import time
+
+    from safecrl.protocol_bench import PhaseClock
+
+    clock = PhaseClock()
+    with clock.phase("update"):
+        time.sleep(0.02)
+        with clock.phase("mechanisms"):
+            time.sleep(0.03)
+        time.sleep(0.01)
+    assert 0.029 < clock.seconds["update"] < 0.045  # its own 30 ms, not the nested 30 ms
+    assert 0.029 < clock.seconds["mechanisms"] < 0.045
+
+
+def test_the_protocol_benchmark_times_a_runs_first_steps_phase_by_phase(tmp_path):
+    """`python -m safecrl.bench protocol` as a user runs it: the study's overrides, the first
+    epochs, every phase and the simulator floor in protocol.json."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    study = tmp_path / "tiny.yaml"
+    study.write_text("name: tiny\ncommon: [env=ant, progress=false, tensorboard=false]\n"
+                     "sets:\n  P: {seeds: [0], overrides: [conventions=paper_code, num_envs=1]}\n")
+    proc = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--study", f"{study}:P",
+                           "algo=ppo_ewc", "algo.steps_per_epoch=1000", "algo.update_iters=2",
+                           "task_sequence.steps_per_task=1500", "eval.every_steps=1000", "eval.episodes=1",
+                           "env.max_episode_steps=100", "--steps", "2000", "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=300, cwd=Path(__file__).parent.parent)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    [result] = json.loads((tmp_path / "out/protocol.json").read_text())
+    assert result["steps"] == 2500  # 1,000 + 500 (the task's end) + 1,000: the epoch that crossed 2,000 ends
+    assert result["overrides"][:3] == ["env=ant", "progress=false", "tensorboard=false"]
+    phases = result["phases_s"]
+    assert abs(sum(phases.values()) - result["wall_s"]) < 0.05 * result["wall_s"]  # exclusive: they add up
+    for phase in ("simulator", "env code", "policy inference", "update", "evaluation", "checkpoints",
+                  "task switches", "mechanisms"):  # the run crossed a task end: EWC's Fisher, an evaluation
+        assert phases[phase] > 0, phase
+    assert result["floor"]["steps"] == 2500 and result["floor"]["simulator_s"] < result["floor"]["env_step_s"]
+    assert result["wall_over_simulator_floor"] > 1
+    assert result["projection"]["total_steps"] == 8 * 1500
+    assert "env-steps/s" in proc.stdout and "| simulator |" in proc.stdout
+
+    bad = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--study", f"{study}:Q"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "no set 'Q'" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
