@@ -69,3 +69,46 @@ def test_random_problems_match_the_brute_force_optimum():
         seen.add(d.case)
         assert_same_optimum(d.step.numpy(), g, b, c, n=801)
     assert {INFEASIBLE, FEASIBLE_RECOVERY, PARTLY_FEASIBLE, ALL_FEASIBLE} <= seen
+
+
+def test_the_kl_hessian_products_reuse_one_graph_and_equal_a_fresh_one_bit_for_bit():
+    """TRPO builds the KL's gradient graph once per parameter state for all its Hessian-vector
+    products; each product equals one from a graph built afresh, and a trial step (the line
+    search writes the parameters, then restores them) makes it rebuild."""
+    from torch.nn.utils import parameters_to_vector
+
+    from safecrl.algos.hooks import Mechanism
+    from safecrl.algos.trpo import TRPO
+
+    seen = {}
+
+    class Probe(Mechanism):
+        name = "safety"
+
+        def trust_region_step(self, region):
+            params = list(learner.actor.parameters())
+
+            def fresh(v):  # what every product computed before the graph was reused
+                grads = parameters_to_vector(torch.autograd.grad(learner._kl(batch), params, create_graph=True))
+                return parameters_to_vector(torch.autograd.grad(grads @ v, params)) + learner.cg_damping * v
+
+            vs = [torch.randn_like(region.reward_grad) for _ in range(3)]
+            seen["before"] = [(region.hvp(v), fresh(v)) for v in vs]
+            region.evaluate(0.1 * region.reward_grad)  # a trial step: parameters written and restored
+            seen["after"] = [(region.hvp(v), fresh(v)) for v in vs]
+            return torch.zeros_like(region.reward_grad)
+
+    torch.manual_seed(0)
+    learner = TRPO(obs_dim=3, act_dim=2, act_low=-np.ones(2), act_high=np.ones(2), mechanisms=[Probe()],
+                   hidden_sizes=[8, 8], seed=0)
+    n = 50
+    obs = torch.randn(n, 3)
+    with torch.no_grad():
+        mean = learner.actor.mean(obs)
+    act = mean + torch.randn(n, 2)
+    batch = {"obs": obs, "act": act, "act_mean": mean, "log_std": learner.actor.log_std.detach().clone(),
+             "logp": learner.actor.log_prob(obs, act).detach(), "adv": torch.randn(n), "adv_c": torch.randn(n)}
+    learner._actor_step(batch)
+    for when in ("before", "after"):
+        for reused, fresh in seen[when]:
+            assert torch.equal(reused, fresh), when

@@ -121,11 +121,24 @@ class TRPO(OnPolicyBase):
             self.fault("non-finite actor gradient")  # raises, or skips the actor's step
             return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra
 
+        kl_gradient = {"versions": None, "flat": None}
+
+        def kl_grad() -> torch.Tensor:
+            """The KL's gradient with its graph, built once per parameter state and reused by every
+            product: the same graph each time, so the same numbers, for a third of the work. The
+            parameters' version counters tell when a write (a trial step) makes it stale."""
+            versions = tuple(p._version for p in params)
+            if kl_gradient["versions"] != versions:
+                kl_gradient["flat"] = parameters_to_vector(
+                    torch.autograd.grad(self._kl(batch), params, create_graph=True))
+                kl_gradient["versions"] = versions
+            return kl_gradient["flat"]
+
         def hvp(v: torch.Tensor) -> torch.Tensor:
             if mask is not None:  # M H M v: conjugate gradient from a masked vector stays masked
                 v = v * mask
-            grads = parameters_to_vector(torch.autograd.grad(self._kl(batch), params, create_graph=True))
-            product = parameters_to_vector(torch.autograd.grad(grads @ v, params)) + self.cg_damping * v
+            product = parameters_to_vector(torch.autograd.grad(kl_grad() @ v, params, retain_graph=True))
+            product = product + self.cg_damping * v
             return product if mask is None else product * mask
 
         def evaluate(step: torch.Tensor) -> tuple[float, float, float]:
