@@ -13,6 +13,15 @@ import numpy as np
 import torch
 
 
+def shuffled_minibatches(data: dict[str, torch.Tensor], perm: torch.Tensor, size: int):
+    """One pass's minibatches over ``data`` in ``perm`` order: each tensor gathered once, then
+    split into views (one split per tensor instead of a slice per tensor and minibatch: the same
+    values, for a fraction of the Python calls). Yields dicts of the same keys."""
+    keys = list(data)
+    for chunk in zip(*(torch.split(data[k][perm], size) for k in keys)):
+        yield dict(zip(keys, chunk))
+
+
 class RolloutBuffer:
     def __init__(self, rows: int, num_envs: int, obs_dim: int, act_dim: int):
         shape = (rows, num_envs)

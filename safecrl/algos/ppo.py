@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 
 from safecrl.algos.base import OnPolicyBase
+from safecrl.algos.buffer import shuffled_minibatches
 
 
 def critic_samples(mb: dict[str, torch.Tensor], extra: dict[str, torch.Tensor] | None) -> dict[str, torch.Tensor]:
@@ -53,9 +54,7 @@ class PPO(OnPolicyBase):
         rule = self.surrogate_rule()  # a mechanism's replaced surrogate in closed form, if any
         for _ in range(self.update_iters):
             perm = torch.from_numpy(self.rng.permutation(n))
-            shuffled = {k: v[perm] for k, v in data.items()}  # one gather per pass, then views
-            for start in range(0, n, self.batch_size):
-                mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
+            for mb in shuffled_minibatches(data, perm, self.batch_size):
                 extra = self.surrogate_samples(mb)
                 extra_loss = self.extra_actor_loss(mb)  # a mechanism's autograd term, if any
                 penalty = self.actor_penalty(self.nets.actor_params)  # a closed-form one

@@ -10,6 +10,7 @@ import torch
 from torch.nn.utils import parameters_to_vector
 
 from safecrl.algos.base import OnPolicyBase
+from safecrl.algos.buffer import shuffled_minibatches
 from safecrl.algos.hooks import TrustRegion
 
 
@@ -67,9 +68,7 @@ class TRPO(OnPolicyBase):
         totals, steps = torch.zeros(2), 0
         for _ in range(self.update_iters):  # critics: minibatch regression, as in PPO
             perm = torch.from_numpy(self.rng.permutation(n))
-            shuffled = {k: v[perm] for k, v in data.items()}
-            for start in range(0, n, self.batch_size):
-                mb = {k: v[start:start + self.batch_size] for k, v in shuffled.items()}
+            for mb in shuffled_minibatches(data, perm, self.batch_size):
                 losses, ok = self.nets.critic_step(mb)  # critic_losses' gradient and Adam (fused.py)
                 if ok:
                     totals += losses

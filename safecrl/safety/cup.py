@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import torch
 
+from safecrl.algos.buffer import shuffled_minibatches
 from safecrl.algos.fused import gaussian_kl_terms, likelihood_ratio_terms
 from safecrl.safety.lagrangian import Lagrangian
 
@@ -62,9 +63,8 @@ class CUP(Lagrangian):
         n, passes, losses = len(data["obs"]), 0, []
         for _ in range(learner.update_iters):
             perm = torch.from_numpy(learner.rng.permutation(n))
-            shuffled = {k: v[perm] for k, v in data.items()}  # one gather per pass, then views
-            for start in range(0, n, learner.batch_size):
-                mb = {k: v[start:start + learner.batch_size] for k, v in shuffled.items()} | fixed
+            for mb in shuffled_minibatches(data, perm, learner.batch_size):
+                mb |= fixed
                 # the actor alone, the loss by hand (projection_loss_of is its autograd definition)
                 losses.append(learner.closed_form_actor_step(mb["obs"], self.projection_rule(mb, nu, coef)))
             passes += 1
