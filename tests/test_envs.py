@@ -194,3 +194,35 @@ def test_an_env_snapshot_continues_bit_for_bit_in_a_fresh_env(env_id, kwargs):
     for a, b in zip(expected, got):
         for x, y in zip(a, b):
             assert np.array_equal(np.asarray(x), np.asarray(y))
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"damage": "nominal"},  # Ant-v5's defaults: contact forces observed and charged
+    {"damage": "back", "damage_mode": "remove", "main_body": "torso"},
+    {"damage": "front", "damage_mode": "shrink", "include_cfrc_ext_in_observation": False,
+     "contact_cost_weight": 0.0, "healthy_reward_at_fall": True},  # the paper's code
+    {"damage": "nominal", "include_cfrc_ext_in_observation": False, "contact_cost_weight": 0.0,
+     "terminate_when_unhealthy": False},
+])
+def test_the_ant_step_equals_gymnasiums_own_value_for_value(kwargs):
+    """DamagedAntVelocityEnv steps the robot with its own copy of Ant-v5's step (cached torso
+    row, one health check, no contact cost at weight 0): every observation, reward, flag and
+    info value equals what Gymnasium's AntEnv.step gives, through falls and resets."""
+    from gymnasium.envs.mujoco.ant_v5 import AntEnv
+
+    ours = gym.make("safecrl/DamagedAntVelocity-v0", **kwargs)
+    theirs = gym.make("safecrl/DamagedAntVelocity-v0", **kwargs)
+    raw = theirs.unwrapped
+    raw._robot_step = lambda action: AntEnv.step(raw, action)
+    actions = np.random.default_rng(1).uniform(-2.0, 2.0, (1500, 8)).astype(np.float32)  # raw samples, falls
+    for env in (ours, theirs):
+        env.reset(seed=3)
+    ends = 0
+    for action in actions:
+        a, b = ours.step(action), theirs.step(action)
+        assert np.array_equal(a[0], b[0]) and a[1:4] == b[1:4]
+        assert a[4].keys() == b[4].keys() and all(np.array_equal(a[4][k], b[4][k]) for k in a[4])
+        if a[2] or a[3]:
+            ends += 1
+            ours.reset(), theirs.reset()
+    assert ends >= 1  # the comparison went through episode ends

@@ -434,7 +434,7 @@ class OnPolicyBase:
     def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:
         """Mean KL(old policy || current policy) over the epoch's batch."""
         with torch.no_grad():
-            old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp())
+            old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp(), validate_args=False)
             new = self.actor.distribution(batch["obs"])
             return torch.distributions.kl_divergence(old, new).sum(-1).mean().item()
 

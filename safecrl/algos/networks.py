@@ -101,9 +101,14 @@ class RunningNormalizer:
 
     def update(self, batch: np.ndarray) -> None:
         n = batch.shape[0]
-        # one row (one env copy, the paper's protocol): its mean is itself and its variance 0,
-        # exactly what mean(0) and var(0) give, for a tenth of their cost
-        b_mean, b_var = (batch[0], 0.0) if n == 1 else (batch.mean(0), batch.var(0))
+        if n == 1:  # one env copy (the paper's protocol): the lines below with n = 1, b_var = 0 spelled
+            total = self.count + 1  # out, the same roundings for fewer array operations
+            delta = batch[0] - self.mean
+            self.mean = self.mean + delta / total
+            self.var = (self.var * self.count + delta**2 * self.count / total) / total
+            self.count = total
+            return
+        b_mean, b_var = batch.mean(0), batch.var(0)
         total = self.count + n
         delta = b_mean - self.mean
         self.mean = self.mean + delta * n / total

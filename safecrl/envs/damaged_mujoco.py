@@ -181,15 +181,26 @@ class _DamagedVelocityMixin:
         )
         self._full_obs_size = n_obs
         self._full_action_space = Box(low=low, high=high, dtype=np.float32)
+        # an intact robot's entries map onto themselves: no scatter, no gather per step
+        self._obs_identity = np.array_equal(self._obs_index, np.arange(n_obs))
+        self._act_identity = np.array_equal(self._act_index, np.arange(len(low)))
         return model, mujoco.MjData(model)
 
     def _get_obs(self):
+        if self._obs_identity:
+            return super()._get_obs()
         obs = np.zeros(self._full_obs_size)
         obs[self._obs_index] = super()._get_obs()
         return obs
 
+    def _robot_step(self, action):
+        """Gymnasium's step of the robot; a robot class may put an equal, faster one here."""
+        return super().step(action)
+
     def step(self, action):
-        obs, reward, terminated, truncated, info = super().step(np.asarray(action)[self._act_index])
+        action = np.asarray(action)
+        obs, reward, terminated, truncated, info = self._robot_step(
+            action if self._act_identity else action[self._act_index])
         velocity = self._velocity(info)
         info["velocity"] = velocity
         info["cost"] = float(velocity > self.velocity_threshold)
@@ -237,6 +248,44 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
 
     def _contact_forces_observed(self) -> bool:
         return self._include_cfrc_ext_in_observation
+
+    def _robot_step(self, action):
+        """Gymnasium Ant-v5's step, the same arithmetic in the same order (a test holds it to
+        Gymnasium's own, value for value), without its per-step waste: the torso's row looked
+        up once instead of by name twice a step, the health check done once instead of twice,
+        and the contact cost's clip and sum skipped where its weight is 0 (the paper's code)."""
+        data = self.data
+        body = self._torso_row
+        xy_position_before = data.xpos[body, :2].copy()
+        self.do_simulation(action, self.frame_skip)
+        xy_position_after = data.xpos[body, :2].copy()
+        xy_velocity = (xy_position_after - xy_position_before) / self.dt
+        x_velocity, y_velocity = xy_velocity
+        observation = self._get_obs()
+        is_healthy = self.is_healthy
+        forward_reward = x_velocity * self._forward_reward_weight
+        if self.healthy_reward_at_fall and self._terminate_when_unhealthy:
+            healthy_reward = self._healthy_reward
+        else:
+            healthy_reward = is_healthy * self._healthy_reward
+        ctrl_cost = self.control_cost(action)
+        contact_cost = self.contact_cost if self._contact_cost_weight != 0 else np.float64(0.0)
+        reward = (forward_reward + healthy_reward) - (ctrl_cost + contact_cost)
+        info = {"x_position": data.qpos[0], "y_position": data.qpos[1],
+                "distance_from_origin": np.linalg.norm(data.qpos[0:2], ord=2),
+                "x_velocity": x_velocity, "y_velocity": y_velocity,
+                "reward_forward": forward_reward, "reward_ctrl": -ctrl_cost,
+                "reward_contact": -contact_cost, "reward_survive": healthy_reward}
+        if self.render_mode == "human":
+            self.render()
+        return observation, reward, (not is_healthy) and self._terminate_when_unhealthy, False, info
+
+    @property
+    def _torso_row(self) -> int:
+        row = self.__dict__.get("_torso_row_cached")
+        if row is None:  # main_body: Gymnasium's id or name of the body whose motion is rewarded
+            row = self.__dict__["_torso_row_cached"] = self.model.body(self._main_body).id
+        return row
 
     @staticmethod
     def _velocity(info) -> float:

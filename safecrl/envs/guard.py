@@ -19,9 +19,12 @@ _INSTABILITY = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjW
 
 class SimulationGuard(gym.Wrapper):
     _counts_of: object = None  # the mjData whose warning counters _counts views
+    _raw: object = None  # the unwrapped env, found once (not through every wrapper, twice a step)
 
     def _warnings(self) -> int:
-        data = getattr(self.env.unwrapped, "data", None)
+        if self._raw is None:
+            self._raw = self.env.unwrapped
+        data = getattr(self._raw, "data", None)
         if data is None:
             return 0
         if self._counts_of is not data:  # a NumPy view of mjData's counters: read in place
