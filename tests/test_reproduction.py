@@ -115,9 +115,18 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     assert runs[0].split(" | ")[7] == "training steps/s (median)"
     speed = read_csv(source / "updates.csv")["steps_per_s"].median()
     assert runs[2].split(" | ")[4:8:3] == ["2026-12-15", f"{speed:,.0f}"]  # start date, speed
-    assert runs[2].rstrip(" |").split(" | ")[-1] == "-"  # it ran before runs recorded their CPU
+    assert runs[0].rstrip(" |").split(" | ")[-2:] == ["CPU", "commit"]
+    assert runs[2].rstrip(" |").split(" | ")[-2:] == ["-", "-"]  # it ran before runs recorded their CPU and commit
     # its final reward is 5.3 paper stds below Safe EWC's: the sentence names that cell
     assert "outside: Safe EWC's final reward (-5.29 stds)" in within_sentence("halfcheetah", sets["A_x"])
+
+
+def test_each_run_names_the_commits_it_ran_from():
+    from safecrl.report.reproduction import commit_label
+
+    assert commit_label({"commits": ["8c325e9aaaaaaaaa"], "dirty": False}) == "8c325e9"
+    assert commit_label({"commits": ["8c325e9aaaa", "b3f1a47bbbb"], "dirty": True}) == "8c325e9 b3f1a47 +dirty"
+    assert commit_label({}) == "-" and commit_label({"commits": [], "dirty": None}) == "-"
 
 
 def test_each_run_names_the_cpu_it_ran_on_and_its_widest_vector_unit():

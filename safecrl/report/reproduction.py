@@ -1018,10 +1018,17 @@ def cpu_label(platform: dict) -> str:
     return ", ".join(x for x in (platform.get("cpu"), width) if x) or "-"
 
 
+def commit_label(info: dict) -> str:
+    """The commits a run's stretches ran from (short), "+dirty" where a stretch ran with changed
+    tracked files; "-" for runs from before the study recorded them (2026-12-23)."""
+    commits = info.get("commits") or []
+    return " ".join(c[:7] for c in commits) + (" +dirty" if info.get("dirty") else "") if commits else "-"
+
+
 def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
     """Every run's start date, wall clock (the sum of its stretches; "≥" where a stretch's end was
     not seen, its study process killed), its training time and median training speed (from its
-    own updates.csv, always known), its peak memory and the CPU it started on."""
+    own updates.csv, always known), its peak memory, the CPU it started on and the commits it ran from."""
     from safecrl.metrics import log_path, read_csv
     from safecrl.metrics import training_seconds
 
@@ -1045,7 +1052,8 @@ def runs_table(sets: dict[str, dict[str, list[Run]]]) -> str:
                              "training steps/s (median)": f"{speed:,.0f}",
                              "peak RSS (MB)": f"{info['peak_rss_mb']:.0f}" if info.get("peak_rss_mb") else "-",
                              "stretches": len(walls) if info else "-",
-                             "CPU": cpu_label(info.get("platform", {}))})
+                             "CPU": cpu_label(info.get("platform", {})),
+                             "commit": commit_label(info)})
     return tables.to_markdown(pd.DataFrame(rows)) if rows else "(no finished runs yet)\n"
 
 
