@@ -4,6 +4,7 @@
                             [--steps 40000] [--no-sb3] [--out bench-results]
     python -m safecrl.bench protocol OVERRIDES [--study FILE:SET] [--steps 60000]   # a paper run's
         first steps, phase by phase, beside the simulator alone (safecrl/protocol_bench.py)
+    python -m safecrl.bench profile RAW [--top 15]   # the top of a py-spy raw profile (profile_summary.py)
 
 Every run trains for ``--steps`` env steps in its own process, at the same settings for
 everyone: 20,000 steps per rollout, 40 passes, minibatch 64, 64x64 tanh networks, one env
@@ -134,6 +135,10 @@ def main(argv=None) -> None:
         from safecrl.protocol_bench import main as protocol_main
 
         return protocol_main(argv[1:])
+    if argv and argv[0] == "profile":  # the top of a py-spy profile (profile_summary.py)
+        from safecrl.profile_summary import main as profile_main
+
+        return profile_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m safecrl.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--envs", default="halfcheetah,ant")
     parser.add_argument("--presets", default=",".join(PRESETS))

@@ -2,6 +2,7 @@
 
     python -m safecrl.bench protocol env=ant algo=ppo conventions=paper_code num_envs=1 --steps 60000
     python -m safecrl.bench protocol --study study/ant_paper.yaml:P algo=cpo --steps 60000
+    python -m safecrl.bench protocol --compare before/protocol.json after/protocol.json
 
 Trains the first ``--steps`` env steps of a run exactly as ``python -m safecrl`` (or a study's
 run) would, with the same config (conventions, evaluation cadence, logging, checkpoints), and
@@ -239,13 +240,48 @@ def table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def run_key(result: dict) -> str:
+    """What a protocol.json row ran, for matching rows across checkouts: its overrides."""
+    return " ".join(result["overrides"])
+
+
+def compare(before: list[dict], after: list[dict]) -> str:
+    """Two protocol.json files (e.g. a start commit's and today's, measured side by side): per run
+    both, the speed-up, wall over the simulator floor, and the projected minutes of a whole run.
+    A run measured more than once in a file counts by its last row."""
+    old = {run_key(r): r for r in before}
+    new = {run_key(r): r for r in after}
+    lines = ["| run | env-steps/s before | after | x | wall / simulator floor before | after | "
+             "projected min before | after |", "|---|---|---|---|---|---|---|---|"]
+    for key, b in new.items():
+        a = old.get(key)
+        if a is None:
+            continue
+        lines.append(f"| {key} | {a['env_steps_per_s']:,.0f} | {b['env_steps_per_s']:,.0f} | "
+                     f"{b['env_steps_per_s'] / a['env_steps_per_s']:.2f} | {a['wall_over_simulator_floor']:.2f} | "
+                     f"{b['wall_over_simulator_floor']:.2f} | {a['projection']['minutes']:.0f} | "
+                     f"{b['projection']['minutes']:.0f} |")
+    if len(lines) == 2:
+        raise SystemExit("safecrl.bench protocol --compare: no run is in both files (rows match by their overrides)")
+    return "\n".join(lines)
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(prog="python -m safecrl.bench protocol", description=__doc__.split("\n")[0])
     parser.add_argument("overrides", nargs="*", help="python -m safecrl overrides (after --study's)")
     parser.add_argument("--study", metavar="FILE:SET", help="the overrides a study's set gives its runs")
     parser.add_argument("--steps", type=int, default=60000, help="env steps to train (whole epochs)")
     parser.add_argument("--out", default="bench-results", help="folder for protocol.json (appended)")
+    parser.add_argument("--compare", nargs=2, metavar=("BEFORE", "AFTER"),
+                        help="print two protocol.json files' runs side by side (runs nothing)")
     args = parser.parse_args(argv)
+    if args.compare:
+        files = [Path(f) for f in args.compare]
+        for f in files:
+            if not f.is_file():
+                raise SystemExit(f"safecrl.bench protocol --compare: {f}: no such file")
+        print(compare(*(json.loads(f.read_text()) for f in files)))
+        return
     if args.steps < 1:
         raise SystemExit(f"safecrl.bench protocol: --steps={args.steps}: must be a positive integer")
     overrides = [*(study_overrides(args.study) if args.study else []), *args.overrides]

@@ -64,3 +64,53 @@ def test_the_protocol_benchmark_times_a_runs_first_steps_phase_by_phase(tmp_path
     bad = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--study", f"{study}:Q"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "no set 'Q'" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_a_profiles_summary_counts_each_sample_once_per_function(tmp_path):
+    """py-spy's raw stacks -> self and inclusive shares per function, a function's lines added
+    up, a recursive function counted once per sample; the command prints both tables."""
+    import subprocess
+    import sys
+
+    from safecrl.profile_summary import summarize
+
+    raw = ("<module> (/work/x/safecrl/runner.py:10);step (/v/lib/python3.11/site-packages/mujoco/env.py:5) 6\n"
+           "<module> (/work/x/safecrl/runner.py:10);step (/v/lib/python3.11/site-packages/mujoco/env.py:7) 2\n"
+           "<module> (/work/x/safecrl/runner.py:12);f (/work/x/safecrl/algos/ppo.py:3);f (/work/x/safecrl/algos/ppo.py:4) 2\n"
+           "\nnot a stack line\n")
+    summary = summarize(raw)
+    assert summary["samples"] == 10
+    assert summary["self"] == [("step (mujoco/env.py)", 0.8), ("f (safecrl/algos/ppo.py)", 0.2)]
+    assert dict(summary["inclusive"]) == {"<module> (safecrl/runner.py)": 1.0, "step (mujoco/env.py)": 0.8,
+                                          "f (safecrl/algos/ppo.py)": 0.2}
+    path = tmp_path / "raw.txt"
+    path.write_text(raw)
+    out = subprocess.run([sys.executable, "-m", "safecrl.bench", "profile", str(path), "--top", "1"],
+                         capture_output=True, text=True, check=True).stdout
+    assert "| 80.0% | `step (mujoco/env.py)` |" in out and "| 100.0% | `<module> (safecrl/runner.py)` |" in out
+    bad = subprocess.run([sys.executable, "-m", "safecrl.bench", "profile", str(tmp_path / "none.txt")],
+                         capture_output=True, text=True)
+    assert bad.returncode != 0 and "no such file" in bad.stderr
+
+
+def test_two_protocol_files_compare_run_by_run(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    def row(overrides, speed, ratio, minutes):
+        return {"overrides": overrides, "env_steps_per_s": speed, "wall_over_simulator_floor": ratio,
+                "projection": {"minutes": minutes}}
+
+    before = [row(["env=ant", "algo=ppo"], 2000.0, 3.0, 66.0), row(["env=ant", "algo=cpo"], 1000.0, 5.0, 130.0),
+              row(["env=ant", "algo=ppo"], 2500.0, 2.4, 53.0)]  # measured twice: the last row counts
+    after = [row(["env=ant", "algo=ppo"], 3000.0, 2.0, 44.0), row(["env=hc", "algo=ppo"], 9000.0, 9.0, 15.0)]
+    (tmp_path / "a.json").write_text(json.dumps(before))
+    (tmp_path / "b.json").write_text(json.dumps(after))
+    out = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--compare", str(tmp_path / "a.json"),
+                          str(tmp_path / "b.json")], capture_output=True, text=True, check=True).stdout
+    rows = [line for line in out.splitlines() if line.startswith("| env=")]
+    assert rows == ["| env=ant algo=ppo | 2,500 | 3,000 | 1.20 | 2.40 | 2.00 | 53 | 44 |"]  # only runs in both
+    none = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--compare", str(tmp_path / "b.json"),
+                           str(tmp_path / "b.json").replace("b.json", "c.json")], capture_output=True, text=True)
+    assert none.returncode != 0 and "no such file" in none.stderr
