@@ -6,7 +6,7 @@
 Reads py-spy's ``raw`` (collapsed stacks: ``frame;frame;...;frame COUNT`` per line, the root
 first) and prints two Markdown tables: where the samples were when taken (the innermost frame,
 "self") and which functions were on the stack (inclusive, each counted once per sample however
-deep its recursion). Frames are ``function (file:line)``; the summary groups them by function
+deep its recursion; the frames on every sample, the entry points, left out). Frames are ``function (file:line)``; the summary groups them by function
 and file, so one function's lines add up. A profile's raw file is large and machine-specific; its
 summary is what goes in a document.
 """
@@ -33,7 +33,10 @@ def frame_name(frame: str) -> str:
             path = path.split(marker, 1)[1]
             path = ("safecrl/" + path) if marker == "/safecrl/" else path
             break
-    return f"{match['function']} ({path})" if path else match["function"]
+    function = match["function"]
+    if len(function) > 80 and "<" in function:  # a C++ template instance: its outer name is enough
+        function = function[:function.index("<")] + "<...>"
+    return f"{function} ({path})" if path else function
 
 
 def read_raw(text: str) -> list[tuple[list[str], int]]:
@@ -58,15 +61,17 @@ def summarize(text: str, top: int = 15) -> dict:
             own[frames[-1]] += n
         for name in set(frames):
             inclusive[name] += n
+    # the frames on every sample (the interpreter's and the launcher's entry points) say nothing
+    below_root = [(name, n) for name, n in inclusive.most_common() if n < total]
     return {"samples": total,
             "self": [(name, n / total) for name, n in own.most_common(top)],
-            "inclusive": [(name, n / total) for name, n in inclusive.most_common(top)]}
+            "inclusive": [(name, n / total) for name, n in below_root[:top]]}
 
 
 def table(summary: dict) -> str:
     lines = [f"{summary['samples']:,} samples", "", "| self | function |", "|---|---|"]
     lines += [f"| {share:.1%} | `{name}` |" for name, share in summary["self"]]
-    lines += ["", "| inclusive | function |", "|---|---|"]
+    lines += ["", "| inclusive (below the entry points) | function |", "|---|---|"]
     lines += [f"| {share:.1%} | `{name}` |" for name, share in summary["inclusive"]]
     return "\n".join(lines)
 

@@ -148,6 +148,9 @@ def measure(overrides: list[str], steps: int) -> dict:
         vec.make_env = instrumented
         clock.wrap(vec, "step", "env code")
         clock.wrap(vec, "set_task", "task switches")
+        switches = []
+        set_task = vec.set_task
+        vec.set_task = lambda *a, **k: (switches.append(1), set_task(*a, **k))[1]
         clock.wrap(learner, "collect", "rollout loop and buffers")
         clock.wrap(learner, "_policy_step", "policy inference")
         clock.wrap(learner, "_values", "policy inference")
@@ -201,22 +204,28 @@ def measure(overrides: list[str], steps: int) -> dict:
         checkpoint_s = clock.seconds["checkpoints"] / max(1, len(saves))
         floor = simulator_floor(make_env, runner.sequence.distinct_tasks[0], done, cfg.seed)
         total = runner.sequence.total_steps
-    train_phases = {p: s for p, s in clock.seconds.items() if p not in ("evaluation", "checkpoints")}
-    per_step = sum(train_phases.values()) / done
+    # what a run pays per step, and what it pays per evaluation, checkpoint and task switch (the
+    # first task's start builds the envs: a one-off, not a per-step cost)
+    once = ("evaluation", "checkpoints", "task switches")
+    per_step = sum(s for p, s in clock.seconds.items() if p not in once) / done
+    switch_s = clock.seconds["task switches"] / max(1, len(switches))
     n_evals = (total // cfg.eval.every_steps + len(runner.sequence)) if cfg.eval.enabled else 0
     n_checkpoints = total // cfg.checkpoint.every_steps + len(runner.sequence)
-    projected_s = per_step * total + n_evals * (eval_s or 0.0) + n_checkpoints * checkpoint_s
+    projected_s = (per_step * total + n_evals * (eval_s or 0.0) + n_checkpoints * checkpoint_s
+                   + len(runner.sequence) * switch_s)
     return {
         "overrides": overrides, "steps": done, "wall_s": wall, "env_steps_per_s": done / wall,
         "phases_s": clock.seconds, "phases_share": {p: s / wall for p, s in clock.seconds.items()},
         "floor": floor, "wall_over_simulator_floor": (wall / done) / (floor["simulator_s"] / done),
         "wall_over_env_floor": (wall / done) / (floor["env_step_s"] / done),
         "simulator_in_run_us_per_step": 1e6 * clock.seconds["simulator"] / done,
-        "one_evaluation_s": eval_s, "one_checkpoint_s": checkpoint_s,
+        "one_evaluation_s": eval_s, "one_checkpoint_s": checkpoint_s, "one_task_switch_s": switch_s,
         "projection": {"total_steps": total, "evaluations": n_evals, "checkpoints": n_checkpoints,
+                       "task_switches": len(runner.sequence),
                        "minutes": projected_s / 60,
-                       "note": "first-steps cost per step x the run's steps, plus its evaluations and "
-                               "checkpoints; later tasks' penalties and Fisher estimates are not seen here"},
+                       "note": "first-steps cost per step x the run's steps, plus its evaluations, "
+                               "checkpoints and task switches; later tasks' penalties and Fisher "
+                               "estimates, and epochs whose KL stop comes later, are not seen here"},
         "platform": describe(), "config_algo": OmegaConf.select(cfg, "algo._target_"),
     }
 

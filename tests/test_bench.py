@@ -58,7 +58,8 @@ def test_the_protocol_benchmark_times_a_runs_first_steps_phase_by_phase(tmp_path
         assert phases[phase] > 0, phase
     assert result["floor"]["steps"] == 2500 and result["floor"]["simulator_s"] < result["floor"]["env_step_s"]
     assert result["wall_over_simulator_floor"] > 1
-    assert result["projection"]["total_steps"] == 8 * 1500
+    assert result["projection"]["total_steps"] == 8 * 1500 and result["projection"]["task_switches"] == 8
+    assert result["one_task_switch_s"] > 0  # the first task's start, two crossings: paid per switch, not per step
     assert "env-steps/s" in proc.stdout and "| simulator |" in proc.stdout
 
     bad = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--study", f"{study}:Q"],
@@ -72,22 +73,24 @@ def test_a_profiles_summary_counts_each_sample_once_per_function(tmp_path):
     import subprocess
     import sys
 
-    from safecrl.profile_summary import summarize
+    from safecrl.profile_summary import frame_name, summarize
 
     raw = ("<module> (/work/x/safecrl/runner.py:10);step (/v/lib/python3.11/site-packages/mujoco/env.py:5) 6\n"
            "<module> (/work/x/safecrl/runner.py:10);step (/v/lib/python3.11/site-packages/mujoco/env.py:7) 2\n"
            "<module> (/work/x/safecrl/runner.py:12);f (/work/x/safecrl/algos/ppo.py:3);f (/work/x/safecrl/algos/ppo.py:4) 2\n"
            "\nnot a stack line\n")
+    assert frame_name("c10::function_ref<void (char**, long const*, long, long)>::callback_fn<" + "x" * 80
+                      + "> (libtorch_cpu.so)") == "c10::function_ref<...> (libtorch_cpu.so)"
     summary = summarize(raw)
     assert summary["samples"] == 10
     assert summary["self"] == [("step (mujoco/env.py)", 0.8), ("f (safecrl/algos/ppo.py)", 0.2)]
-    assert dict(summary["inclusive"]) == {"<module> (safecrl/runner.py)": 1.0, "step (mujoco/env.py)": 0.8,
-                                          "f (safecrl/algos/ppo.py)": 0.2}
+    # <module> is on every sample: an entry point, left out of the inclusive table
+    assert dict(summary["inclusive"]) == {"step (mujoco/env.py)": 0.8, "f (safecrl/algos/ppo.py)": 0.2}
     path = tmp_path / "raw.txt"
     path.write_text(raw)
     out = subprocess.run([sys.executable, "-m", "safecrl.bench", "profile", str(path), "--top", "1"],
                          capture_output=True, text=True, check=True).stdout
-    assert "| 80.0% | `step (mujoco/env.py)` |" in out and "| 100.0% | `<module> (safecrl/runner.py)` |" in out
+    assert out.count("| 80.0% | `step (mujoco/env.py)` |") == 2 and "<module>" not in out  # self and inclusive
     bad = subprocess.run([sys.executable, "-m", "safecrl.bench", "profile", str(tmp_path / "none.txt")],
                          capture_output=True, text=True)
     assert bad.returncode != 0 and "no such file" in bad.stderr
