@@ -62,15 +62,14 @@ hydra:
         python -m safecrl resume=RUN_DIR                        continue an interrupted run exactly
         python -m safecrl --cfg job                             print the composed config
 
-      Groups (group=option):
-        env                  halfcheetah, ant, continual_world
-        algo                 ppo, cpo, ppo_lag, cppo_pid, ppo_ewc, exp_replay, safe_ewc, cf_ewc, trpo;
-                             beyond the paper: focops, cup, ppo_saute, clear
-        safety_mechanism     none, reward_shaping, lagrangian, pid_lagrangian, cpo, focops, cup, saute
-        continual_mechanism  none, ewc, cf_ewc, online_ewc, replay, l2, mas, packnet
-        conventions          safecrl, paper_code
-        experiment           quickstart
-        logger               tensorboard, wandb
+      Groups (group=option; algo's options are presets: a base and its mechanisms):
+        env                  ${safecrl.options:env}
+        algo                 ${safecrl.options:algo}
+        safety_mechanism     ${safecrl.options:safety_mechanism}
+        continual_mechanism  ${safecrl.options:continual_mechanism}
+        conventions          ${safecrl.options:conventions}
+        experiment           ${safecrl.options:experiment}
+        logger               ${safecrl.options:logger}
         sweep                a file of sweeps/ (with --multirun), e.g. ppo_halfcheetah
         hydra/launcher       joblib, slurm, submitit_local (with --multirun)
 

@@ -21,6 +21,13 @@ from safecrl.paths import CONFIG_DIR  # re-exported: tests and tools import it f
 if not OmegaConf.has_resolver("safecrl.or"):
     _register = getattr(OmegaConf, "register_resolver", None) or OmegaConf.register_new_resolver  # 2.4 | 2.3
     _register("safecrl.or", lambda value, default: default if value is None else value)
+if not OmegaConf.has_resolver("safecrl.options"):  # --help's lists: the config groups' own files
+    import textwrap
+
+    from safecrl.presets import options
+
+    (getattr(OmegaConf, "register_resolver", None) or OmegaConf.register_new_resolver)(
+        "safecrl.options", lambda group: textwrap.fill(", ".join(options(group)), 98, subsequent_indent=" " * 23))
 SAVED_CONFIG = "run_config"  # the run's own copy of .hydra/, which a later launch overwrites
 # overrides a resume may carry: they cannot change what the run computes
 RESUME_OVERRIDES = {"resume", "progress", "tensorboard"}

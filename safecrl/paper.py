@@ -18,14 +18,14 @@ import re
 from functools import lru_cache
 from pathlib import Path
 
+from safecrl.presets import display_names
+
 DATA = Path(__file__).with_name("data") / "paper_results.json"
 
 # the paper's algorithm names -> safecrl's presets
 ALGOS = {"PPO": "ppo", "CPO": "cpo", "PPO-Lag": "ppo_lag", "CPPO-PID": "cppo_pid", "CPPO-PPID": "cppo_pid",
          "PPO+EWC": "ppo_ewc", "Exp. Replay": "exp_replay", "Safe EWC": "safe_ewc", "CF-EWC": "cf_ewc"}
-DISPLAY = {"ppo": "PPO", "cpo": "CPO", "ppo_lag": "PPO-Lag", "cppo_pid": "CPPO-PID", "ppo_ewc": "PPO+EWC",
-           "exp_replay": "Exp. Replay", "safe_ewc": "Safe EWC", "cf_ewc": "CF-EWC", "trpo": "TRPO",
-           "focops": "FOCOPS", "cup": "CUP", "clear": "CLEAR", "ppo_saute": "PPO-Saute"}
+DISPLAY = display_names()  # each preset's own display_name (conf/algo/*.yaml)
 MAIN_TABLES = {"halfcheetah": "tab:halfcheetah", "ant": "tab:ant", "continual_world": "tab:cw"}
 TASK_TABLES = {"halfcheetah": "tab:cheetah_task", "ant": "tab:ant_task", "continual_world": "tab:cw_task"}
 TASK_NAMES = {"Nominal": "nominal", "Front": "front", "Back": "back", "Faucet": "faucet-close",

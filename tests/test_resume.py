@@ -50,7 +50,7 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     pd.testing.assert_frame_equal(ua, ub)
 
 
-# each case pairs mechanisms whose state differs in kind, so six runs cover them all
+# each case pairs mechanisms whose state differs in kind, so seven runs cover them all
 @pytest.mark.parametrize("preset,after", [
     # a Lagrange multiplier and EWC anchors/Fishers, killed just after a task boundary
     (["algo=ppo_lag", "continual_mechanism=ewc"], "step_000000003000.pt"),
@@ -66,6 +66,8 @@ def assert_same_outputs(a: Path, b: Path) -> None:
     # its advantages standardised as the released code's (the last epoch's advantages kept)
     (["algo=ppo_saute", "continual_mechanism=replay", "continual_mechanism.stored_advantage=episode_end"],
      "step_000000004000.pt"),
+    # SI's path integral and visit start, killed mid-visit, on PPO-Lag's multiplier
+    (["algo=ppo_si", "safety_mechanism=lagrangian"], "step_000000004000.pt"),
     # PackNet's owners, views and frozen entries (the compiled step's mask), killed mid-task
     # between two prunes
     (["algo=ppo_lag", "continual_mechanism=packnet", "task_sequence.tasks=[nominal,back,nominal]"],

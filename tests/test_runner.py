@@ -161,13 +161,13 @@ SAFETY = {"none": ["algo=ppo", "safety_mechanism=none"], "lagrangian": ["algo=pp
           "pid_lagrangian": ["algo=ppo", "safety_mechanism=pid_lagrangian"],
           "reward_shaping": ["algo=ppo", "safety_mechanism=reward_shaping"], "cpo": ["algo=cpo"],
           "focops": ["algo=focops"], "cup": ["algo=cup"], "saute": ["algo=ppo_saute"]}
-CONTINUAL = {"none": ["continual_mechanism=none"], "ewc": ["continual_mechanism=ewc"],
-             "online_ewc": ["continual_mechanism=online_ewc"], "cf_ewc": ["continual_mechanism=cf_ewc"],
-             "l2": ["continual_mechanism=l2"], "mas": ["continual_mechanism=mas"],
-             "packnet": ["continual_mechanism=packnet", "continual_mechanism.retrain_steps=5"],
-             "replay": ["continual_mechanism=replay", "continual_mechanism.capacity=10000"],
-             "clear": ["continual_mechanism=replay", "continual_mechanism.capacity=10000",
-                       "continual_mechanism.policy_cloning=0.01", "continual_mechanism.value_cloning=true"]}
+# every option of the continual_mechanism group (a new mechanism's file joins the grid by itself),
+# with a tiny budget where an option's default is sized for a whole run; and CLEAR, replay's options
+TINY_BUDGETS = {"packnet": ["continual_mechanism.retrain_steps=5"], "replay": ["continual_mechanism.capacity=10000"]}
+CONTINUAL = {name: [f"continual_mechanism={name}", *TINY_BUDGETS.get(name, [])]
+             for name in sorted(p.stem for p in (ROOT / "conf" / "continual_mechanism").glob("*.yaml"))}
+CONTINUAL["clear"] = CONTINUAL["replay"] + ["continual_mechanism.policy_cloning=0.01",
+                                            "continual_mechanism.value_cloning=true"]
 
 
 @pytest.mark.parametrize("continual", sorted(CONTINUAL))
@@ -177,7 +177,7 @@ def test_every_safety_mechanism_composes_with_every_continual_mechanism(compose_
     Runner(cfg, tmp_path).run()
     updates = pd.read_csv(tmp_path / "updates.csv")
     assert len(updates) == 6 and np.isfinite(updates.select_dtypes("number").to_numpy()).all()
-    if continual in ("ewc", "online_ewc", "cf_ewc", "l2", "mas"):  # a live penalty after the first task
+    if "continual/penalty_grad_norm" in updates:  # a penalty (EWC's family, SI): live after the first task
         assert (updates["continual/penalty_grad_norm"].iloc[2:] > 0).all()
     if continual == "packnet":  # pruned at the first visit's last update: the second trains 2/3 of
         fraction = updates["continual/trainable_fraction"]  # each matrix (the first keeps 1/3), no bias
@@ -303,7 +303,7 @@ def test_help_shows_the_groups_a_user_picks_and_the_other_commands():
     for command in ("safecrl.report", "safecrl.metrics", "safecrl.evaluate", "safecrl.bench", "safecrl.sweeps"):
         assert command in out
     assert "tuned/" not in out and "sweep/base" not in out
-    for group in ("algo", "safety_mechanism", "continual_mechanism"):  # the hand-written list keeps up
+    for group in ("algo", "safety_mechanism", "continual_mechanism"):  # listed from the groups' files
         missing = [f.stem for f in (ROOT / "conf" / group).glob("*.yaml") if f.stem not in out]
         assert not missing, f"--help does not list {group} options {missing} (conf/config.yaml's help)"
 

@@ -1,6 +1,7 @@
 # @package _global_
 # CLEAR (Rolnick et al. 2019): Experience Replay plus its behaviour cloning, policy KL to the stored
 # behaviour policy and value cloning on the replayed samples (safecrl/continual/replay.py).
+display_name: CLEAR
 defaults:
   - exp_replay
   - _self_

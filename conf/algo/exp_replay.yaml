@@ -1,5 +1,6 @@
 # @package _global_
 # Experience Replay: PPO + a 5M-transition reservoir, 50/50 minibatches (safecrl/continual/replay.py).
+display_name: Exp. Replay
 defaults:
   - ppo
   - override /safety_mechanism: none

@@ -1,6 +1,7 @@
 # @package _global_
 # PPO (safecrl/algos/ppo.py) with the reference library's defaults.
 # The other PPO presets start from this file and change only what differs.
+display_name: PPO
 algo:
   _target_: safecrl.algos.ppo.PPO
   steps_per_epoch: 20000   # env steps per policy update (summed over num_envs)

@@ -1,5 +1,6 @@
 # @package _global_
 # PPO+EWC: PPO + elastic weight consolidation (safecrl/continual/ewc.py).
+display_name: PPO+EWC
 defaults:
   - ppo
   - override /safety_mechanism: none

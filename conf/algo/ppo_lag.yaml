@@ -1,5 +1,6 @@
 # @package _global_
 # PPO-Lag: PPO + a learned Lagrange multiplier (safecrl/safety/lagrangian.py).
+display_name: PPO-Lag
 defaults:
   - ppo
   - override /safety_mechanism: lagrangian

@@ -1,5 +1,6 @@
 # @package _global_
 # PPO-Saute (Sootla et al. 2022): PPO on the Saute-augmented env (safecrl/safety/saute.py).
+display_name: PPO-Saute
 defaults:
   - ppo
   - override /safety_mechanism: saute

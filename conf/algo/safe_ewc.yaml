@@ -1,5 +1,6 @@
 # @package _global_
 # Safe EWC (the paper's Algorithm 1): PPO + reward r - 5c + EWC.
+display_name: Safe EWC
 defaults:
   - ppo
   - override /safety_mechanism: reward_shaping

@@ -1,5 +1,6 @@
 # @package _global_
 # TRPO (safecrl/algos/trpo.py): one natural-gradient actor step per epoch; the base of CPO.
+display_name: TRPO
 algo:
   _target_: safecrl.algos.trpo.TRPO
   steps_per_epoch: 20000

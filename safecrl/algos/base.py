@@ -113,6 +113,9 @@ class OnPolicyBase:
 
         self.mechanisms = list(mechanisms)
         self._check_hooks()
+        # the mechanisms that follow every actor step (the base then keeps the parameters' change)
+        self.actor_step_watchers = [m for m in self.mechanisms
+                                    if type(m).after_actor_step is not Mechanism.after_actor_step]
         for mechanism in self.mechanisms:
             mechanism.bind(self)
         # the recent finished episodes (of the current task, or of the run: episode_window_scope)
@@ -403,6 +406,13 @@ class OnPolicyBase:
             if term is not None:
                 total = term if total is None else (total[0] + term[0], total[1] + term[1])
         return total
+
+    def report_actor_step(self, gradient: torch.Tensor, before: torch.Tensor) -> None:
+        """``after_actor_step`` for the mechanisms that follow actor steps: ``gradient`` (the
+        loss's, penalties excluded, before clipping) and the change from ``before``."""
+        change = self.nets.actor_params - before
+        for mechanism in self.actor_step_watchers:
+            mechanism.after_actor_step(gradient, change)
 
     def critic_losses(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """Squared error of both critics against their lambda-returns."""

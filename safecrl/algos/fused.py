@@ -530,7 +530,9 @@ class FlatNetworks:
             norms = torch.linalg.vector_norm(grads)
         else:
             norms = torch.linalg.vector_norm(grads, dim=1, keepdim=True)
-        grads.mul_(torch.clamp(c(self.max_grad_norm) / (norms + c(1e-6)), max=1.0))
+        # the clip scales Adam's input, out of place: the flat gradient keeps the step's unclipped
+        # one, as the compiled step leaves it (a mechanism's after_actor_step reads it)
+        scale = torch.clamp(c(self.max_grad_norm) / (norms + c(1e-6)), max=1.0)
 
         # torch's Adam, with its bias corrections folded into two per-row coefficients:
         # p -= lr/bc1 * m / (sqrt(v)/sqrt(bc2) + eps) = (lr*sqrt(bc2)/bc1) * m / (sqrt(v) + eps*sqrt(bc2))
@@ -541,7 +543,7 @@ class FlatNetworks:
         bc1 = [1.0 - beta1 ** self.steps[row] for row in rows]
         bc2_sqrt = [math.sqrt(1.0 - beta2 ** self.steps[row]) for row in rows]
         coefs = torch.tensor([[self.lr[row] * s / b, self.eps * s] for row, s, b in zip(rows, bc2_sqrt, bc1)])
-        grad = grads.addcmul(params, decay)
+        grad = (grads * scale).addcmul(params, decay)
         m, v = self.exp_avg[networks], self.exp_avg_sq[networks]
         m.lerp_(grad, 1.0 - beta1)
         v.lerp_(grad * grad, 1.0 - beta2)

@@ -30,6 +30,10 @@ Order of calls during one epoch of training:
     actor_penalty(theta)                  every actor gradient step: a closed-form term on the
                                           actor's parameters alone (value and gradient)
     trust_region_step(region)             trust-region bases only: choose the actor's step
+    after_actor_step(gradient, change)    after every actor step the base takes (PPO: each
+                                          minibatch; TRPO: each epoch's): the gradient of the
+                                          actor's loss without the closed-form penalties, before
+                                          clipping, and how the actor's parameters moved (SI)
     after_update(stats)                   once per epoch, after the policy update
     on_task_end(task)                     once, when the task's step budget is spent
 """
@@ -211,6 +215,14 @@ class Mechanism:
     def trust_region_step(self, region: TrustRegion) -> torch.Tensor | None:
         """Return the actor's parameter step, or None to let the base take its own."""
         return None
+
+    def after_actor_step(self, gradient: torch.Tensor, change: torch.Tensor) -> None:
+        """After each actor step the base takes: ``gradient``, the actor's loss gradient at the
+        step's start from everything but the closed-form penalties (``actor_penalty``), before
+        clipping; ``change``, the actor's parameters after the step minus before (both flat, in
+        ``actor.parameters()`` order; read-only views). Bases do the bookkeeping only when a
+        mechanism overrides this hook. Steps dropped for non-finite values are not reported."""
+        pass
 
     def after_update(self, stats: UpdateStats) -> None:
         pass

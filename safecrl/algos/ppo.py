@@ -58,6 +58,7 @@ class PPO(OnPolicyBase):
                 extra = self.surrogate_samples(mb)
                 extra_loss = self.extra_actor_loss(mb)  # a mechanism's autograd term, if any
                 penalty = self.actor_penalty(self.nets.actor_params)  # a closed-form one
+                before = self.nets.actor_params.clone() if self.actor_step_watchers else None
                 replaced = None if rule is not None else self.replaced_surrogate(mb, extra)
                 if rule is not None:  # a mechanism's own update rule, by hand
                     losses, ok = self._rule_step(mb, extra, rule, extra_loss, penalty)
@@ -79,6 +80,9 @@ class PPO(OnPolicyBase):
                 if ok:
                     totals += losses
                     steps += 1
+                    if before is not None:  # the step's gradient (the penalty's taken out) and change
+                        gradient = self.nets.actor_grads if penalty is None else self.nets.actor_grads - penalty[1]
+                        self.report_actor_step(gradient, before)
             passes += 1
             kl = self.kl_from_old(batch)
             if kl > self.target_kl:  # early stop after a full pass, as the reference library does

@@ -108,6 +108,7 @@ class TRPO(OnPolicyBase):
         extra = self.surrogate_samples(batch)  # drawn once: every line-search step sees the same
         objective, cost_sur = self._surrogates(batch, extra)
         g = parameters_to_vector(torch.autograd.grad(objective, params, retain_graph=True))
+        loss_gradient = -g  # the actor's loss without the closed-form penalties (after_actor_step)
         b = parameters_to_vector(torch.autograd.grad(cost_sur, params))
         penalty_old, penalty_grad = self._penalty()
         if penalty_grad is not None:
@@ -165,6 +166,8 @@ class TRPO(OnPolicyBase):
             return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra
         gain, _, _ = evaluate(step)
         assign_parameters(old + step, params)
+        if self.actor_step_watchers:
+            self.report_actor_step(loss_gradient if mask is None else loss_gradient * mask, old)
         return {"loss_pi": -(objective_old + gain), "kl": self.kl_from_old(batch),
                 "step_norm": step.norm().item()}, extra
 
