@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: install system-deps run quickstart test golden image test-container clean
+.PHONY: install system-deps run quickstart test test-slow test-all golden image test-container clean
 
 # what some tests need beyond Python, installed where apt and root allow (else they skip):
 # OSMesa for offscreen rendering, a single-node Slurm (slurm-wlm, munge) and a PostgreSQL server
@@ -36,8 +36,13 @@ run: install  ## the paper's protocol: PPO on Damaged HalfCheetah Velocity, 8 ta
 quickstart: install  ## the same 8-task cycle with tiny budgets (about a minute)
 	$(PY) -m safecrl experiment=quickstart $(ARGS)
 
-test: $(TEST_STAMP) system-deps  ## the suite, one worker per core (tests sharing a live server stay on one worker)
-	$(PY) -m pytest -q -n auto --dist loadgroup
+test: $(TEST_STAMP) system-deps  ## the library's suite, one worker per core: what a change to safecrl must pass
+	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow"
+
+test-slow: $(TEST_STAMP) system-deps  ## the environment-bound and long checks: Slurm and PostgreSQL, the wheel, the golden runs
+	$(PY) -m pytest -q -n auto --dist loadgroup -m slow
+
+test-all: test test-slow
 
 golden: install  ## regenerate the golden tiny runs (tests/data/golden/) on purpose: say why in the commit
 	$(PY) tests/golden.py

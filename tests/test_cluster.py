@@ -17,7 +17,8 @@ import pytest
 
 from services import LocalPostgres, LocalSlurm
 
-pytestmark = pytest.mark.xdist_group("test_cluster")  # one live Slurm and PostgreSQL: one xdist worker
+# one live Slurm and PostgreSQL: one xdist worker; the slow tier (make test-slow)
+pytestmark = [pytest.mark.xdist_group("test_cluster"), pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN = ["task_sequence.tasks=[nominal,back]", "task_sequence.steps_per_task=12000",

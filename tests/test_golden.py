@@ -17,6 +17,7 @@ import pytest
 import golden
 
 MANIFEST = json.loads((golden.GOLDEN_DIR / "manifest.json").read_text())
+pytestmark = pytest.mark.slow  # 27 tiny runs, about 4 CPU-minutes: the slow tier (make test-slow)
 
 
 def test_the_golden_cases_cover_every_benchmark_and_both_conventions():

@@ -11,7 +11,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 # the module's one wheel: built on one xdist worker (two builds at once share the checkout's build/)
-pytestmark = pytest.mark.xdist_group("test_packaging")
+# the slow tier (make test-slow): it builds and installs the wheel
+pytestmark = [pytest.mark.xdist_group("test_packaging"), pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
