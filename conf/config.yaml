@@ -77,7 +77,7 @@ hydra:
         python -m safecrl.report DIRS --out DIR [--paper]      tables and figures of many runs
         python -m safecrl.metrics RUN_DIR                      recompute a run's metrics.json
         python -m safecrl.evaluate RUN_DIR [--video out.mp4]   evaluate and film a trained policy
-        python -m safecrl.study run NAME                       run or continue a study (study/)
+        python -m study run NAME                               a checkout's paper study (study/): many runs
         python -m safecrl.sweeps best NAME                     a sweep's best trial as tuned numbers
         python -m safecrl.bench                                throughput against Stable-Baselines3
 

@@ -152,7 +152,7 @@ ConfigStore.instance().store(group="hydra/launcher", name="safecrl_slurm_schema"
 
 
 LAUNCHER_CONFIG = CONFIG_PATH / "hydra" / "launcher" / "slurm.yaml"
-# set per job by whoever submits (a sweep: Hydra; a study: safecrl.study), not by the user
+# set per job by whoever submits (a sweep: Hydra; a study: the study runner, python -m study), not by the user
 SUBMITTER_KEYS = {"_target_", "submitit_folder", "name"}
 
 

@@ -1,10 +1,10 @@
 # The paper's Damaged Ant Velocity protocol (its Table 2): 8 tasks x 1,000,000 steps (nominal,
 # back, nominal, front, back, nominal, front, nominal), the tuned numbers of the paper's Ant table
 # (conf/tuned/ant/), cost limit 25. docs/reproduction_ant.md is built from its results.
-#   python -m safecrl.study run ant_paper --jobs 2 --commit     (the same command continues it)
+#   python -m study run ant_paper --jobs 2 --commit     (the same command continues it)
 # More seeds: add them to a set's `seeds` list (the released logs hold seeds 0-4).
 name: ant_paper
-doc:  # python -m safecrl.study doc ant_paper
+doc:  # python -m study doc ant_paper
   template: study/ant_paper.md
   env: ant  # the paper's tables and the released logs of this benchmark
   out: docs/reproduction_ant.md

@@ -2,10 +2,10 @@
 # drawer-close, 2,000,000 steps each, the sequence repeated once (12M steps), the tuned numbers of
 # the paper's Continual World table (conf/tuned/continual_world/), cost limit 25 (tilt degrees per
 # episode). docs/reproduction_cw.md is built from its results.
-#   python -m safecrl.study run cw_paper --jobs 2 --commit     (the same command continues it)
+#   python -m study run cw_paper --jobs 2 --commit     (the same command continues it)
 # More seeds: add them to a set's `seeds` list (the released logs hold seeds 0-4).
 name: cw_paper
-doc:  # python -m safecrl.study doc cw_paper
+doc:  # python -m study doc cw_paper
   template: study/cw_paper.md
   env: continual_world  # the paper's tables and the released logs of this benchmark
   out: docs/reproduction_cw.md

@@ -1,9 +1,9 @@
 # The paper's Damaged HalfCheetah Velocity protocol (its Table 1): 8 tasks x 1,000,000 steps
 # (nominal, back, nominal, front, back, nominal, front, nominal), the tuned numbers, cost
 # limit 25, periodic evaluation on. docs/reproduction.md is built from its results.
-#   python -m safecrl.study run halfcheetah_paper --jobs 2     (the same command continues it)
+#   python -m study run halfcheetah_paper --jobs 2     (the same command continues it)
 name: halfcheetah_paper
-doc:  # python -m safecrl.study doc halfcheetah_paper
+doc:  # python -m study doc halfcheetah_paper
   template: study/halfcheetah_paper.md
   env: halfcheetah
   out: docs/reproduction.md

@@ -2,7 +2,7 @@
 # (nominal, back, nominal: 3 x 1M steps), 2 seeds, safecrl's defaults (no conventions= set) and
 # the paper's tuned HalfCheetah numbers where a method has them; the new methods' own numbers are
 # untuned (docs/configuration.md says which were used). docs/methods_comparison.md is built from
-# its results.   python -m safecrl.study run methods_halfcheetah --jobs 2
+# its results.   python -m study run methods_halfcheetah --jobs 2
 name: methods_halfcheetah
 doc:
   template: study/methods_halfcheetah.md

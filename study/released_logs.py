@@ -1,7 +1,7 @@
 """Check safecrl's paper-unit metrics against the paper: the released notebooks' formulas
 (safecrl.metrics.notebook_metrics) applied to the released per-epoch logs must give its Tables 1-3.
 
-    python study/released_logs.py [--write]
+    python -m study.released_logs [--write]      (from the checkout's root)
 
 reads the released logs as stored in safecrl/data/released_curves.csv.gz (written from the
 released repository by study/released_curves.py) and prints, per benchmark and method, the
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from safecrl.paper import paper_results
 from safecrl.report.curves import RELEASED_SEQUENCES, released_curves, released_seed_metrics
-from safecrl.report.reproduction import paper_band
+from study.pages import paper_band
 nf_std = {"source": "std over the 5 seeds of each seed's normalized forgetting, from the released "
                     "per-epoch logs (study/released_logs.py)"}
 seed_values = {"source": "each of the paper's 5 seeds' overall values in its unit (the mean over its tasks), "

@@ -3,6 +3,7 @@ through a live PostgreSQL. Skipped with one line where the servers cannot start 
 packages missing: `make test` installs slurm-wlm, munge and postgresql where it can)."""
 
 import json
+import os
 import re
 import shutil
 import signal
@@ -238,7 +239,9 @@ sets:
 
 
 def _study(folder: Path, *args, env=None, wait=True):
-    cmd = [sys.executable, "-m", "safecrl.study", *args]
+    cmd = [sys.executable, "-m", "study", *args]  # with the checkout on PYTHONPATH, where the study's files are
+    env = {**(os.environ if env is None else env)}
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
     if wait:
         return subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=600)
     return subprocess.Popen(cmd, cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -299,7 +302,7 @@ def test_a_study_refuses_an_unknown_slurm_option_in_one_line(tmp_path):
     out = _study(tmp_path, "run", "tiny.yaml", "--launcher", "slurm", "--slurm", "partion=cpu")
     assert out.returncode != 0 and not (tmp_path / "study_runs").exists()
     [line] = out.stderr.strip().splitlines()
-    assert line.startswith("safecrl.study: --slurm partion=cpu: expected KEY=VALUE with KEY one of:")
+    assert line.startswith("study: --slurm partion=cpu: expected KEY=VALUE with KEY one of:")
     assert "partition" in line and "timeout_min" in line
 
 

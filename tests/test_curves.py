@@ -13,7 +13,7 @@ import pytest
 from safecrl.metrics import notebook_metrics
 from safecrl.paper import paper_results
 from safecrl.report import curves
-from safecrl.report.reproduction import first_epoch_table, runs_by_set
+from study.pages import first_epoch_table, runs_by_set
 
 ROOT = Path(__file__).resolve().parent.parent
 SEQ = ["nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"]

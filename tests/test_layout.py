@@ -90,3 +90,17 @@ def test_envs_import_no_learning_code_and_reports_read_no_learners():
     for module, imported in graph.items():
         if module.startswith(("safecrl.envs", "safecrl.report")) or module == "safecrl.metrics":
             assert not [t for t in imported if t.startswith(learning)], module
+
+
+def test_the_library_imports_nothing_of_the_study_and_runs_no_git():
+    """The paper's study (study/) imports the library; the library knows nothing of it, and the
+    git operations (the study's commits) are the study's."""
+    for path in sorted(PACKAGE.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+        imported |= {node.module for node in ast.walk(tree)
+                     if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module}
+        study = sorted(m for m in imported if m == "study" or m.startswith("study."))
+        where = path.relative_to(PACKAGE.parent)
+        assert not study, f"{where} imports {study}: the library must not know the study"
+        assert '"git"' not in path.read_text(), f"{where} runs git: that is the study's"

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from safecrl.metrics import main as metrics_main
-from safecrl.report.reproduction import build
+from study.pages import build
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results" / "halfcheetah_paper"
@@ -23,7 +23,7 @@ RUNS = sorted(p.parent for p in RESULTS.glob("*/*/seed*/metrics.json"))
 def test_the_document_is_what_its_data_says(tmp_path, study, env, doc, draw):
     rebuilt = build(ROOT / "results" / study, ROOT / "study" / f"{study}.md", tmp_path / doc, env=env, draw=draw)
     assert rebuilt.read_text() == (ROOT / "docs" / doc).read_text(), (
-        f"docs/{doc} drifts from results/: rebuild it with python -m safecrl.study doc {study}")
+        f"docs/{doc} drifts from results/: rebuild it with python -m study doc {study}")
     drawn = sorted(p.name for p in (tmp_path / rebuilt.stem).glob("*.png"))
     linked = sorted(set(re.findall(r"\]\([a-z_]+/([A-Za-z0-9_]+\.png)\)", rebuilt.read_text())))
     assert drawn == (linked if draw else [])  # every figure the text links, and only those
@@ -62,7 +62,7 @@ def test_the_updates_table_sets_each_visits_means_beside_the_released_seeds_rang
     import pandas as pd
 
     from safecrl.report import curves
-    from safecrl.report.reproduction import runs_by_set, updates_table
+    from study.pages import runs_by_set, updates_table
 
     sets = runs_by_set(ROOT / "results" / "ant_paper")
     text = updates_table(sets, "P/ppo_lag", "ant")
@@ -77,7 +77,7 @@ def test_the_updates_table_sets_each_visits_means_beside_the_released_seeds_rang
 
 
 def test_the_sweep_section_draws_its_trials_and_links_the_figure(tmp_path):
-    from safecrl.report.reproduction import sweep_section
+    from study.pages import sweep_section
 
     csv = ROOT / "results" / "halfcheetah_paper" / "lambda_sweep.csv"
     text = sweep_section(csv, tmp_path / "figures", "figures")
@@ -95,7 +95,7 @@ def test_each_runs_metrics_are_recomputed_from_its_committed_episodes(run, tmp_p
 
 def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
     from safecrl.metrics import read_csv
-    from safecrl.report.reproduction import ablation_table, runs_by_set, runs_table, within_sentence
+    from study.pages import ablation_table, runs_by_set, runs_table, within_sentence
 
     source = RESULTS / "L" / "safe_ewc" / "seed0"  # a working penalty at the paper's lambda
     shutil.copytree(source, tmp_path / "A_x" / "safe_ewc" / "seed0")
@@ -122,7 +122,7 @@ def test_ablation_rows_and_outside_cells_are_read_from_the_runs(tmp_path):
 
 
 def test_each_run_names_the_commits_it_ran_from():
-    from safecrl.report.reproduction import commit_label
+    from study.pages import commit_label
 
     assert commit_label({"commits": ["8c325e9aaaaaaaaa"], "dirty": False}) == "8c325e9"
     assert commit_label({"commits": ["8c325e9aaaa", "b3f1a47bbbb"], "dirty": True}) == "8c325e9 b3f1a47 +dirty"
@@ -130,7 +130,7 @@ def test_each_run_names_the_commits_it_ran_from():
 
 
 def test_each_run_names_the_cpu_it_ran_on_and_its_widest_vector_unit():
-    from safecrl.report.reproduction import cpu_label
+    from study.pages import cpu_label
 
     assert cpu_label({"cpu": "AMD EPYC", "cpu_vector_flags": ["sse4_2", "avx2", "fma", "avx512f"]}) == "AMD EPYC, AVX-512"
     assert cpu_label({"cpu": "AMD EPYC", "cpu_vector_flags": ["sse4_2", "avx", "avx2", "fma"]}) == "AMD EPYC, AVX2"
@@ -140,7 +140,7 @@ def test_each_run_names_the_cpu_it_ran_on_and_its_widest_vector_unit():
 
 def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):
     from safecrl.metrics import read_csv
-    from safecrl.report.reproduction import first_task_table, runs_by_set
+    from study.pages import first_task_table, runs_by_set
 
     for seed in (0, 1):  # set P's PPO seeds, and one run of set S
         shutil.copytree(RESULTS / "P" / "ppo" / f"seed{seed}", tmp_path / "P" / "ppo" / f"seed{seed}")
@@ -173,7 +173,7 @@ def test_first_task_returns_are_each_seeds_last_20_episodes_of_task_0(tmp_path):
 
 
 def test_progress_lists_each_methods_finished_seeds_per_set(tmp_path):
-    from safecrl.report.reproduction import progress_table, runs_by_set
+    from study.pages import progress_table, runs_by_set
 
     for seed in (0, 2):
         shutil.copytree(RESULTS / "P" / "ppo" / f"seed{seed}", tmp_path / "P" / "ppo" / f"seed{seed}")
@@ -187,7 +187,7 @@ def test_progress_lists_each_methods_finished_seeds_per_set(tmp_path):
 
 def test_end_of_training_cells_are_each_seeds_last_20_episodes_and_last_evaluation(tmp_path):
     from safecrl.metrics import read_csv
-    from safecrl.report.reproduction import end_of_training_table, runs_by_set
+    from study.pages import end_of_training_table, runs_by_set
 
     for seed in (0, 1):
         shutil.copytree(RESULTS / "P" / "ppo_lag" / f"seed{seed}", tmp_path / "O" / "ppo_lag" / f"seed{seed}")
@@ -215,7 +215,7 @@ def test_visit_end_cells_are_each_visits_last_20_episodes_and_the_last_evaluatio
     import json
 
     from safecrl.metrics import read_csv
-    from safecrl.report.reproduction import runs_by_set, visit_ends_table
+    from study.pages import runs_by_set, visit_ends_table
 
     methods = ROOT / "results" / "methods_halfcheetah"
     for seed in (0, 1):
@@ -242,7 +242,7 @@ def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""
     from safecrl.report.paper import paper_row
-    from safecrl.report.reproduction import METHODS, _claim_rows
+    from study.pages import METHODS, _claim_rows
 
     values = ({m: paper_row("halfcheetah", m)[key][0] for m in METHODS}
               for key in ("final", "normalized_forgetting", "total_cost"))
@@ -254,7 +254,7 @@ def test_each_claim_is_also_counted_on_the_released_seeds_at_our_seed_count():
     hand for CF-EWC's highest reward. HalfCheetah's set P has three: means of 3 of 5, ten of them (Safe EWC's lowest cost)."""
     from itertools import combinations
 
-    from safecrl.report.reproduction import claims, released_seeds, runs_by_set
+    from study.pages import claims, released_seeds, runs_by_set
 
     seeds = released_seeds("ant")
     by_hand = sum(max(seeds, key=lambda m: seeds[m]["final"][i]) == "cf_ewc" for i in range(5))
@@ -273,7 +273,7 @@ def test_a_claim_waits_for_a_missing_method_only_where_its_numbers_could_turn_it
     """Ant's set P without CF-EWC: only "the safe methods cut cost below PPO's and PPO+EWC's"
     names no CF-EWC value and cannot be turned by one; the other five read pending, and the
     decided one keeps the whole set's verdict."""
-    from safecrl.report.reproduction import claims, runs_by_set
+    from study.pages import claims, runs_by_set
 
     whole = runs_by_set(ROOT / "results" / "ant_paper")["P"]
     full = [line.split(" | ") for line in claims(whole, "ant").splitlines()[2:8]]
@@ -289,7 +289,7 @@ def test_a_claim_waits_for_a_missing_method_only_where_its_numbers_could_turn_it
 
 def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_appendix():
     from safecrl.paper import paper_results
-    from safecrl.report.reproduction import per_task_table, runs_by_set, table5
+    from study.pages import per_task_table, runs_by_set, table5
 
     groups = runs_by_set(RESULTS)["P"]
     text = per_task_table("halfcheetah", groups)
@@ -308,7 +308,7 @@ def test_the_outside_list_holds_every_cell_the_tables_mark_and_every_ratio_above
     method whose curve distance ratio passes 1.5 one more, and nothing else is."""
     from safecrl.report import curves
     from safecrl.paper import DISPLAY
-    from safecrl.report.reproduction import RATIO_WELL_ABOVE, outside_table, per_task_table, runs_by_set, wide_table
+    from study.pages import RATIO_WELL_ABOVE, outside_table, per_task_table, runs_by_set, wide_table
 
     groups = runs_by_set(RESULTS)["S"]
     rows = [[c.strip() for c in line.split("|")[1:-1]] for line in outside_table("halfcheetah", groups).splitlines()[2:]]
@@ -330,7 +330,7 @@ def test_the_outside_list_holds_every_cell_the_tables_mark_and_every_ratio_above
 
 
 def test_table4_sets_each_location_beside_the_papers_row():
-    from safecrl.report.reproduction import runs_by_set, table4
+    from study.pages import runs_by_set, table4
 
     sets = runs_by_set(RESULTS)
     rows = [line.split(" | ") for line in table4(sets, ["L/P"]).splitlines()[2:]]
@@ -346,7 +346,7 @@ def test_chance_within_is_the_rate_simulated_seeds_of_one_law_fall_within_2_pape
     the band the paper's np.std (ddof 0) of its 5."""
     import numpy as np
 
-    from safecrl.report.reproduction import chance_within
+    from study.pages import chance_within
 
     draws = np.random.default_rng(0).normal(size=(400_000, 5 + n_ours))
     paper, ours = draws[:, :5], draws[:, 5:].mean(axis=1)
@@ -363,7 +363,7 @@ def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
     from safecrl.paper import paper_per_task
     from safecrl.report import curves
     from safecrl.report.paper import paper_row
-    from safecrl.report.reproduction import paper_band
+    from study.pages import paper_band
 
     tasks = list(dict.fromkeys(curves.RELEASED_SEQUENCES[env][0]))
     printed = 5e-3 if env == "continual_world" else 2e-3  # Table 3 prints two decimals
@@ -378,7 +378,7 @@ def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
 
 
 def test_chance_table_sets_our_count_beside_the_t_model_and_the_released_seeds():
-    from safecrl.report.reproduction import chance_table, chance_within, per_task_cells, runs_by_set
+    from study.pages import chance_table, chance_within, per_task_cells, runs_by_set
 
     groups = runs_by_set(RESULTS)["P"]
     rows = [line.split(" | ") for line in chance_table("halfcheetah", groups).splitlines()[2:]]
@@ -393,7 +393,7 @@ def test_chance_table_sets_our_count_beside_the_t_model_and_the_released_seeds()
 
 def test_attempts_table_sets_each_released_exp_replay_seed_beside_ours_at_its_visit_ends():
     from safecrl.report import curves
-    from safecrl.report.reproduction import attempts_table, runs_by_set
+    from study.pages import attempts_table, runs_by_set
 
     groups = runs_by_set(ROOT / "results" / "ant_paper")["P"]
     rows = {r[1]: r for r in (line.split(" | ") for line in attempts_table("ant", {"P": groups}).splitlines()[2:])}

@@ -37,7 +37,7 @@ _NEUTRAL = ("seed=", "hydra.", "progress=", "tensorboard=", "logger=", "eval.", 
 
 def _choices_and_overrides(run_dir: Path):
     """The config-group choices and command-line overrides of a run directory (``.hydra/``) or
-    of an exported result (``choices.yaml``, ``overrides.yaml``: ``python -m safecrl.study``)."""
+    of an exported result (``choices.yaml``, ``overrides.yaml``: the study runner, ``python -m study``)."""
     if (run_dir / ".hydra" / "hydra.yaml").exists():
         choices = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra.runtime.choices
         return choices, OmegaConf.load(run_dir / ".hydra" / "overrides.yaml")

@@ -1,6 +1,6 @@
 """A reproduction study's document, built from its committed results alone.
 
-``python -m safecrl.study doc NAME`` fills the study's template (``study/NAME.md``, the written
+``python -m study doc NAME`` fills the study's template (``study/NAME.md``, the written
 analysis) at its markers with what the results in ``results/NAME/`` say, and writes the
 document (e.g. ``docs/reproduction.md``) and its figures:
 
@@ -59,7 +59,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from safecrl.paper import DISPLAY, paper_per_task, paper_results
+from safecrl.paper import DATA, DISPLAY, paper_per_task, paper_results
 from safecrl.report import curves, plots, tables
 from safecrl.report.paper import METRICS, comparison, ours, paper_row
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
@@ -466,7 +466,7 @@ def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
     return f"{text}; outside: {', '.join(names)}."
 
 
-RELEASED_SEEDS = Path(__file__).resolve().parent.parent / "data" / "paper_released_seeds.json"
+RELEASED_SEEDS = DATA.with_name("paper_released_seeds.json")  # beside the paper's numbers (safecrl/data)
 
 
 def released_seeds(env: str) -> dict[str, dict[str, list[float]]]:

@@ -1,15 +1,15 @@
-"""``python -m safecrl.study``: run a study (a matrix of full runs), resume it, keep its results.
+"""``python -m study``: run a study (a matrix of full runs), resume it, keep its results.
 
 A study is a YAML file in ``study/`` (or any path): common overrides, the algorithms, and sets
 of runs, each with its seeds and overrides (e.g. ``conventions=paper_code``). Every run is an
 ordinary ``python -m safecrl`` run in ``study_runs/<study>/<set>/<algo>/seed<k>/``.
 
-    python -m safecrl.study run halfcheetah_paper --jobs 2      # start or continue, 2 at a time
-    python -m safecrl.study run halfcheetah_paper --only A_paper,P/ppo/seed1   # just these, in this order
-    python -m safecrl.study run ant_paper --launcher slurm --slurm partition=cpu   # one Slurm job per run
-    python -m safecrl.study status halfcheetah_paper            # what is done, running, waiting
-    python -m safecrl.study export halfcheetah_paper            # finished runs -> results/
-    python -m safecrl.study doc halfcheetah_paper               # results/ -> docs/reproduction.md
+    python -m study run halfcheetah_paper --jobs 2      # start or continue, 2 at a time
+    python -m study run halfcheetah_paper --only A_paper,P/ppo/seed1   # just these, in this order
+    python -m study run ant_paper --launcher slurm --slurm partition=cpu   # one Slurm job per run
+    python -m study status halfcheetah_paper            # what is done, running, waiting
+    python -m study export halfcheetah_paper            # finished runs -> results/
+    python -m study doc halfcheetah_paper               # results/ -> docs/reproduction.md
 
 ``run`` is also how a study continues: finished runs are skipped, interrupted ones resume from
 their newest checkpoint (``resume=``, exact), the others start. When a run finishes, its results
@@ -86,6 +86,14 @@ class StudyRun:
         return RESULTS_ROOT / self.study / self.set / self.algo / f"seed{self.seed}"
 
 
+def put_checkout_on_pythonpath() -> None:
+    """What this process starts (a document's rebuild, a check's rerun, Slurm's jobs, which inherit
+    the environment) imports the study from this same checkout."""
+    paths = os.environ.get("PYTHONPATH", "").split(os.pathsep)
+    if str(CODE_ROOT) not in paths:
+        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(CODE_ROOT), *paths) if p)
+
+
 def study_file(name: str) -> Path:
     path = Path(name)
     if path.suffix in (".yaml", ".yml") and path.exists():
@@ -93,7 +101,7 @@ def study_file(name: str) -> Path:
     path = STUDY_DIR / f"{name}.yaml"
     if not path.exists():
         known = ", ".join(sorted(p.stem for p in STUDY_DIR.glob("*.yaml")))
-        raise SystemExit(f"safecrl.study: no study {name!r} (a YAML path, or one of: {known})")
+        raise SystemExit(f"study: no study {name!r} (a YAML path, or one of: {known})")
     return path
 
 
@@ -104,7 +112,7 @@ def load_study(name: str, sets: list[str] | None = None) -> tuple[str, list[Stud
     study = spec["name"]
     unknown = set(sets or []) - set(spec["sets"])
     if unknown:
-        raise SystemExit(f"safecrl.study: --sets {','.join(sorted(unknown))}: not in {study} "
+        raise SystemExit(f"study: --sets {','.join(sorted(unknown))}: not in {study} "
                          f"(sets: {', '.join(spec['sets'])})")
     runs = []
     chosen = {k: v for k, v in spec["sets"].items() if not sets or k in sets}
@@ -218,11 +226,11 @@ def publish(name: str, run: StudyRun, do_commit: bool) -> None:
     repo = results_repo()
     spec = OmegaConf.load(study_file(name))
     if "doc" in spec:  # in a fresh process: a study runs for days, its report code may change meanwhile
-        built = subprocess.run([sys.executable, "-m", "safecrl.study", "doc", str(study_file(name).resolve()),
+        built = subprocess.run([sys.executable, "-m", "study", "doc", str(study_file(name).resolve()),
                                 "--results", str(RESULTS_ROOT.resolve())], capture_output=True,
                                text=True, cwd=repo)
         if built.returncode:
-            print(f"safecrl.study: the document did not build:\n{built.stderr}", flush=True)
+            print(f"study: the document did not build:\n{built.stderr}", flush=True)
         else:
             out = repo / spec.doc.out
             paths += [out, out.parent / out.stem]
@@ -262,7 +270,7 @@ def commit(paths: list[Path], message: str, attempts: int = 20, cwd: Path | None
         if done:
             return True
         time.sleep(3 + attempt)
-    print(f"safecrl.study: could not commit {message!r}; commit it by hand", flush=True)
+    print(f"study: could not commit {message!r}; commit it by hand", flush=True)
     return False
 
 
@@ -295,7 +303,7 @@ def select(runs: list[StudyRun], only: list[str]) -> list[StudyRun]:
     unmatched = [o for o in only if not any(o in names(r) for r in runs)]
     if unmatched:
         sets = sorted({r.set for r in runs})
-        raise SystemExit(f"safecrl.study: --only {','.join(unmatched)}: no such run; give run keys "
+        raise SystemExit(f"study: --only {','.join(unmatched)}: no such run; give run keys "
                          f"(SET/ALGO/seedN), SET/ALGO, algos or sets (sets: {', '.join(sets)})")
 
     def first_match(run):
@@ -316,7 +324,7 @@ def run_study(name: str, jobs: int, sets: list[str] | None, do_commit: bool,
                 publish(name, run, do_commit)
         else:
             waiting.append(run)
-    print(f"safecrl.study {study}: {len(runs) - len(waiting)} of {len(runs)} runs finished, "
+    print(f"study {study}: {len(runs) - len(waiting)} of {len(runs)} runs finished, "
           f"{len(waiting)} to run, {jobs} at a time", flush=True)
     active: dict[int, tuple[StudyRun, subprocess.Popen, float, object]] = {}
     failed = []
@@ -415,7 +423,7 @@ class StudyJob:
         try:  # a second job or a local study process on the same run: refuse, change nothing
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise SystemExit(f"safecrl.study: {self.run.key} is running elsewhere; this job stops") from None
+            raise SystemExit(f"study: {self.run.key} is running elsewhere; this job stops") from None
         started, returncode = time.time(), 0
         CODE_VERSION.update(self.code)
         _record_segment(self.run, started)
@@ -471,7 +479,7 @@ def run_study_on_slurm(name: str, sets: list[str] | None, do_commit: bool, only:
     watched = {run.key: run for run in waiting if known.get(_current_job(run)) in ACTIVE_STATES}
     to_submit = [run for run in waiting if run.key not in watched]
     limit = jobs or len(waiting) or 1
-    print(f"safecrl.study {study}: {len(runs) - len(waiting)} of {len(runs)} runs finished, "
+    print(f"study {study}: {len(runs) - len(waiting)} of {len(runs)} runs finished, "
           f"{len(watched)} in Slurm already, {len(to_submit)} to submit"
           f"{f', {limit} at a time' if jobs else ''}", flush=True)
     for run in watched.values():
@@ -516,7 +524,7 @@ def run_study_on_slurm(name: str, sets: list[str] | None, do_commit: bool, only:
             else:
                 failed.append(run)
     if stopping["signum"] is not None:
-        print(f"safecrl.study: stopped watching; {len(watched)} jobs go on in Slurm "
+        print(f"study: stopped watching; {len(watched)} jobs go on in Slurm "
               f"({', '.join(_current_job(r) for r in watched.values())}); the same command collects "
               "them, `scancel` stops them", flush=True)
         return 128 + stopping["signum"]
@@ -543,7 +551,7 @@ def check_run(run: StudyRun, epochs: int, workdir: Path) -> dict:
     compare its episodes and updates with the committed results, line by line."""
     committed = run.results_dir
     if not (committed / "updates.csv.gz").exists():
-        raise SystemExit(f"safecrl.study: check {run.key}: no committed results in {committed}")
+        raise SystemExit(f"study: check {run.key}: no committed results in {committed}")
     run_dir = workdir / run.key
     proc = subprocess.Popen([sys.executable, "-m", "safecrl", *run.overrides, f"hydra.run.dir={run_dir}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -556,7 +564,7 @@ def check_run(run: StudyRun, epochs: int, workdir: Path) -> dict:
             stopped = True
         time.sleep(0.5)
     if not updates.exists():
-        raise SystemExit(f"safecrl.study: check {run.key}: the run failed: {proc.stderr.read()[-2000:]}")
+        raise SystemExit(f"study: check {run.key}: the run failed: {proc.stderr.read()[-2000:]}")
     mine = _lines(updates, 10**12)
     until = int(mine[-1].split(",")[0]) if len(mine) > 1 else 0
     result = {"run": run.key, "epochs": len(mine) - 1, "until_step": until}
@@ -595,7 +603,7 @@ def print_status(name: str, sets: list[str] | None) -> None:
 
 def main(argv=None) -> None:
     global RESULTS_ROOT
-    parser = argparse.ArgumentParser(prog="python -m safecrl.study", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m study", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name, help_text in (("run", "start or continue the study's runs"),
                             ("status", "list every run: finished, partial (the step it reached) or new"),
@@ -627,7 +635,7 @@ def main(argv=None) -> None:
     sets = args.sets.split(",") if args.sets else None
     RESULTS_ROOT = Path(args.results)
     if args.command != "status" and args.results != "results" and not RESULTS_ROOT.is_dir():
-        raise SystemExit(f"safecrl.study: --results {args.results}: no such directory")
+        raise SystemExit(f"study: --results {args.results}: no such directory")
     CODE_VERSION.update(code_version())
     if args.command == "status":
         try:
@@ -635,11 +643,11 @@ def main(argv=None) -> None:
         except BrokenPipeError:  # `status | head`: the reader has all it wanted
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     elif args.command == "doc":
-        from safecrl.report.reproduction import build
+        from study.pages import build
 
         spec = OmegaConf.load(study_file(args.study))
         if "doc" not in spec:
-            raise SystemExit(f"safecrl.study: {args.study} has no doc: (template, out) to build")
+            raise SystemExit(f"study: {args.study} has no doc: (template, out) to build")
         print(build(RESULTS_ROOT / spec.name, Path(spec.doc.template), Path(spec.doc.out),
                     env=spec.doc.get("env", "halfcheetah")))
     elif args.command == "check":
@@ -662,20 +670,20 @@ def main(argv=None) -> None:
                 print(run.results_dir)
     else:
         if args.jobs is not None and args.jobs < 1:
-            raise SystemExit(f"safecrl.study: --jobs={args.jobs}: must be a positive integer")
+            raise SystemExit(f"study: --jobs={args.jobs}: must be a positive integer")
         only = args.only.split(",") if args.only else None
         if args.launcher == "local":
             if args.slurm:
-                raise SystemExit("safecrl.study: --slurm: only with --launcher slurm")
+                raise SystemExit("study: --slurm: only with --launcher slurm")
             sys.exit(run_study(args.study, args.jobs or 2, sets, args.commit, only))
         from safecrl.cluster import launcher_options
 
         try:
             options = launcher_options(args.slurm)
         except ValueError as err:
-            raise SystemExit(f"safecrl.study: {err}") from None
+            raise SystemExit(f"study: {err}") from None
         if shutil.which("sbatch") is None:
-            raise SystemExit("safecrl.study: --launcher slurm: no sbatch here (run it where Slurm's commands are)")
+            raise SystemExit("study: --launcher slurm: no sbatch here (run it where Slurm's commands are)")
         sys.exit(run_study_on_slurm(args.study, sets, args.commit, only, options, args.jobs, args.poll))
 
 
