@@ -61,7 +61,7 @@ import pandas as pd
 
 from safecrl.paper import DATA, DISPLAY, paper_per_task, paper_results
 from safecrl.report import curves, plots, tables
-from safecrl.report.paper import METRICS, comparison, ours, paper_row
+from safecrl.report.beside_paper import METRICS, comparison, ours, paper_row
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
 
 METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]

@@ -241,7 +241,7 @@ def test_visit_end_cells_are_each_visits_last_20_episodes_and_the_last_evaluatio
 def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""
-    from safecrl.report.paper import paper_row
+    from safecrl.report.beside_paper import paper_row
     from study.pages import METHODS, _claim_rows
 
     values = ({m: paper_row("halfcheetah", m)[key][0] for m in METHODS}
@@ -362,7 +362,7 @@ def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
     uses) and every per-task cell of the appendix."""
     from safecrl.paper import paper_per_task
     from safecrl.report import curves
-    from safecrl.report.paper import paper_row
+    from safecrl.report.beside_paper import paper_row
     from study.pages import paper_band
 
     tasks = list(dict.fromkeys(curves.RELEASED_SEQUENCES[env][0]))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from safecrl.paper import PROTOCOLS
 from safecrl.report import plots, tables
-from safecrl.report.paper import comparison as paper_comparison
+from safecrl.report.beside_paper import comparison as paper_comparison
 from safecrl.report.runs import find_runs
 
 
