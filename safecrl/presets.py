@@ -29,3 +29,48 @@ def display_names() -> dict[str, str]:
         own = OmegaConf.load(CONFIG_PATH / "algo" / f"{preset}.yaml")
         names[preset] = str(own.get("display_name") or preset)
     return names
+
+
+def preset_parts(preset: str) -> dict[str, str]:
+    """What a preset is made of, from its file and the presets it builds on (its defaults list):
+    the base (``algo._target_``'s class), its safety and continual mechanisms (``none`` unless a
+    file of the chain overrides them) and the mechanisms' keys the files set themselves."""
+    from omegaconf import OmegaConf
+
+    parts = {"base": "", "safety_mechanism": "none", "continual_mechanism": "none", "settings": []}
+
+    def read(name: str) -> None:
+        own = OmegaConf.to_container(OmegaConf.load(CONFIG_PATH / "algo" / f"{name}.yaml"))
+        for entry in own.get("defaults", []):
+            if isinstance(entry, str) and entry != "_self_":
+                read(entry)  # the preset it builds on, first: this file's entries override it
+            elif isinstance(entry, dict):
+                for key, value in entry.items():
+                    group = key.removeprefix("override ").strip("/ ")
+                    if group in ("safety_mechanism", "continual_mechanism"):
+                        parts[group] = value
+        target = (own.get("algo") or {}).get("_target_")
+        if target:
+            parts["base"] = target.rsplit(".", 1)[1]
+        for group in ("safety_mechanism", "continual_mechanism", "tuned"):  # tuned.*: read by the mechanisms
+            parts["settings"] += [f"`{group}.{k}={v}`".replace("True", "true").replace("False", "false")
+                                  for k, v in (own.get(group) or {}).items()]
+
+    read(preset)
+    return parts
+
+
+def presets_table() -> str:
+    """docs/configuration.md's table of presets (a test holds the page to it)."""
+    lines = ["| `algo=` | name | base | `safety_mechanism` | `continual_mechanism` | the preset also sets |",
+             "|---|---|---|---|---|---|"]
+    names = display_names()
+    for preset in options("algo"):
+        p = preset_parts(preset)
+        lines.append(f"| `{preset}` | {names[preset]} | {p['base']} | `{p['safety_mechanism']}` | "
+                     f"`{p['continual_mechanism']}` | {', '.join(p['settings']) or '-'} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # python -m safecrl.presets: the table, for docs/configuration.md
+    print(presets_table(), end="")

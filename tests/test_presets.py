@@ -21,3 +21,21 @@ def test_every_preset_names_itself_once():
         assert OmegaConf.load(CONFIG_PATH / "algo" / f"{preset}.yaml").get("display_name"), preset
     assert len(set(names.values())) == len(names)
     assert names["ppo_si"] == "PPO+SI" and names["exp_replay"] == "Exp. Replay"
+
+
+def test_a_presets_parts_come_from_its_file_and_the_presets_it_builds_on():
+    from safecrl.presets import preset_parts
+
+    assert preset_parts("cpo") == {"base": "TRPO", "safety_mechanism": "cpo", "continual_mechanism": "none",
+                                   "settings": []}
+    clear = preset_parts("clear")  # built on exp_replay: its continual mechanism, its own cloning keys
+    assert clear["continual_mechanism"] == "replay" and clear["base"] == "PPO"
+    assert clear["settings"] == ["`continual_mechanism.policy_cloning=0.01`", "`continual_mechanism.value_cloning=true`"]
+
+
+def test_the_docs_table_of_presets_is_the_config_groups():
+    from safecrl.presets import presets_table
+
+    page = (CONFIG_PATH.parent / "docs" / "configuration.md").read_text()
+    assert presets_table() in page, ("docs/configuration.md's table of presets drifts from conf/algo/: "
+                                     "replace it with the output of python -m safecrl.presets")
