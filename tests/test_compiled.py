@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from safecrl.algos.fused import compiled_step_kernel
+from safecrl.algos.compiled import compiled_step_kernel
 from safecrl.algos.ppo import PPO
 
 OBS, ACT = 11, 3
@@ -152,15 +152,15 @@ def test_a_compiled_learner_copies_and_round_trips_its_state():
 def test_the_build_is_keyed_by_what_makes_two_builds_differ_and_loads_without_writing(monkeypatch):
     import sys
 
-    from safecrl.algos import fused
+    from safecrl.algos import compiled
 
-    key = fused.extension_key()
-    assert key == fused.extension_key()  # stable
+    key = compiled.extension_key()
+    assert key == compiled.extension_key()  # stable
     monkeypatch.setattr(sys, "prefix", sys.prefix + "-another-venv")
-    assert fused.extension_key() != key  # another environment: another folder, no mutual rebuilds
+    assert compiled.extension_key() != key  # another environment: another folder, no mutual rebuilds
     monkeypatch.undo()
-    folder = fused.extension_dir()
+    folder = compiled.extension_dir()
     assert folder.name == f"safecrl_fused_step_{key}" and (folder / f"{folder.name}.so").exists()
     before = {p: p.stat().st_mtime_ns for p in folder.rglob("*")}
-    assert fused._load_built(folder) is not None
+    assert compiled._load_built(folder) is not None
     assert {p: p.stat().st_mtime_ns for p in folder.rglob("*")} == before  # no lock file, nothing touched

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from safecrl.algos.fused import CRITICS, gaussian_kl_terms, likelihood_ratio_terms
+from safecrl.algos.fused import CRITICS
+from safecrl.algos.gaussian import gaussian_kl_terms, likelihood_ratio_terms
 from safecrl.algos.ppo import PPO, ppo_loss
 
 OBS, ACT, N = 11, 3, 64

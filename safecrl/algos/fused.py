@@ -17,14 +17,14 @@ operation, not per multiply-add, so the minibatch step is written to use few ope
   weight decay for the critics) on the flat tensors: a handful of operations in all.
 * ``train_step`` is the whole minibatch step (the two above, plus a closed-form actor penalty
   and the finite check) in one call: compiled C++ (``fused_step.cpp``, built once per machine
-  into torch's extension cache, for every shape) when ``compile`` allows and a C++ compiler is
-  there, else the eager path. At these sizes eager pays ~60 dispatched torch operations per
+  into torch's extension cache, for every shape: ``safecrl/algos/compiled.py``) when ``compile``
+  allows and a C++ compiler is there, else the eager path. At these sizes eager pays ~60 dispatched torch operations per
   step; the compiled step pays a few BLAS calls and plain loops.
 
 * ``rule_gradients`` takes any actor loss given in closed form of the actor's outputs (a
   mechanism's own surrogate: FOCOPS, CUP's projection) through the same batched pass; the
   Gaussian policy's terms such losses are built of, with their gradients, are
-  ``gaussian_kl_terms`` and ``likelihood_ratio_terms``.
+  ``gaussian_kl_terms`` and ``likelihood_ratio_terms`` (``safecrl/algos/gaussian.py``).
 
 Gradients from any other loss (a mechanism's extra actor term, TRPO's critic regression)
 reach the flat gradient through ordinary ``backward()``, which accumulates into the views.
@@ -32,18 +32,13 @@ reach the flat gradient through ordinary ``backward()``, which accumulates into 
 
 from __future__ import annotations
 
-import logging
 import math
-import os
-import shutil
-import sys
-import time
-from pathlib import Path
 
 import torch
 from torch import nn
 
-log = logging.getLogger("safecrl")
+from safecrl.algos.compiled import compiled_step_kernel, loaded_kernel
+from safecrl.algos.gaussian import LOG_2PI
 
 CRITICS = slice(1, 3)  # rows of the flat tensors: 0 actor, 1 reward critic, 2 cost critic
 # per_network: each network's gradient norm clipped on its own (OmniSafe); joint: one norm over
@@ -54,129 +49,8 @@ GRAD_CLIPS = ("per_network", "joint")
 # gradient is clipped with the rest. They differ only where the clip binds: there, after_clip's
 # decay outweighs the critics' clipped data gradient.
 CRITIC_L2_PLACEMENTS = ("after_clip", "in_loss")
-COMPILE_MODES = ("auto", True, False)
-_SOURCE = Path(__file__).with_name("fused_step.cpp")
-_CFLAGS = ["-O3"]
-_extension = None  # the built extension; False once building failed in this process
-
-
-def extension_key() -> str:
-    """What makes two builds differ: the source, the flags, torch's build, this Python and its
-    environment (sys.prefix). Two virtual environments on one machine get two builds, and
-    neither forces the other to rebuild."""
-    import hashlib
-
-    parts = [_SOURCE.read_bytes(), " ".join(_CFLAGS).encode(), torch.__version__.encode(),
-             str(torch.version.git_version).encode(), sys.version.encode(), sys.prefix.encode()]
-    return hashlib.sha256(b"\0".join(parts)).hexdigest()[:16]
-
-
-def extension_dir() -> Path:
-    """Where this build lives: $SAFECRL_EXTENSION_DIR (e.g. a folder baked into an image), else
-    torch's extension cache ($TORCH_EXTENSIONS_DIR or ~/.cache/torch_extensions), one folder per key."""
-    root = os.environ.get("SAFECRL_EXTENSION_DIR") or os.environ.get("TORCH_EXTENSIONS_DIR") or \
-        os.path.join(os.path.expanduser("~"), ".cache", "torch_extensions")
-    return Path(root) / f"safecrl_fused_step_{extension_key()}"
-
-
-def _module_name() -> str:
-    return f"safecrl_fused_step_{extension_key()}"
-
-
-def _load_built(folder: Path):
-    """Import an already-built extension straight from its .so: no lock file, nothing written
-    (a read-only image, another user's cache)."""
-    import importlib.machinery
-    import importlib.util
-
-    library = folder / f"{_module_name()}.so"
-    if not library.exists():
-        return None
-    loader = importlib.machinery.ExtensionFileLoader(_module_name(), str(library))
-    spec = importlib.util.spec_from_file_location(_module_name(), library, loader=loader)
-    module = importlib.util.module_from_spec(spec)
-    loader.exec_module(module)
-    return module
-
-
-def build_extension(verbose: bool = False):
-    """Build (or load) the compiled step for this key; raises when it cannot be built."""
-    folder = extension_dir()
-    built = _load_built(folder)
-    if built is not None:
-        return built
-    compiler = os.environ.get("CXX", "c++")
-    if shutil.which(compiler) is None:
-        raise RuntimeError(f"no C++ compiler ({compiler}) on PATH")
-    from torch.utils.cpp_extension import load
-
-    log.info("building the compiled update step (fused_step.cpp) for this Python environment: about a "
-             "minute, once (python -m safecrl.build does it ahead of a run); into %s", folder)
-    t0 = time.perf_counter()
-    folder.mkdir(parents=True, exist_ok=True)
-    # ninja (a dependency) sits beside this interpreter, which need not be on PATH (.venv/bin/python
-    # called without activating the venv): torch looks for it on PATH
-    path = os.environ.get("PATH", "")
-    os.environ["PATH"] = os.pathsep.join([os.path.dirname(sys.executable), path])
-    try:
-        module = load(_module_name(), [str(_SOURCE)], extra_cflags=_CFLAGS, build_directory=str(folder),
-                      verbose=verbose)
-    finally:
-        os.environ["PATH"] = path
-    log.info("compiled update step built in %.0f s", time.perf_counter() - t0)
-    return module
-
-
-def compiled_step_kernel(mode="auto"):
-    """The compiled minibatch step (``fused_step.cpp``), or None for the eager one.
-
-    ``mode``: False never compiles; "auto" and True build it at first use (a C++ compiler and
-    ninja needed; about a minute once per Python environment, announced in the log; then loaded
-    from its .so in well under a second) and fall back to eager with one warning line when
-    that fails."""
-    global _extension
-    if mode not in COMPILE_MODES:
-        raise ValueError(f"algo.compile={mode!r}: allowed: auto, true, false")
-    if mode is False:
-        return None
-    if _extension is None:
-        try:
-            _extension = build_extension()
-        except Exception as err:  # noqa: BLE001  (any build failure: eager still works)
-            reason = " ".join(str(err).split())[:200]
-            log.warning("algo.compile=%s: the compiled update step is unavailable (%s); using the "
-                        "eager step", str(mode).lower(), reason)
-            _extension = False
-    return _extension or None
-
-
-LOG_2PI = math.log(2 * math.pi)
-
-
 def _linears(module: nn.Module) -> list[nn.Linear]:
     return [m for m in module.modules() if isinstance(m, nn.Linear)]
-
-
-def gaussian_kl_terms(mean: torch.Tensor, log_std: torch.Tensor, ref_mean: torch.Tensor,
-                      ref_log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """KL(N(mean, e^log_std) || N(ref_mean, e^ref_log_std)) per row, summed over the action's
-    dimensions, with its gradients: d/d mean per row [rows, A], and d/d log_std [A], the same
-    for every row (one log-std for all states). ``log_std``, ``ref_log_std``: [A]."""
-    var_ratio = torch.exp(2.0 * (log_std - ref_log_std))
-    scaled = (mean - ref_mean) * torch.exp(-2.0 * ref_log_std)
-    kl = 0.5 * ((mean - ref_mean) * scaled + var_ratio - 1.0).sum(-1) - (log_std - ref_log_std).sum()
-    return kl, scaled, var_ratio - 1.0
-
-
-def likelihood_ratio_terms(mean: torch.Tensor, log_std: torch.Tensor, act: torch.Tensor,
-                           logp_old: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """pi(act | s) / exp(logp_old) per row for the Gaussian N(mean, e^log_std), with its
-    gradients per row: d/d mean [rows, A] and d/d log_std [rows, A]."""
-    inv_std = torch.exp(-log_std)
-    z = (act - mean) * inv_std
-    log_prob = -0.5 * (z * z).sum(-1) - log_std.sum() - 0.5 * LOG_2PI * mean.shape[-1]
-    ratio = torch.exp(log_prob - logp_old).unsqueeze(-1)
-    return ratio[..., 0], ratio * z * inv_std, ratio * (z * z - 1.0)
 
 
 class FlatNetworks:
@@ -386,7 +260,7 @@ class FlatNetworks:
     @property
     def kernel(self):
         """The compiled step's extension, or None: the eager step."""
-        return _extension if self.compiled else None
+        return loaded_kernel() if self.compiled else None
 
     def train_step(self, mb: dict[str, torch.Tensor], clip: float, entropy_coef: float = 0.0,
                    extra: dict[str, torch.Tensor] | None = None,

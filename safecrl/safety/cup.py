@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 
 from safecrl.algos.buffer import shuffled_minibatches
-from safecrl.algos.fused import gaussian_kl_terms, likelihood_ratio_terms
+from safecrl.algos.gaussian import gaussian_kl_terms, likelihood_ratio_terms
 from safecrl.safety.lagrangian import Lagrangian
 
 
