@@ -113,7 +113,7 @@ def test_unknown_study_and_set_are_one_line_errors(tmp_path):
 
 
 def test_only_selects_and_orders_the_runs_it_names():
-    from study.runner import load_study, select
+    from study.spec import load_study, select
 
     _, runs = load_study("halfcheetah_paper")
     chosen = [r.key for r in select(runs, ["P/exp_replay/seed2", "L", "P/exp_replay/seed1"])]
@@ -122,7 +122,7 @@ def test_only_selects_and_orders_the_runs_it_names():
 
 
 def test_only_takes_set_slash_algo_and_refuses_a_name_that_matches_no_run():
-    from study.runner import load_study, select
+    from study.spec import load_study, select
 
     _, runs = load_study("halfcheetah_paper")
     assert [r.key for r in select(runs, ["L/safe_ewc"])] == ["L/safe_ewc/seed0", "L/safe_ewc/seed1"]
@@ -175,7 +175,7 @@ def test_a_finished_run_whose_commit_was_cut_is_committed_at_the_next_start(tmp_
 
 def test_a_commit_leaves_out_a_path_that_does_not_exist_yet(tmp_path, monkeypatch):
     """A document without figures yet has no figure folder: the results still get committed."""
-    from study.runner import commit
+    from study.export import commit
 
     monkeypatch.chdir(tmp_path)
     for args in (["init", "-q"], ["config", "user.email", "s@example.org"], ["config", "user.name", "s"]):
@@ -190,7 +190,7 @@ def test_a_commit_leaves_out_a_path_that_does_not_exist_yet(tmp_path, monkeypatc
 def test_a_stop_during_an_export_lets_the_export_end_then_stops_the_other_run(tmp_path, monkeypatch):
     """A stop that arrives while a finished run is exported and committed is forwarded to the
     runs still training at once, but the study process exits only when the export has ended."""
-    import study.runner as study_module
+    import study.scheduler as study_module
 
     (tmp_path / "two.yaml").write_text(TINY_STUDY.replace("name: tiny", "name: two") + """\
   SHORT: {seeds: [0], overrides: ["task_sequence.tasks=[nominal]", task_sequence.steps_per_task=1000]}
@@ -228,7 +228,8 @@ def test_runs_from_a_pinned_checkout_record_its_commit_and_land_in_another_check
     """docs/runs.md's workflow: the study runs in one checkout (a worktree pinned at a commit),
     its results go to main's results/ and are committed there; each run records the commit (and
     whether the tree was dirty) its code came from."""
-    from study.runner import CODE_ROOT, code_version
+    from study.export import code_version
+    from study.spec import CODE_ROOT
 
     main_repo, work = tmp_path / "main", tmp_path / "work"
     (main_repo / "results").mkdir(parents=True)
