@@ -39,7 +39,7 @@ quickstart: install  ## the same 8-task cycle with tiny budgets (about a minute)
 test: $(TEST_STAMP) system-deps  ## the library's suite, one worker per core: what a change to safecrl must pass
 	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow"
 
-test-slow: $(TEST_STAMP) system-deps  ## the environment-bound and long checks: Slurm and PostgreSQL, the wheel, the golden runs
+test-slow: $(TEST_STAMP) system-deps  ## the environment-bound and long checks: Slurm and PostgreSQL, the wheel, all 27 golden runs (a change meant to compute the same must pass it)
 	$(PY) -m pytest -q -n auto --dist loadgroup -m slow
 
 test-all: test test-slow

@@ -31,7 +31,7 @@ test -s "$work/qs/report/index.md" && test -s "$work/qs/report/halfcheetah_curve
 test -s "$work/qs/back.mp4" && grep -q "frames" "$work/video.log"
 # read-only image, non-root: the compiled step loads from the image without writing next to it
 "${RUN[@]}" --read-only --user 1000:1000 -v "$work:/work" "$IMAGE" python -c "
-from safecrl.algos.fused import compiled_step_kernel
+from safecrl.algos.compiled import compiled_step_kernel
 assert compiled_step_kernel('auto') is not None, 'the compiled step did not load'
 print('compiled step loaded read-only')" > "$work/readonly.log" 2>&1 || { cat "$work/readonly.log"; exit 1; }
 "${RUN[@]}" --read-only --user 1000:1000 -v "$work:/work" "$IMAGE" python -m safecrl experiment=quickstart \

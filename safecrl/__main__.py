@@ -27,7 +27,8 @@ if not OmegaConf.has_resolver("safecrl.options"):  # --help's lists: the config 
     from safecrl.presets import options
 
     (getattr(OmegaConf, "register_resolver", None) or OmegaConf.register_new_resolver)(
-        "safecrl.options", lambda group: textwrap.fill(", ".join(options(group)), 98, subsequent_indent=" " * 23))
+        "safecrl.options", lambda group: textwrap.fill(", ".join(options(group)), 98, initial_indent=" " * 23,
+                                                       subsequent_indent=" " * 23).lstrip())
 SAVED_CONFIG = "run_config"  # the run's own copy of .hydra/, which a later launch overwrites
 # overrides a resume may carry: they cannot change what the run computes
 RESUME_OVERRIDES = {"resume", "progress", "tensorboard"}

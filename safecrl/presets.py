@@ -34,7 +34,7 @@ def display_names() -> dict[str, str]:
 def preset_parts(preset: str) -> dict[str, str]:
     """What a preset is made of, from its file and the presets it builds on (its defaults list):
     the base (``algo._target_``'s class), its safety and continual mechanisms (``none`` unless a
-    file of the chain overrides them) and the mechanisms' keys the files set themselves."""
+    file of the chain overrides them) and the mechanisms' and ``tuned.*`` keys the chain's files set."""
     from omegaconf import OmegaConf
 
     parts = {"base": "", "safety_mechanism": "none", "continual_mechanism": "none", "settings": []}

@@ -17,12 +17,15 @@ import pytest
 import golden
 
 MANIFEST = json.loads((golden.GOLDEN_DIR / "manifest.json").read_text())
-pytestmark = pytest.mark.slow  # 27 tiny runs, about 4 CPU-minutes: the slow tier (make test-slow)
+# one case per benchmark (PPO under paper_code) stays in make test, a byte-level guard on every
+# change; all 27 (about 4 CPU-minutes) run in the slow tier (make test-slow)
+FAST_CASES = {f"{env}-ppo-paper_code" for env in golden.TASKS}
 
 
 def test_the_golden_cases_cover_every_benchmark_and_both_conventions():
     names = list(MANIFEST["cases"])
     assert names == list(golden.cases())  # the files match the case list: none missing, none stale
+    assert FAST_CASES <= set(names)
     for env in golden.TASKS:
         for preset in golden.PAPER_PRESETS:
             assert f"{env}-{preset}-paper_code" in names
@@ -35,7 +38,8 @@ def test_the_golden_cases_cover_every_benchmark_and_both_conventions():
         assert "steps_per_s" not in updates[0]  # wall-clock columns are left out
 
 
-@pytest.mark.parametrize("name", list(golden.cases()))
+@pytest.mark.parametrize("name", [n if n in FAST_CASES else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in golden.cases()])
 def test_a_golden_run_is_reproduced_byte_for_byte(name, tmp_path):
     if golden.platform_signature() != MANIFEST["platform"]:
         pytest.skip(f"golden files made on another platform ({MANIFEST['platform']}); "

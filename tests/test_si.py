@@ -123,3 +123,24 @@ def test_ppo_si_runs_halfcheetahs_short_sequence_with_a_live_penalty_after_the_f
     assert (updates["continual/path_integral"] != 0).all()  # every epoch's steps add to it
     assert (updates["continual/penalty_grad_norm"].iloc[:2] == 0).all()
     assert (updates["continual/penalty_grad_norm"].iloc[2:] > 0).all()  # live after the first task
+
+
+def test_a_mechanisms_own_actor_steps_are_reported_too():
+    """CUP's projection and PackNet's retraining step the actor through the base
+    (closed_form_actor_step, gradient_step): SI's path integral must see those steps as well."""
+    recorder = StepRecorder()
+    learner = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[recorder], hidden_sizes=[8])
+    obs = torch.randn(32, OBS, generator=torch.Generator().manual_seed(0))
+    start = learner.nets.actor_params.clone()
+
+    def rule(mean, log_std):  # the loss mean(|mu|^2) in closed form of the actor's outputs
+        return (mean.pow(2).sum(-1).mean(), 2 * mean / len(mean), torch.zeros_like(log_std))
+
+    learner.closed_form_actor_step(obs, rule)
+    middle = learner.nets.actor_params.clone()
+    learner.gradient_step(learner.actor.mean(obs).pow(2).mean(), networks=slice(0, 1))
+    learner.gradient_step(learner.reward_critic(obs).pow(2).mean(), networks=slice(1, 2))  # no actor step
+    assert len(recorder.steps) == 2
+    torch.testing.assert_close(recorder.steps[0][1], middle - start, rtol=0, atol=0)
+    torch.testing.assert_close(recorder.steps[1][1], learner.nets.actor_params - middle, rtol=0, atol=0)
+    assert all(float(g.norm()) > 0 for g, _ in recorder.steps)

@@ -427,7 +427,11 @@ class OnPolicyBase:
         self.nets.zero_grad()
         loss.backward()
         if self.gradients_finite(loss):
+            moves_actor = 0 in range(3)[networks]
+            before = self.nets.actor_params.clone() if self.actor_step_watchers and moves_actor else None
             self.nets.step(networks)
+            if before is not None:
+                self.report_actor_step(self.nets.actor_grads, before)
 
     def closed_form_actor_step(self, obs: torch.Tensor, rule) -> float:
         """One Adam step of the actor alone on a loss given in closed form of its outputs on
@@ -438,7 +442,10 @@ class OnPolicyBase:
         self.nets.grads[self.nets.segment:].zero_()  # the critics' rows: no stale value in the finite check
         losses = self.nets.rule_gradients(obs, rule)
         if self.gradients_finite(losses):
+            before = self.nets.actor_params.clone() if self.actor_step_watchers else None
             self.nets.step(slice(0, 1))
+            if before is not None:
+                self.report_actor_step(self.nets.actor_grads, before)
         return float(losses[0])
 
     def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:

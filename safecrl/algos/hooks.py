@@ -31,9 +31,11 @@ Order of calls during one epoch of training:
                                           actor's parameters alone (value and gradient)
     trust_region_step(region)             trust-region bases only: choose the actor's step
     after_actor_step(gradient, change)    after every actor step the base takes (PPO: each
-                                          minibatch; TRPO: each epoch's): the gradient of the
-                                          actor's loss without the closed-form penalties, before
-                                          clipping, and how the actor's parameters moved (SI)
+                                          minibatch; TRPO: each epoch's; and the steps a mechanism
+                                          takes through closed_form_actor_step or gradient_step,
+                                          CUP's projection): the gradient of the actor's loss
+                                          without the closed-form penalties, before clipping, and
+                                          how the actor's parameters moved (SI)
     after_update(stats)                   once per epoch, after the policy update
     on_task_end(task)                     once, when the task's step budget is spent
 """
@@ -197,7 +199,7 @@ class Mechanism:
         Returns (loss, d loss / d mean, d loss / d log_std). Where it is set the base calls it
         instead of ``surrogate_loss`` and backpropagates by hand (``FlatNetworks.rule_gradients``),
         several times faster than autograd at these sizes; it must agree with autograd of
-        ``surrogate_loss`` (test it so). ``safecrl.algos.fused`` has the Gaussian policy's terms
+        ``surrogate_loss`` (test it so). ``safecrl.algos.gaussian`` has the Gaussian policy's terms
         with their gradients (``gaussian_kl_terms``, ``likelihood_ratio_terms``)."""
         raise NotImplementedError
 

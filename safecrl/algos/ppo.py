@@ -82,6 +82,8 @@ class PPO(OnPolicyBase):
                     steps += 1
                     if before is not None:  # the step's gradient (the penalty's taken out) and change
                         gradient = self.nets.actor_grads if penalty is None else self.nets.actor_grads - penalty[1]
+                        if self.nets.actor_grad_mask is not None:  # frozen entries: no gradient, as TRPO's
+                            gradient = gradient * self.nets.actor_grad_mask
                         self.report_actor_step(gradient, before)
             passes += 1
             kl = self.kl_from_old(batch)
