@@ -47,6 +47,7 @@ class PhaseClock:
 
     def __init__(self):
         self.seconds = {p: 0.0 for p in PHASES}
+        self.calls: dict[str, int] = {}  # per wrapped attribute's name: how often it ran
         self._stack: list[tuple[str, float]] = []
 
     @contextmanager
@@ -73,11 +74,13 @@ class PhaseClock:
         if isinstance(owner, type):  # a class's function: wrap it unbound
             @functools.wraps(original)
             def timed(*args, **kwargs):
+                clock.calls[attribute] = clock.calls.get(attribute, 0) + 1
                 with clock.phase(name):
                     return original(*args, **kwargs)
         else:
             @functools.wraps(original)
             def timed(*args, **kwargs):
+                clock.calls[attribute] = clock.calls.get(attribute, 0) + 1
                 with clock.phase(name):
                     return original(*args, **kwargs)
         setattr(owner, attribute, timed)
@@ -148,9 +151,6 @@ def measure(overrides: list[str], steps: int) -> dict:
         vec.make_env = instrumented
         clock.wrap(vec, "step", "env code")
         clock.wrap(vec, "set_task", "task switches")
-        switches = []
-        set_task = vec.set_task
-        vec.set_task = lambda *a, **k: (switches.append(1), set_task(*a, **k))[1]
         clock.wrap(learner, "collect", "rollout loop and buffers")
         clock.wrap(learner, "_policy_step", "policy inference")
         clock.wrap(learner, "_values", "policy inference")
@@ -163,9 +163,6 @@ def measure(overrides: list[str], steps: int) -> dict:
             for hook in MECHANISM_HOOKS:
                 clock.wrap(mechanism, hook, "mechanisms")
         clock.wrap(runner, "_save", "checkpoints")
-        saves = []
-        save = runner._save
-        runner._save = lambda *a, **k: (saves.append(1), save(*a, **k))[1]
         patched = [(RunLog, name, "logging") for name in ("episode", "update", "evaluation", "flush", "say")]
         patched += [(Evaluator, "evaluate", "evaluation")]
         originals = [(cls, name, vars(cls)[name]) for cls, name, _ in patched]
@@ -201,14 +198,14 @@ def measure(overrides: list[str], steps: int) -> dict:
             evaluator.evaluate(learner, done, runner.sequence.distinct_tasks[0])
             eval_s = time.perf_counter() - t0
             evaluator.close()
-        checkpoint_s = clock.seconds["checkpoints"] / max(1, len(saves))
+        checkpoint_s = clock.seconds["checkpoints"] / max(1, clock.calls.get("_save", 0))
         floor = simulator_floor(make_env, runner.sequence.distinct_tasks[0], done, cfg.seed)
         total = runner.sequence.total_steps
     # what a run pays per step, and what it pays per evaluation, checkpoint and task switch (the
     # first task's start builds the envs: a one-off, not a per-step cost)
     once = ("evaluation", "checkpoints", "task switches")
     per_step = sum(s for p, s in clock.seconds.items() if p not in once) / done
-    switch_s = clock.seconds["task switches"] / max(1, len(switches))
+    switch_s = clock.seconds["task switches"] / max(1, clock.calls.get("set_task", 0))
     n_evals = (total // cfg.eval.every_steps + len(runner.sequence)) if cfg.eval.enabled else 0
     n_checkpoints = total // cfg.checkpoint.every_steps + len(runner.sequence)
     projected_s = (per_step * total + n_evals * (eval_s or 0.0) + n_checkpoints * checkpoint_s

@@ -16,19 +16,29 @@ def test_ratios_to_sb3_and_to_ppo():
     assert "| halfcheetah | ppo_lag | 1,800 | 3.60 | -10% |" in lines[4]
 
 
-def test_the_phase_clock_counts_nested_time_once():
-    import time
-
+def test_the_phase_clock_counts_nested_time_once(monkeypatch):
+    from safecrl import protocol_bench
     from safecrl.protocol_bench import PhaseClock
 
+    now = [0.0]  # a clock the test moves: no sleeping, no load-dependent timing
+    monkeypatch.setattr(protocol_bench.time, "perf_counter", lambda: now[0])
     clock = PhaseClock()
     with clock.phase("update"):
-        time.sleep(0.02)
+        now[0] += 2.0
         with clock.phase("mechanisms"):
-            time.sleep(0.03)
-        time.sleep(0.01)
-    assert 0.029 < clock.seconds["update"] < 0.045  # its own 30 ms, not the nested 30 ms
-    assert 0.029 < clock.seconds["mechanisms"] < 0.045
+            now[0] += 3.0
+        now[0] += 1.0
+    assert clock.seconds["update"] == 3.0  # its own 3 s, not the nested 3 s as well
+    assert clock.seconds["mechanisms"] == 3.0
+
+    class Env:
+        def step(self):
+            now[0] += 0.5
+
+    env = Env()
+    clock.wrap(env, "step", "env code")
+    env.step(), env.step()
+    assert clock.seconds["env code"] == 1.0 and clock.calls == {"step": 2}  # timed and counted per call
 
 
 def test_the_protocol_benchmark_times_a_runs_first_steps_phase_by_phase(tmp_path):

@@ -145,18 +145,24 @@ def test_a_stopped_study_records_each_stretch_it_stopped(tmp_path):
     assert "partial" in study(tmp_path, "status", "tiny.yaml").stdout
 
 
-def test_a_finished_run_whose_commit_was_cut_is_committed_at_the_next_start(tmp_path):
-    """A stop or a crash can land between a run's export and its commit (the export and the
-    document's rebuild take seconds): the next start finds the results uncommitted and commits them."""
-    (tmp_path / "tiny.yaml").write_text(TINY_STUDY)
-
+def git_repo(path: Path):
+    """A fresh git repository at ``path`` with one empty commit; returns git there (its stdout)."""
     def git(*args):
-        return subprocess.run(["git", *args], cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+        return subprocess.run(["git", *args], cwd=path, capture_output=True, text=True, check=True).stdout
 
     git("init", "-q")
     git("config", "user.email", "study@example.org")
     git("config", "user.name", "study")
     git("commit", "-q", "--allow-empty", "-m", "start")
+    return git
+
+
+def test_a_finished_run_whose_commit_was_cut_is_committed_at_the_next_start(tmp_path):
+    """A stop or a crash can land between a run's export and its commit (the export and the
+    document's rebuild take seconds): the next start finds the results uncommitted and commits them."""
+    (tmp_path / "tiny.yaml").write_text(TINY_STUDY)
+
+    git = git_repo(tmp_path)
     first = study(tmp_path, "run", "tiny.yaml", "--only", "P", "--commit")
     assert first.returncode == 0, first.stdout + first.stderr
     run = "results/tiny/P/ppo_ewc/seed1"
@@ -236,13 +242,7 @@ def test_runs_from_a_pinned_checkout_record_its_commit_and_land_in_another_check
     work.mkdir()
     (work / "tiny.yaml").write_text(TINY_STUDY)
 
-    def git(*args):
-        return subprocess.run(["git", *args], cwd=main_repo, capture_output=True, text=True, check=True).stdout
-
-    git("init", "-q")
-    git("config", "user.email", "study@example.org")
-    git("config", "user.name", "study")
-    git("commit", "-q", "--allow-empty", "-m", "start")
+    git = git_repo(main_repo)
     done = study(work, "run", "tiny.yaml", "--only", "P", "--commit", "--results", str(main_repo / "results"))
     assert done.returncode == 0, done.stdout + done.stderr
     run = "results/tiny/P/ppo_ewc/seed1"

@@ -407,9 +407,16 @@ class OnPolicyBase:
                 total = term if total is None else (total[0] + term[0], total[1] + term[1])
         return total
 
-    def report_actor_step(self, gradient: torch.Tensor, before: torch.Tensor) -> None:
+    def actor_snapshot(self) -> torch.Tensor | None:
+        """The actor's parameters before a step, kept only when a mechanism follows actor steps."""
+        return self.nets.actor_params.clone() if self.actor_step_watchers else None
+
+    def report_actor_step(self, gradient: torch.Tensor, before: torch.Tensor | None) -> None:
         """``after_actor_step`` for the mechanisms that follow actor steps: ``gradient`` (the
-        loss's, penalties excluded, before clipping) and the change from ``before``."""
+        loss's, penalties excluded, before clipping) and the change from ``before`` (None: no
+        mechanism follows them, nothing to do)."""
+        if before is None:
+            return
         change = self.nets.actor_params - before
         for mechanism in self.actor_step_watchers:
             mechanism.after_actor_step(gradient, change)
@@ -427,11 +434,9 @@ class OnPolicyBase:
         self.nets.zero_grad()
         loss.backward()
         if self.gradients_finite(loss):
-            moves_actor = 0 in range(3)[networks]
-            before = self.nets.actor_params.clone() if self.actor_step_watchers and moves_actor else None
+            before = self.actor_snapshot() if 0 in range(3)[networks] else None  # the actor moves
             self.nets.step(networks)
-            if before is not None:
-                self.report_actor_step(self.nets.actor_grads, before)
+            self.report_actor_step(self.nets.actor_grads, before)
 
     def closed_form_actor_step(self, obs: torch.Tensor, rule) -> float:
         """One Adam step of the actor alone on a loss given in closed form of its outputs on
@@ -442,10 +447,9 @@ class OnPolicyBase:
         self.nets.grads[self.nets.segment:].zero_()  # the critics' rows: no stale value in the finite check
         losses = self.nets.rule_gradients(obs, rule)
         if self.gradients_finite(losses):
-            before = self.nets.actor_params.clone() if self.actor_step_watchers else None
+            before = self.actor_snapshot()
             self.nets.step(slice(0, 1))
-            if before is not None:
-                self.report_actor_step(self.nets.actor_grads, before)
+            self.report_actor_step(self.nets.actor_grads, before)
         return float(losses[0])
 
     def kl_from_old(self, batch: dict[str, torch.Tensor]) -> float:

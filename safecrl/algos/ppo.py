@@ -58,7 +58,7 @@ class PPO(OnPolicyBase):
                 extra = self.surrogate_samples(mb)
                 extra_loss = self.extra_actor_loss(mb)  # a mechanism's autograd term, if any
                 penalty = self.actor_penalty(self.nets.actor_params)  # a closed-form one
-                before = self.nets.actor_params.clone() if self.actor_step_watchers else None
+                before = self.actor_snapshot()
                 replaced = None if rule is not None else self.replaced_surrogate(mb, extra)
                 if rule is not None:  # a mechanism's own update rule, by hand
                     losses, ok = self._rule_step(mb, extra, rule, extra_loss, penalty)

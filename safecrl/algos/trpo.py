@@ -166,7 +166,7 @@ class TRPO(OnPolicyBase):
             return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra
         gain, _, _ = evaluate(step)
         assign_parameters(old + step, params)
-        if self.actor_step_watchers:
+        if self.actor_step_watchers:  # TRPO keeps ``old`` anyway: no snapshot needed
             self.report_actor_step(loss_gradient if mask is None else loss_gradient * mask, old)
         return {"loss_pi": -(objective_old + gain), "kl": self.kl_from_old(batch),
                 "step_norm": step.norm().item()}, extra

@@ -280,12 +280,9 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
             self.render()
         return observation, reward, (not is_healthy) and self._terminate_when_unhealthy, False, info
 
-    @property
-    def _torso_row(self) -> int:
-        row = self.__dict__.get("_torso_row_cached")
-        if row is None:  # main_body: Gymnasium's id or name of the body whose motion is rewarded
-            row = self.__dict__["_torso_row_cached"] = self.model.body(self._main_body).id
-        return row
+    @functools.cached_property
+    def _torso_row(self) -> int:  # main_body: Gymnasium's id or name of the body whose motion is rewarded
+        return self.model.body(self._main_body).id
 
     @staticmethod
     def _velocity(info) -> float:
