@@ -29,6 +29,7 @@ if not OmegaConf.has_resolver("safecrl.options"):  # --help's lists: the config 
     (getattr(OmegaConf, "register_resolver", None) or OmegaConf.register_new_resolver)(
         "safecrl.options", lambda group: textwrap.fill(", ".join(options(group)), 98, initial_indent=" " * 23,
                                                        subsequent_indent=" " * 23).lstrip())
+from safecrl.tuned import describe as describe_tuned
 SAVED_CONFIG = "run_config"  # the run's own copy of .hydra/, which a later launch overwrites
 # overrides a resume may carry: they cannot change what the run computes
 RESUME_OVERRIDES = {"resume", "progress", "tensorboard"}
@@ -142,6 +143,7 @@ def _announce(run_dir: Path, hydra_cfg, resume: bool) -> None:
         "run directory: %s (%s on %s, conventions=%s%s); watch it with: tensorboard --logdir %s",
         run_dir, choices.get("algo"), choices.get("env"), choices.get("conventions"),
         "; resuming" if resume else "", run_dir)
+    logging.getLogger("safecrl").info(describe_tuned(choices))
 
 
 def _main(cfg: DictConfig) -> float | None:

@@ -31,6 +31,21 @@ def display_names() -> dict[str, str]:
     return names
 
 
+def family(preset: str) -> list[str]:
+    """The presets ``preset`` builds on (its defaults list's plain entries, then theirs), nearest
+    first: ``ppo_si`` -> ``["ppo"]``. Tuned numbers fall back along it (``safecrl/tuned.py``)."""
+    from omegaconf import OmegaConf
+
+    chain: list[str] = []
+    pending = [preset]
+    while pending:
+        own = OmegaConf.to_container(OmegaConf.load(CONFIG_PATH / "algo" / f"{pending.pop(0)}.yaml"))
+        parents = [e for e in own.get("defaults", []) if isinstance(e, str) and e != "_self_"]
+        chain += [p for p in parents if p not in chain]
+        pending += parents
+    return chain
+
+
 def preset_parts(preset: str) -> dict[str, str]:
     """What a preset is made of, from its file and the presets it builds on (its defaults list):
     the base (``algo._target_``'s class), its safety and continual mechanisms (``none`` unless a
