@@ -76,7 +76,7 @@ hydra:
         hydra/launcher       joblib, slurm, submitit_local (with --multirun)
 
       Other commands:
-        python -m safecrl.report DIRS --out DIR [--paper]      tables and figures of many runs
+        python -m safecrl.report DIRS --out DIR                tables and figures of many runs
         python -m safecrl.metrics RUN_DIR                      recompute a run's metrics.json
         python -m safecrl.evaluate RUN_DIR [--video out.mp4]   evaluate and film a trained policy
         python -m study run NAME                               a checkout's paper study (study/): many runs

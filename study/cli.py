@@ -10,6 +10,7 @@ ordinary ``python -m safecrl`` run in ``study_runs/<study>/<set>/<algo>/seed<k>/
     python -m study status halfcheetah_paper            # what is done, running, waiting
     python -m study export halfcheetah_paper            # finished runs -> results/
     python -m study doc halfcheetah_paper               # results/ -> docs/reproduction.md
+    python -m study report DIRS --out DIR               # safecrl.report's tables, the paper's beside ours
 
 ``run`` is also how a study continues: finished runs are skipped, interrupted ones resume from
 their newest checkpoint (``resume=``, exact), the others start. When a run finishes, its results
@@ -68,6 +69,9 @@ def print_status(name: str, sets: list[str] | None) -> None:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m study", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    report = sub.add_parser("report", add_help=False, help="safecrl.report's tables and figures of many runs, "
+                            "with the paper's numbers beside ours (python -m study report --help)")
+    report.add_argument("arguments", nargs=argparse.REMAINDER)
     for name, help_text in (("run", "start or continue the study's runs"),
                             ("status", "list every run: finished, partial (the step it reached) or new"),
                             ("export", "copy every finished run's results to results/"),
@@ -95,6 +99,10 @@ def main(argv=None) -> None:
                                 "e.g. partition=cpu, timeout_min=600, python='apptainer exec safecrl.sif python'")
             p.add_argument("--poll", type=float, default=30.0, help="seconds between looks at the jobs (slurm)")
     args = parser.parse_args(argv)
+    if args.command == "report":
+        from study.beside_paper import main as report_main
+
+        return report_main(args.arguments)
     sets = args.sets.split(",") if args.sets else None
     study_spec.RESULTS_ROOT = Path(args.results)
     if args.command != "status" and args.results != "results" and not study_spec.RESULTS_ROOT.is_dir():

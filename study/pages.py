@@ -39,7 +39,7 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   released seeds themselves put to the same test;
 - ``{{released SET}}``: the set's per-epoch curves beside the paper's released logs, each method's
   curve distance against the released code's own seed-to-seed distance, and the nearest
-  released method of each (``safecrl.report.curves``);
+  released method of each (``study.curves``);
 - ``{{outside SET}}``: what the set's analysis must account for: every cell beyond 2 paper
   stds, overall and by task, and every curve distance ratio above 1.5;
 - ``{{runs}}``: every run's start date, wall time, training time and speed, and peak memory.
@@ -59,9 +59,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from safecrl.paper import DATA, DISPLAY, paper_per_task, paper_results
-from safecrl.report import curves, plots, tables
-from safecrl.report.beside_paper import METRICS, comparison, ours, paper_row
+from study.paper import DATA, DISPLAY, paper_per_task, paper_results
+from safecrl.report import plots, tables
+from study import curves
+from study.beside_paper import METRICS, comparison, ours, paper_row
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
 
 METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
@@ -466,7 +467,7 @@ def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
     return f"{text}; outside: {', '.join(names)}."
 
 
-RELEASED_SEEDS = DATA.with_name("paper_released_seeds.json")  # beside the paper's numbers (safecrl/data)
+RELEASED_SEEDS = DATA.with_name("paper_released_seeds.json")  # beside the paper's numbers (study/data)
 
 
 def released_seeds(env: str) -> dict[str, dict[str, list[float]]]:
@@ -685,7 +686,7 @@ def released_section(set_name: str, groups: dict[str, list[Run]], folder: Path, 
                      draw: bool = True) -> str:
     """The set's per-epoch curves beside the released logs (figure, unless ``draw`` is false),
     each method's distance to the released mean against the released code's own seed-to-seed
-    distance, and the nearest released method of each (safecrl.report.curves)."""
+    distance, and the nearest released method of each (study.curves)."""
     folder.mkdir(parents=True, exist_ok=True)
     if draw:
         curves.figure(env, groups, folder / f"{set_name}_released", f"set {set_name} beside the released logs")

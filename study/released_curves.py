@@ -3,11 +3,11 @@
     python study/released_curves.py PATH_TO_A_CLONE_OF_MACS-Research-Lab/safe-crl
 
 reads ``code/results/{cheetah,ant,cw}/<method>_<seed>.csv`` of the released repository (one row
-per 20,000-step epoch) and writes ``safecrl/data/released_curves.csv.gz``: one row per benchmark,
+per 20,000-step epoch) and writes ``study/data/released_curves.csv.gz``: one row per benchmark,
 method (safecrl's algo names), seed and epoch, (epoch k ends at (k + 1) x 20,000 steps) with the logged return (Safe EWC's with its
 shaping added back, ``5 * EpCost``, as the released notebooks do), cost, success (Continual
 World), the epoch's wall time (``Time/Total``) and what its update did (``UPDATE_COLUMNS``: KL,
-passes, learning rate, Lagrange multiplier, EWC penalty). ``safecrl.report.curves`` sets our runs
+passes, learning rate, Lagrange multiplier, EWC penalty). ``study.curves`` sets our runs
 beside these curves.
 
 Exp. Replay's runs on Ant and Continual World mostly ended early (the paper: out of memory), and
@@ -76,7 +76,7 @@ def main(clone: str) -> None:
             if len(longest):
                 frames.append(_rows(benchmark, algo, seed, longest, "runs"))
     table = pd.concat(frames, ignore_index=True)
-    out = Path(__file__).resolve().parent.parent / "safecrl" / "data" / "released_curves.csv.gz"
+    out = Path(__file__).resolve().parent / "data" / "released_curves.csv.gz"
     table.to_csv(out, index=False, compression={"method": "gzip", "mtime": 0})
     print(out, len(table), "rows;", table.groupby(["benchmark", "algo"]).seed.nunique().to_dict())
 

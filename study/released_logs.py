@@ -3,21 +3,21 @@
 
     python -m study.released_logs [--write]      (from the checkout's root)
 
-reads the released logs as stored in safecrl/data/released_curves.csv.gz (written from the
+reads the released logs as stored in study/data/released_curves.csv.gz (written from the
 released repository by study/released_curves.py) and prints, per benchmark and method, the
 values computed from them beside the paper's table. The paper prints no std for normalized
 forgetting; ``--write`` stores the std over its 5 seeds of each seed's normalized forgetting
-(np.std, as the paper's other stds) in safecrl/data/paper_nf_seed_std.json, which
-``safecrl.report --paper`` compares against, and each seed's three overall values and its
-logged score at the first task's last epoch in safecrl/data/paper_released_seeds.json (the
+(np.std, as the paper's other stds) in study/data/paper_nf_seed_std.json, which
+``python -m study report`` compares against, and each seed's three overall values and its
+logged score at the first task's last epoch in study/data/paper_released_seeds.json (the
 reproduction documents set our seeds beside the range of the paper's).
 """
 import json
 import sys
 from pathlib import Path
 
-from safecrl.paper import paper_results
-from safecrl.report.curves import RELEASED_SEQUENCES, released_curves, released_seed_metrics
+from study.paper import paper_results
+from study.curves import RELEASED_SEQUENCES, released_curves, released_seed_metrics
 from study.pages import paper_band
 nf_std = {"source": "std over the 5 seeds of each seed's normalized forgetting, from the released "
                     "per-epoch logs (study/released_logs.py)"}
@@ -47,6 +47,6 @@ for env, (sequence, epochs_per_task) in RELEASED_SEQUENCES.items():
         print(env, algo, "from the released logs:", final, round(nf, 3), cost, "| paper:", paper[algo]["final"],
               paper[algo]["normalized_forgetting"], paper[algo]["total_cost"], "| NF seed std", nf_std[env][algo])
 if "--write" in sys.argv:
-    out = Path(__file__).resolve().parent.parent / "safecrl" / "data" / "paper_nf_seed_std.json"
+    out = Path(__file__).resolve().parent / "data" / "paper_nf_seed_std.json"
     out.write_text(json.dumps(nf_std, indent=1) + "\n")
     out.with_name("paper_released_seeds.json").write_text(json.dumps(seed_values, indent=1) + "\n")

@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import friedmanchisquare
 
-from safecrl.paper import paper_results
-from safecrl.report.curves import RELEASED_SEQUENCES, released_curves
+from study.paper import paper_results
+from study.curves import RELEASED_SEQUENCES, released_curves
 
 
 def visit_end_means(benchmark: str, first_visit: int, last_visit: int) -> pd.DataFrame:

@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 
 from safecrl.metrics import notebook_metrics
-from safecrl.paper import paper_results
-from safecrl.report import curves
+from study.paper import paper_results
+from study import curves
 from study.pages import first_epoch_table, runs_by_set
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,7 +45,7 @@ def test_the_appendixs_continual_world_button_and_drawer_columns_hold_each_other
     """Recomputed from the released logs (task order faucet-close, button-press, drawer-close),
     the appendix's per-task table matches every cell of the seven methods once its Button and
     Drawer columns are swapped, and misses most of them as printed."""
-    from safecrl.paper import paper_per_task
+    from study.paper import paper_per_task
 
     printed, corrected = paper_results()["per_task"]["continual_world"], paper_per_task("continual_world")
     keys = {"final": "final_return_paper_unit", "forgetting": "forgetting_paper_unit",

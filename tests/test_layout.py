@@ -104,3 +104,13 @@ def test_the_library_imports_nothing_of_the_study_and_runs_no_git():
         where = path.relative_to(PACKAGE.parent)
         assert not study, f"{where} imports {study}: the library must not know the study"
         assert '"git"' not in path.read_text(), f"{where} runs git: that is the study's"
+
+
+def test_the_library_carries_none_of_the_papers_numbers_or_released_logs():
+    """The paper's tables and the released code's logs are the study's data (study/data/): the
+    package holds no data files, and no module reads the paper's or the released logs' files."""
+    assert not [p for p in PACKAGE.rglob("*") if p.suffix in (".json", ".gz", ".csv")]
+    for path in sorted(PACKAGE.rglob("*.py")):
+        text = path.read_text()
+        for name in ("paper_results", "released_curves", "paper_nf_seed_std", "paper_released_seeds"):
+            assert name not in text, f"{path.relative_to(PACKAGE.parent)} names {name}: that is the study's"

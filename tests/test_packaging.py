@@ -43,7 +43,7 @@ def test_the_wheel_carries_the_configs_and_the_sweeps(installed):
     names = zipfile.ZipFile(wheel).namelist()
     assert "safecrl/_conf/config.yaml" in names and "safecrl/_conf/algo/cf_ewc.yaml" in names
     assert "safecrl/_conf/sweep/ppo_halfcheetah.yaml" in names  # conf/sweep is a link to sweeps/: copied
-    assert "safecrl/data/released_curves.csv.gz" in names
+    assert not any(n.startswith("study/") or "released_curves" in n for n in names)  # the paper's study stays in the checkout
 
 
 def test_an_installed_wheel_trains_sweeps_and_reports_from_another_directory(installed):

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from safecrl.paper import paper_results, transcribe
+from study.paper import paper_results, transcribe
 
 TEX = (Path(__file__).parent / "data" / "paper_tables.tex").read_text()
 
@@ -44,7 +44,7 @@ def test_the_released_seeds_give_back_table_1():
 
     import numpy as np
 
-    data = Path(__file__).resolve().parent.parent / "safecrl" / "data"
+    data = Path(__file__).resolve().parent.parent / "study" / "data"
     seeds = json.loads((data / "paper_released_seeds.json").read_text())["halfcheetah"]
     nf_std = json.loads((data / "paper_nf_seed_std.json").read_text())["halfcheetah"]
     table = paper_results()["main"]["halfcheetah"]

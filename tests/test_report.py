@@ -177,7 +177,7 @@ def test_a_single_task_study_draws_only_what_it_can_show_and_says_what_it_left_o
     import re
 
     out = tmp_path / "report"
-    proc = subprocess.run([sys.executable, "-m", "safecrl.report", str(single_task), "--out", str(out), "--paper"],
+    proc = subprocess.run([sys.executable, "-m", "study", "report", str(single_task), "--out", str(out)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "No artists with labels found" not in proc.stderr
@@ -192,6 +192,9 @@ def test_a_single_task_study_draws_only_what_it_can_show_and_says_what_it_left_o
     # the budget is 500 times smaller than the paper's protocol: no comparison, and it says so
     assert "Not set beside the paper" in text and "8 tasks x 1,000,000 steps" in text
     assert "Not set beside the paper" in proc.stdout
+    moved = subprocess.run([sys.executable, "-m", "safecrl.report", str(single_task), "--out", str(out), "--paper"],
+                           cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert moved.returncode == 2 and "--paper moved to the paper's study: python -m study report" in moved.stderr
 
 
 def test_identical_curves_are_named_and_drawn_apart(single_task):

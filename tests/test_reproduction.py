@@ -61,7 +61,7 @@ def test_the_updates_table_sets_each_visits_means_beside_the_released_seeds_rang
     seeds' range of the same mean (Train/KL), and the multiplier row that only a Lagrangian logs."""
     import pandas as pd
 
-    from safecrl.report import curves
+    from study import curves
     from study.pages import runs_by_set, updates_table
 
     sets = runs_by_set(ROOT / "results" / "ant_paper")
@@ -241,7 +241,7 @@ def test_visit_end_cells_are_each_visits_last_20_episodes_and_the_last_evaluatio
 def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""
-    from safecrl.report.beside_paper import paper_row
+    from study.beside_paper import paper_row
     from study.pages import METHODS, _claim_rows
 
     values = ({m: paper_row("halfcheetah", m)[key][0] for m in METHODS}
@@ -288,7 +288,7 @@ def test_a_claim_waits_for_a_missing_method_only_where_its_numbers_could_turn_it
 
 
 def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_appendix():
-    from safecrl.paper import paper_results
+    from study.paper import paper_results
     from study.pages import per_task_table, runs_by_set, table5
 
     groups = runs_by_set(RESULTS)["P"]
@@ -306,8 +306,8 @@ def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_append
 def test_the_outside_list_holds_every_cell_the_tables_mark_and_every_ratio_above_its_bar():
     """HalfCheetah's set S: each ✗ of the overall and per-task tables is one row of the list, each
     method whose curve distance ratio passes 1.5 one more, and nothing else is."""
-    from safecrl.report import curves
-    from safecrl.paper import DISPLAY
+    from study import curves
+    from study.paper import DISPLAY
     from study.pages import RATIO_WELL_ABOVE, outside_table, per_task_table, runs_by_set, wide_table
 
     groups = runs_by_set(RESULTS)["S"]
@@ -360,9 +360,9 @@ def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
     """The band rule the released seeds are tested against is the paper's: over seeds 0-4 it gives
     Table 1-3's overall cells (the normalized forgetting's std: the per-seed std the comparison
     uses) and every per-task cell of the appendix."""
-    from safecrl.paper import paper_per_task
-    from safecrl.report import curves
-    from safecrl.report.beside_paper import paper_row
+    from study.paper import paper_per_task
+    from study import curves
+    from study.beside_paper import paper_row
     from study.pages import paper_band
 
     tasks = list(dict.fromkeys(curves.RELEASED_SEQUENCES[env][0]))
@@ -392,7 +392,7 @@ def test_chance_table_sets_our_count_beside_the_t_model_and_the_released_seeds()
 
 
 def test_attempts_table_sets_each_released_exp_replay_seed_beside_ours_at_its_visit_ends():
-    from safecrl.report import curves
+    from study import curves
     from study.pages import attempts_table, runs_by_set
 
     groups = runs_by_set(ROOT / "results" / "ant_paper")["P"]

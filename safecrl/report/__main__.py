@@ -1,7 +1,10 @@
-"""``python -m safecrl.report RUN_OR_SWEEP_DIR... --out DIR``: the paper's tables and figures.
+"""``python -m safecrl.report RUN_OR_SWEEP_DIR... --out DIR``: tables and figures of many runs, in
+the layout of the paper's (its Tables 1-3, appendix tables, Figures 4 and 6).
 
 Groups runs by (env, algorithm), aggregates seeds as mean ± std, writes Markdown, CSV and
-LaTeX tables, PNG figures and an index.md that embeds them.
+LaTeX tables, PNG figures and an index.md that embeds them. A caller may add its own sections
+per env (``build_report(..., sections=...)``): the paper's study adds its numbers beside ours
+(``python -m study report``, study/beside_paper.py).
 """
 
 from __future__ import annotations
@@ -9,10 +12,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from safecrl.paper import PROTOCOLS
+from collections.abc import Callable
+
 from safecrl.report import plots, tables
-from safecrl.report.beside_paper import comparison as paper_comparison
-from safecrl.report.runs import find_runs
+from safecrl.report.runs import Run, find_runs
+
+# a caller's extra sections of one env: (env, {algorithm: runs}, the budgets' text, out) -> Markdown lines
+Sections = Callable[[str, dict[str, list[Run]], str, Path], list[str]]
 
 
 def _file_stem(*parts: str) -> str:
@@ -23,14 +29,8 @@ def _figure(path_md: str, alt: str) -> str:
     return f"![{alt}]({path_md}.png) ([PDF]({path_md}.pdf))"
 
 
-def on_paper_protocol(env: str, runs) -> bool:
-    """Whether every run follows the protocol behind the paper's table of this env."""
-    tasks, steps = PROTOCOLS.get(env, ((), 0))
-    return all(tuple(r.tasks) == tuple(tasks) and set(r.steps_per_task) == {steps} for r in runs)
-
-
-def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper: bool = False,
-                 window: int = 20, ci: bool = False, any_protocol: bool = False) -> Path:
+def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, window: int = 20, ci: bool = False,
+                 sections: Sections | None = None) -> Path:
     for root in roots:
         if not Path(root).is_dir():
             raise SystemExit(f"safecrl.report: no such directory: {root}")
@@ -56,20 +56,8 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper
                                       f"{env} results by task ({'; '.join(budgets)})."),
                   f"Tables as CSV and LaTeX: `{env}_results.csv`, `{env}_results.tex`, "
                   f"`{env}_by_task.csv`, `{env}_by_task.tex`.", ""]
-        off_protocol = [algo for algo, rs in env_groups.items() if not on_paper_protocol(env, rs)]
-        if paper and off_protocol and not any_protocol:
-            tasks, steps = PROTOCOLS.get(env, ((), 0))
-            note = (f"Not set beside the paper: the runs of {', '.join(off_protocol)} follow another protocol "
-                    f"({'; '.join(budgets)}) than its table's ({len(tasks)} tasks x {steps:,} steps), and its "
-                    "numbers depend on the budget. `--paper-any-protocol` sets them beside it anyway.")
-            print(f"safecrl.report: {env}: {note}")
-            index += ["### Beside the paper", "", note, ""]
-        elif paper:
-            beside, count = paper_comparison(env, env_groups)
-            if len(beside):
-                index += ["### Beside the paper (its unit; ours: mean ± sample std over seeds)", "",
-                          tables.write_tables(beside, out, f"{env}_paper", f"{env}: ours beside the paper."),
-                          f"{count['within']} of {count['cells']} cells lie within 2 of the paper's stds.", ""]
+        if sections is not None:
+            index += sections(env, env_groups, "; ".join(budgets), out)
         index += ["### Training curves", ""]
         for n, sequence_groups in enumerate(plots.by_sequence(env_groups)):
             stem = f"{env}_curves" + (f"_{n + 1}" if n else "")
@@ -124,22 +112,26 @@ def build_report(roots: list[str], out: Path, boundary_episodes: int = 10, paper
     return out / "index.md"
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m safecrl.report", description=__doc__.split("\n")[0])
+def parser(prog: str = "python -m safecrl.report") -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     parser.add_argument("dirs", nargs="+", help="run directories or folders that contain runs")
     parser.add_argument("--out", required=True, help="where the tables, figures and index.md go")
     parser.add_argument("--boundary-episodes", type=int, default=10,
                         help="episodes before/after each task switch in the boundary figure")
-    parser.add_argument("--paper", action="store_true",
-                        help="add the paper's values beside ours (its unit), with the distance in its stds")
     parser.add_argument("--window", type=int, default=20, help="episodes in the curves' rolling mean")
     parser.add_argument("--ci", action="store_true",
                         help="95%% bootstrap intervals over seeds instead of ± std, in tables and figures")
-    parser.add_argument("--paper-any-protocol", action="store_true",
-                        help="with --paper: compare runs of another protocol (task sequence, steps) too")
-    args = parser.parse_args(argv)
-    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.paper, args.window, args.ci,
-                       args.paper_any_protocol))
+    return parser
+
+
+def main(argv=None) -> None:
+    cli = parser()
+    cli.add_argument("--paper", action="store_true", help=argparse.SUPPRESS)
+    args = cli.parse_args(argv)
+    if args.paper:  # the paper's numbers belong to its study, which the library does not carry
+        cli.error("--paper moved to the paper's study: python -m study report DIRS --out DIR "
+                  "(from a checkout of the repository; docs/reproduction.md)")
+    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.window, args.ci))
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ matplotlib.use("Agg")  # files only: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from safecrl.paper import DISPLAY  # noqa: E402
+from safecrl.presets import display_names  # noqa: E402
 from safecrl.report.runs import Run  # noqa: E402
 
 GRID = 400  # points per curve, over the whole run
@@ -32,7 +32,7 @@ def display_name(label: str, width: int | None = None) -> str:
     to lines of ``width`` characters for legends."""
     preset, _, rest = label.partition(" ")
     base, *mechanisms = preset.split("+")
-    name = f"{DISPLAY.get(base, base)}{''.join(f'+{m}' for m in mechanisms)} {rest}".strip()
+    name = f"{display_names().get(base, base)}{''.join(f'+{m}' for m in mechanisms)} {rest}".strip()
     return (textwrap.fill(name, width, subsequent_indent="  ", break_long_words=False, break_on_hyphens=False)
             if width else name)
 
@@ -444,7 +444,7 @@ def beside_released(curves_by_algo: dict[str, tuple[np.ndarray, np.ndarray]],
             sd = ours[:, :, col].std(axis=0, ddof=1) if len(ours) > 1 else np.zeros_like(m)
             ax.plot(x, m, color="tab:blue", lw=1.2, label=f"ours ({len(ours)} seed{'s' if len(ours) > 1 else ''})")
             ax.fill_between(x, np.maximum(m - sd, 0) if col else m - sd, m + sd, color="tab:blue", alpha=0.2, lw=0)
-            ax.set_ylabel(f"{DISPLAY.get(algo, algo)}\n{name}" if col == 0 else name, fontsize=8)
+            ax.set_ylabel(f"{display_names().get(algo, algo)}\n{name}" if col == 0 else name, fontsize=8)
             ax.margins(x=0)
             if row == 0:
                 ax.legend(loc="upper left", fontsize=7)

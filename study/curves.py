@@ -1,6 +1,6 @@
 """Our training curves beside the paper's released per-epoch logs, and a distance that can fail.
 
-The released logs (``safecrl/data/released_curves.csv.gz``, written by
+The released logs (``study/data/released_curves.csv.gz``, written by
 ``study/released_curves.py``) hold one row per 20,000-step epoch: the mean over the epoch's
 episode ends of the running mean of the last 20 episodes. ``run_curve`` rebuilds the same
 statistic from a run's ``episodes.csv`` (``safecrl.metrics.epoch_table``, what the paper-unit
@@ -44,7 +44,7 @@ from safecrl.metrics import epoch_table, notebook_metrics, run_config_file
 from safecrl.report import plots
 from safecrl.report.runs import Run
 
-RELEASED = Path(__file__).resolve().parent.parent / "data" / "released_curves.csv.gz"
+RELEASED = Path(__file__).resolve().parent / "data" / "released_curves.csv.gz"
 PAPER_SEEDS = (0, 1, 2, 3, 4)  # the seeds behind the paper's tables
 # released methods that are one computation under the released code: its EWC penalty has no
 # gradient (but for a rounding that depends on the Fisher: docs/conventions.md), so PPO+EWC and

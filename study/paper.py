@@ -1,8 +1,8 @@
 """The paper's reported results (its Tables 1-4 and the appendix's per-task tables) as data.
 
-``safecrl/data/paper_results.json`` was transcribed once from the paper's LaTeX by
+``study/data/paper_results.json`` was transcribed once from the paper's LaTeX by
 
-    python -m safecrl.paper transcribe PAPER.tex --out safecrl/data/paper_results.json
+    python -m study.paper transcribe PAPER.tex --out study/data/paper_results.json
 
 (``tests/test_paper.py`` re-reads the tables' LaTeX and checks them against the file). Values
 are in the paper's unit (its released notebooks: per-epoch running means, see
@@ -123,7 +123,7 @@ def paper_per_task(env: str) -> dict:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m safecrl.paper", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m study.paper", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     t = sub.add_parser("transcribe", help="read the tables from the paper's LaTeX into JSON")
     t.add_argument("tex")

@@ -1,4 +1,5 @@
-"""``safecrl.report --paper``: every group of runs beside the paper's row for its method.
+"""``python -m study report DIRS --out DIR``: safecrl's report of many runs with, per env, every
+group of runs beside the paper's row for its method.
 
 Ours is computed in the paper's unit (``*_paper_unit`` in metrics.json: the released
 notebooks' formulas) and aggregated over seeds as the paper did: final reward and total cost
@@ -6,7 +7,7 @@ as the mean over seeds, normalized forgetting as mean forgetting / (mean final -
 initial). Our spread is the sample std over seeds of each seed's value. The paper's std is
 what it prints (the mean over tasks of the std over its 5 seeds); for normalized forgetting,
 which it prints without one, the std over its seeds computed from its released logs
-(``safecrl/data/paper_nf_seed_std.json``). A cell is "within" when |ours - paper| <= 2 paper
+(``study/data/paper_nf_seed_std.json``). A cell is "within" when |ours - paper| <= 2 paper
 stds.
 """
 
@@ -18,10 +19,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from safecrl.paper import DISPLAY, paper_results
+from safecrl.report import tables
+from safecrl.report.__main__ import Sections, build_report, parser
 from safecrl.report.runs import Run
+from study.paper import DISPLAY, PROTOCOLS, paper_results
 
-NF_STD = Path(__file__).resolve().parent.parent / "data" / "paper_nf_seed_std.json"
+NF_STD = Path(__file__).resolve().parent / "data" / "paper_nf_seed_std.json"
 METRICS = (("final", "Final reward", "final_return_paper_unit"),
            ("normalized_forgetting", "Normalized forgetting", "normalized_forgetting_paper_unit"),
            ("total_cost", "Total cost (paper unit)", "total_cost_paper_unit"))
@@ -98,3 +101,40 @@ def comparison(env: str, groups: dict[str, list[Run]]) -> tuple[pd.DataFrame, di
                      "ours": _pm(mine.get("total_cost_ours"), 0), "(ours - paper) / paper std": "-",
                      "within 2 stds": "-"})
     return pd.DataFrame(rows), {"cells": counted, "within": within}
+
+
+def on_paper_protocol(env: str, runs: list[Run]) -> bool:
+    """Whether every run follows the protocol behind the paper's table of this env."""
+    tasks, steps = PROTOCOLS.get(env, ((), 0))
+    return all(tuple(r.tasks) == tuple(tasks) and set(r.steps_per_task) == {steps} for r in runs)
+
+
+def paper_section(any_protocol: bool = False) -> Sections:
+    """The report's "Beside the paper" section of each env (runs of another protocol are left out
+    unless ``any_protocol``: the paper's numbers depend on the budget)."""
+    def section(env: str, groups: dict[str, list[Run]], budgets: str, out: Path) -> list[str]:
+        off_protocol = [algo for algo, rs in groups.items() if not on_paper_protocol(env, rs)]
+        if off_protocol and not any_protocol:
+            tasks, steps = PROTOCOLS.get(env, ((), 0))
+            note = (f"Not set beside the paper: the runs of {', '.join(off_protocol)} follow another protocol "
+                    f"({budgets}) than its table's ({len(tasks)} tasks x {steps:,} steps), and its "
+                    "numbers depend on the budget. `--any-protocol` sets them beside it anyway.")
+            print(f"study report: {env}: {note}")
+            return ["### Beside the paper", "", note, ""]
+        beside, count = comparison(env, groups)
+        if not len(beside):
+            return []
+        return ["### Beside the paper (its unit; ours: mean ± sample std over seeds)", "",
+                tables.write_tables(beside, out, f"{env}_paper", f"{env}: ours beside the paper."),
+                f"{count['within']} of {count['cells']} cells lie within 2 of the paper's stds.", ""]
+    return section
+
+
+def main(argv=None) -> None:
+    cli = parser("python -m study report")
+    cli.description = "safecrl's report of many runs, with the paper's numbers beside ours (its unit)"
+    cli.add_argument("--any-protocol", action="store_true",
+                     help="compare runs of another protocol (task sequence, steps) with the paper too")
+    args = cli.parse_args(argv)
+    print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.window, args.ci,
+                       sections=paper_section(args.any_protocol)))
