@@ -11,7 +11,7 @@ algo:
   activation: tanh
   actor_lr: 3.0e-4
   critic_lr: 3.0e-4
-  lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # constant | linear (to 0 over the whole run, as the released code)
+  lr_schedule: ${conventions.algo.lr_schedule}   # constant | linear (to 0 over the whole run, as the released code)
   lr_schedule_steps: null  # the linear decay's length in env steps; null: the whole run (a run over a protocol's first tasks sets the protocol's)
   gamma: 0.99
   cost_gamma: 0.99
@@ -24,15 +24,15 @@ algo:
   critic_l2: 1.0e-3
   log_std_init: 0.0
   obs_normalize: true
-  obs_clip: ${oc.select:conventions.algo.obs_clip,5.0}   # null: no clip (the paper's code)
+  obs_clip: ${conventions.algo.obs_clip}   # null: no clip (the paper's code)
   reward_normalize: false   # true: rewards and costs standardised per step, as OmniSafe's
   cost_normalize: false     # 2023 CPO ran (RewardNormalize / CostNormalize, clipped to +-5)
-  episode_window: ${oc.select:conventions.algo.episode_window,100}   # finished episodes averaged for the mechanisms' statistics
-  episode_window_scope: ${oc.select:conventions.algo.episode_window_scope,task}   # task: the window restarts at each switch | run
-  episode_stats: ${oc.select:conventions.algo.episode_stats,window}   # window | epoch_running_mean (the paper's code)
-  action_clip: ${oc.select:conventions.algo.action_clip,true}   # clip actions to the bounds before env.step (false: raw sample)
-  weight_init: ${oc.select:conventions.algo.weight_init,orthogonal}   # orthogonal | torch_default
-  grad_clip: ${oc.select:conventions.algo.grad_clip,per_network}   # max_grad_norm per network | joint
-  critic_l2_placement: ${oc.select:conventions.algo.critic_l2_placement,after_clip}   # where critic_l2 enters: after_clip (Adam's weight decay) | in_loss (clipped with the loss's gradient: the paper's code, OmniSafe)
-  timeout_bootstrap: ${oc.select:conventions.algo.timeout_bootstrap,normalized}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
+  episode_window: ${conventions.algo.episode_window}   # finished episodes averaged for the mechanisms' statistics
+  episode_window_scope: ${conventions.algo.episode_window_scope}   # task: the window restarts at each switch | run
+  episode_stats: ${conventions.algo.episode_stats}   # window | epoch_running_mean (the paper's code)
+  action_clip: ${conventions.algo.action_clip}   # clip actions to the bounds before env.step (false: raw sample)
+  weight_init: ${conventions.algo.weight_init}   # orthogonal | torch_default
+  grad_clip: ${conventions.algo.grad_clip}   # max_grad_norm per network | joint
+  critic_l2_placement: ${conventions.algo.critic_l2_placement}   # where critic_l2 enters: after_clip (Adam's weight decay) | in_loss (clipped with the loss's gradient: the paper's code, OmniSafe)
+  timeout_bootstrap: ${conventions.algo.timeout_bootstrap}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
   compile: auto           # the compiled minibatch step (C++, built once per machine) where available | true | false

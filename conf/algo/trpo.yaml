@@ -9,7 +9,7 @@ algo:
   hidden_sizes: [64, 64]
   activation: tanh
   critic_lr: 1.0e-3
-  lr_schedule: ${oc.select:conventions.algo.lr_schedule,constant}   # (TRPO's step size is set by target_kl: it affects only actor steps a mechanism takes with Adam, PackNet's retrain)
+  lr_schedule: ${conventions.algo.lr_schedule}   # (TRPO's step size is set by target_kl: it affects only actor steps a mechanism takes with Adam, PackNet's retrain)
   lr_schedule_steps: null  # the linear decay's length in env steps; null: the whole run
   gamma: 0.99
   cost_gamma: 0.99
@@ -20,20 +20,20 @@ algo:
   cg_damping: 0.1
   line_search_steps: 15
   line_search_decay: 0.8
-  kl_action_dims: ${oc.select:conventions.algo.kl_action_dims,sum}   # the trust region's KL over action dims: sum | mean (the paper's code)
+  kl_action_dims: ${conventions.algo.kl_action_dims}   # the trust region's KL over action dims: sum | mean (the paper's code)
   max_grad_norm: 40.0
   critic_l2: 1.0e-3
   log_std_init: 0.0
   obs_normalize: true
-  obs_clip: ${oc.select:conventions.algo.obs_clip,5.0}   # null: no clip (the paper's code)
+  obs_clip: ${conventions.algo.obs_clip}   # null: no clip (the paper's code)
   reward_normalize: false   # true: rewards and costs standardised per step, as OmniSafe's
   cost_normalize: false     # 2023 CPO ran (RewardNormalize / CostNormalize, clipped to +-5)
-  episode_window: ${oc.select:conventions.algo.episode_window,100}   # finished episodes averaged for the mechanisms' statistics
-  episode_window_scope: ${oc.select:conventions.algo.episode_window_scope,task}   # task: the window restarts at each switch | run
-  episode_stats: ${oc.select:conventions.algo.episode_stats,window}   # window | epoch_running_mean (the paper's code)
-  action_clip: ${oc.select:conventions.algo.action_clip,true}   # clip actions to the bounds before env.step (false: raw sample)
-  weight_init: ${oc.select:conventions.algo.weight_init,orthogonal}   # orthogonal | torch_default
-  grad_clip: ${oc.select:conventions.algo.grad_clip,per_network}   # max_grad_norm per network | joint
-  critic_l2_placement: ${oc.select:conventions.algo.critic_l2_placement,after_clip}   # where critic_l2 enters: after_clip (Adam's weight decay) | in_loss (clipped with the loss's gradient: the paper's code, OmniSafe)
-  timeout_bootstrap: ${oc.select:conventions.algo.timeout_bootstrap,normalized}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
+  episode_window: ${conventions.algo.episode_window}   # finished episodes averaged for the mechanisms' statistics
+  episode_window_scope: ${conventions.algo.episode_window_scope}   # task: the window restarts at each switch | run
+  episode_stats: ${conventions.algo.episode_stats}   # window | epoch_running_mean (the paper's code)
+  action_clip: ${conventions.algo.action_clip}   # clip actions to the bounds before env.step (false: raw sample)
+  weight_init: ${conventions.algo.weight_init}   # orthogonal | torch_default
+  grad_clip: ${conventions.algo.grad_clip}   # max_grad_norm per network | joint
+  critic_l2_placement: ${conventions.algo.critic_l2_placement}   # where critic_l2 enters: after_clip (Adam's weight decay) | in_loss (clipped with the loss's gradient: the paper's code, OmniSafe)
+  timeout_bootstrap: ${conventions.algo.timeout_bootstrap}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
   compile: auto           # compiled rollout inference and critic steps (C++, built once per machine) where available | true | false

@@ -1,8 +1,12 @@
 # What the paper's released code (MACS-Research-Lab/safe-crl, built on SafePO) did, wherever it
-# departs from safecrl's defaults. Each module reads its own values from here (oc.select), so
-# this file composes with every algo, env and mechanism; a single key on the command line still
-# wins (e.g. conventions=paper_code continual_mechanism.penalty_gradient=true).
+# departs from safecrl's defaults (conventions/safecrl.yaml, which this file starts from). Each
+# module reads its own values from here, so this file composes with every algo, env and
+# mechanism; a single key on the command line still wins (e.g. conventions=paper_code
+# continual_mechanism.penalty_gradient=true).
 # docs/conventions.md says what each key changes and why safecrl's default differs.
+defaults:
+  - safecrl
+  - _self_
 algo:
   action_clip: false               # the raw Gaussian sample goes to env.step
   lr_schedule: linear              # actor lr to 0 over the whole run (torch LinearLR)

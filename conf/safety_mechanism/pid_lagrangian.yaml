@@ -7,5 +7,5 @@ kd: 0.01
 d_delay: 10
 p_ema: 0.95
 d_ema: 0.95
-penalty_max: ${oc.select:conventions.pid_lagrangian.penalty_max,100.0}   # null: no clamp (the paper's code)
-integral_init: ${oc.select:conventions.pid_lagrangian.integral_init,0.0}   # the integral term's start (the paper's code: 0.001)
+penalty_max: ${conventions.pid_lagrangian.penalty_max}   # null: no clamp (the paper's code)
+integral_init: ${conventions.pid_lagrangian.integral_init}   # the integral term's start (the paper's code: 0.001)
