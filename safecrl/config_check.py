@@ -35,6 +35,8 @@ def constructor_keys(target: str) -> set[str] | None:
     (``**kwargs`` passes on to the next); None when it takes any keyword at all."""
     module, _, name = target.rpartition(".")
     cls = getattr(importlib.import_module(module), name)
+    if hasattr(cls, "config_keys"):  # a base: its settings objects' fields and its own arguments
+        return cls.config_keys()
     keys: set[str] = set()
     for klass in cls.__mro__:
         if "__init__" not in klass.__dict__:

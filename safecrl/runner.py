@@ -215,8 +215,8 @@ class Runner:
         torch.set_flush_denormal(True)
         obs_dim = probe.observation_space.shape[0]
         space = probe.action_space
-        self.learner = self._build(
-            "algo", obs_dim=obs_dim, act_dim=space.shape[0], act_low=space.low, act_high=space.high,
+        self.learner = self._build(  # from the preset's flat keys, sorted into its settings objects
+            "algo", _target_=f"{cfg.algo._target_}.from_config", obs_dim=obs_dim, act_dim=space.shape[0], act_low=space.low, act_high=space.high,
             mechanisms=mechanisms, total_steps=self.sequence.total_steps, seed=cfg.seed,
         )
         self.vec_env = TaskVectorEnv(self.make_env, cfg.num_envs, cfg.seed)

@@ -21,8 +21,8 @@ pytestmark = pytest.mark.skipif(compiled_step_kernel("auto") is None,
 
 
 def pair(**kw):
-    compiled = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True, **kw)
-    eager = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=False, **kw)
+    compiled = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True, **kw)
+    eager = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=False, **kw)
     assert compiled.nets.compiled and not eager.nets.compiled
     return compiled, eager
 
@@ -123,8 +123,8 @@ def test_compiled_rollout_outputs_equal_the_modules():
 def test_without_a_compiler_the_eager_step_runs_after_one_warning_line(tmp_path):
     code = ("import logging; logging.basicConfig(); import numpy as np; "
             "from safecrl.algos.ppo import PPO; "
-            "a = PPO(3, 2, -np.ones(2), np.ones(2), compile='auto'); "
-            "b = PPO(3, 2, -np.ones(2), np.ones(2), compile=True); "
+            "a = PPO.from_config(3, 2, -np.ones(2), np.ones(2), compile='auto'); "
+            "b = PPO.from_config(3, 2, -np.ones(2), np.ones(2), compile=True); "
             "print('compiled', a.nets.compiled, b.nets.compiled)")
     # no build yet (an empty extension folder) and no compiler to make one; a build already there
     # would load without a compiler, which is what a prebuilt image relies on
@@ -138,7 +138,7 @@ def test_without_a_compiler_the_eager_step_runs_after_one_warning_line(tmp_path)
 
 def test_bad_compile_values_are_refused():
     with pytest.raises(ValueError, match="algo.compile='fast': allowed: auto, true, false"):
-        PPO(3, 2, -np.ones(2), np.ones(2), compile="fast")
+        PPO.from_config(3, 2, -np.ones(2), np.ones(2), compile="fast")
 
 
 def test_a_compiled_learner_copies_and_round_trips_its_state():

@@ -26,7 +26,7 @@ class FakeLearner:
 
     def __init__(self, n=64, costs=None, seed=0):
         torch.manual_seed(seed)
-        learner = PPO(3, 2, -np.ones(2), np.ones(2), hidden_sizes=[8, 8], seed=seed)
+        learner = PPO.from_config(3, 2, -np.ones(2), np.ones(2), hidden_sizes=[8, 8], seed=seed)
         self.nets, self.actor = learner.nets, learner.actor
         self.last_batch = {"obs": torch.randn(n, 3), "act": torch.randn(n, 2),
                            "cost": torch.zeros(n) if costs is None else costs}
@@ -178,7 +178,7 @@ def policy_mean(learner):
 def drift_after_a_second_task(mechanism):
     """How far the policy's mean on task A moves while it learns task B (A: +0.7, B: -0.7)."""
     vec = TaskVectorEnv(lambda t: Target(0.7 if t == "A" else -0.7), num_envs=4, seed=0)
-    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
+    learner = PPO.from_config(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
                   steps_per_epoch=500, update_iters=10, batch_size=64, hidden_sizes=[16, 16],
                   log_std_init=-0.5, total_steps=20_000, seed=0)
     vec.set_task("A")
@@ -269,7 +269,7 @@ def toy_learner(mechanism, steps_per_epoch, update_iters):
     """A small PPO with one mechanism on the 1-D Target task, and its two envs."""
     vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
     vec.set_task("A")
-    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
+    learner = PPO.from_config(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism],
                   steps_per_epoch=steps_per_epoch, update_iters=update_iters, batch_size=50,
                   hidden_sizes=[8, 8], seed=0)
     return learner, vec
@@ -335,7 +335,7 @@ def packnet_learner(base, mechanism, compile=False, safety=None):
     kwargs = {} if base == "trpo" else {"update_iters": 10, "batch_size": 64, "compile": compile}
     cls = TRPO if base == "trpo" else PPO
     mechanisms = [mechanism] if safety is None else [safety, mechanism]
-    return cls(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=mechanisms, steps_per_epoch=500,
+    return cls.from_config(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=mechanisms, steps_per_epoch=500,
                hidden_sizes=[16, 16], log_std_init=-0.5, total_steps=20_000, seed=0, **kwargs)
 
 

@@ -48,7 +48,7 @@ def test_raw_actions_pay_the_control_cost_on_the_raw_sample():
     for clip in (True, False):
         env = TaskVectorEnv(lambda t: gym.make(HC), num_envs=1, seed=0)
         env.set_task("nominal")
-        ppo = PPO(17, 6, -np.ones(6), np.ones(6), hidden_sizes=[8], action_clip=clip, seed=0)
+        ppo = PPO.from_config(17, 6, -np.ones(6), np.ones(6), hidden_sizes=[8], action_clip=clip, seed=0)
         with torch.no_grad():
             ppo.actor.mean[-1].bias.fill_(2.0)  # means beyond the bound: most samples saturate
         buf, _ = ppo.collect(env, 50)
@@ -70,7 +70,7 @@ def trpo_batch(learner, n=32):
 
 
 def test_mean_unit_kl_is_the_summed_kl_over_act_dim():
-    learners = {unit: TRPO(5, 3, -np.ones(3), np.ones(3), hidden_sizes=[8], kl_action_dims=unit, seed=1)
+    learners = {unit: TRPO.from_config(5, 3, -np.ones(3), np.ones(3), hidden_sizes=[8], kl_action_dims=unit, seed=1)
                 for unit in ("sum", "mean")}
     batch = trpo_batch(learners["sum"])
     summed, averaged = (learners[u]._kl(batch).item() for u in ("sum", "mean"))
@@ -158,7 +158,7 @@ def test_observation_clip_can_be_off():
 def toy(**kw):
     vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
     vec.set_task("A")
-    return PPO(2, 1, np.array([-1.0]), np.array([1.0]), steps_per_epoch=60, update_iters=1,
+    return PPO.from_config(2, 1, np.array([-1.0]), np.array([1.0]), steps_per_epoch=60, update_iters=1,
                batch_size=30, hidden_sizes=[8], seed=0, **kw), vec
 
 
@@ -530,7 +530,7 @@ def test_paper_code_loss_penalty_is_a_constant_so_safe_ewc_in_the_loss_trains_as
 def test_released_constant_loss_term_adds_no_gradient_and_the_surrogate_does():
     from safecrl.safety.reward_shaping import RewardShaping
 
-    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), steps_per_epoch=64, hidden_sizes=[8], seed=0)
+    learner = PPO.from_config(2, 1, np.array([-1.0]), np.array([1.0]), steps_per_epoch=64, hidden_sizes=[8], seed=0)
     batch = {"obs": torch.randn(32, 2), "act": torch.randn(32, 1), "adv_c": torch.randn(32)}
     batch["logp"] = learner.actor.log_prob(batch["obs"], batch["act"]).detach()
     for loss_term, acts in (("surrogate", True), ("released_constant", False)):

@@ -99,7 +99,7 @@ def test_the_kl_hessian_products_reuse_one_graph_and_equal_a_fresh_one_bit_for_b
             return torch.zeros_like(region.reward_grad)
 
     torch.manual_seed(0)
-    learner = TRPO(obs_dim=3, act_dim=2, act_low=-np.ones(2), act_high=np.ones(2), mechanisms=[Probe()],
+    learner = TRPO.from_config(obs_dim=3, act_dim=2, act_low=-np.ones(2), act_high=np.ones(2), mechanisms=[Probe()],
                    hidden_sizes=[8, 8], seed=0)
     n = 50
     obs = torch.randn(n, 3)

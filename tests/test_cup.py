@@ -15,7 +15,7 @@ from toy import Target
 def trained_learner(cup):
     vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
     vec.set_task("A")
-    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[cup], steps_per_epoch=400,
+    learner = PPO.from_config(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[cup], steps_per_epoch=400,
                   update_iters=3, batch_size=100, hidden_sizes=[8, 8], seed=0)
     buf, _ = learner.collect(vec, 400)
     return learner, buf

@@ -16,7 +16,7 @@ from toy import Target
 def learner_with(mechanism, **kwargs):
     vec = TaskVectorEnv(lambda t: Target(0.5), num_envs=2, seed=0)
     vec.set_task("A")
-    learner = PPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism], steps_per_epoch=200,
+    learner = PPO.from_config(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[mechanism], steps_per_epoch=200,
                   update_iters=2, batch_size=50, hidden_sizes=[8, 8], seed=0, **kwargs)
     return learner, vec
 
@@ -105,7 +105,7 @@ def test_focops_trains_on_the_ppo_base_and_is_refused_by_the_trust_region_base()
         info = learner.update(buf)
     assert np.isfinite(info["loss_pi"]) and 0 < info["safety/kept_fraction"] <= 1
     with pytest.raises(IncompatibleMechanism, match="FOCOPS needs the surrogate_loss hook, which TRPO does not call"):
-        TRPO(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[FOCOPS()], hidden_sizes=[8, 8])
+        TRPO.from_config(2, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[FOCOPS()], hidden_sizes=[8, 8])
 
 
 def test_a_closed_form_of_no_loss_or_of_a_parents_loss_is_refused_before_training():

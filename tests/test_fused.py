@@ -15,7 +15,7 @@ OBS, ACT, N = 11, 3, 64
 
 
 def learner(hidden=(64, 64), activation="tanh", **kw):
-    return PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), hidden_sizes=list(hidden),
+    return PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), hidden_sizes=list(hidden),
                activation=activation, seed=3, **kw)
 
 

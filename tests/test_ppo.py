@@ -12,7 +12,7 @@ def make_learner(env, **kwargs):
     defaults = dict(steps_per_epoch=2048, update_iters=10, batch_size=64, hidden_sizes=[32, 32],
                     total_steps=40_000, seed=0)
     defaults.update(kwargs)
-    return PPO(env.observation_space.shape[0], space.shape[0], space.low, space.high, **defaults)
+    return PPO.from_config(env.observation_space.shape[0], space.shape[0], space.low, space.high, **defaults)
 
 
 def test_ppo_learns_inverted_pendulum():

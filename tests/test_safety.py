@@ -23,7 +23,7 @@ def train(base, mechanism, epochs=30, steps=500, seed=0, **kwargs):
     vec = TaskVectorEnv(lambda task: ConstrainedLine(), num_envs=4, seed=seed)
     vec.set_task("line")
     space = vec.envs[0].action_space
-    learner = base(2, 1, space.low, space.high, mechanisms=[mechanism], steps_per_epoch=steps,
+    learner = base.from_config(2, 1, space.low, space.high, mechanisms=[mechanism], steps_per_epoch=steps,
                    update_iters=10, batch_size=64, hidden_sizes=[16, 16], log_std_init=-0.5, total_steps=epochs * steps,
                    seed=seed, **kwargs)
     returns, costs = [], []
@@ -147,7 +147,7 @@ def test_episode_window_restarts_with_each_task():
     vec = TaskVectorEnv(lambda task: ConstrainedLine(), num_envs=2, seed=0)
     vec.set_task("line")
     space = vec.envs[0].action_space
-    learner = PPO(2, 1, space.low, space.high, steps_per_epoch=100, hidden_sizes=[8], seed=0)
+    learner = PPO.from_config(2, 1, space.low, space.high, steps_per_epoch=100, hidden_sizes=[8], seed=0)
     learner.collect(vec, 100)
     assert learner.update_stats().episodes_in_window == 10
     learner.on_task_start(TaskInfo("line", 1, 1, 100, 100))

@@ -32,7 +32,7 @@ def saute_learner(mechanisms, steps_per_epoch=200, num_envs=2, seed=0):
     saute = mechanisms[0]
     vec = TaskVectorEnv(lambda t: saute.wrap_env(ConstrainedLine()), num_envs=num_envs, seed=seed)
     vec.set_task("A")
-    learner = PPO(3, 1, np.array([-1.0]), np.array([1.0]), mechanisms=mechanisms, steps_per_epoch=steps_per_epoch,
+    learner = PPO.from_config(3, 1, np.array([-1.0]), np.array([1.0]), mechanisms=mechanisms, steps_per_epoch=steps_per_epoch,
                   update_iters=5, batch_size=50, hidden_sizes=[16, 16], log_std_init=-0.5, seed=seed)
     return learner, vec
 
@@ -76,7 +76,7 @@ def test_saute_keeps_the_episode_cost_within_its_budget_where_plain_ppo_spends_p
     with_budget = episode_cost(learner, vec, 25)
     plain_vec = TaskVectorEnv(lambda t: saute.wrap_env(ConstrainedLine()), num_envs=2, seed=0)
     plain_vec.set_task("A")
-    plain = PPO(3, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[NoSafety()], steps_per_epoch=400,
+    plain = PPO.from_config(3, 1, np.array([-1.0]), np.array([1.0]), mechanisms=[NoSafety()], steps_per_epoch=400,
                 update_iters=5, batch_size=50, hidden_sizes=[16, 16], log_std_init=-0.5, seed=0)
     without = episode_cost(plain, plain_vec, 25)
     assert without > 6, (with_budget, without)  # unconstrained: a grows toward 1 (cost 20 per episode)

@@ -44,7 +44,7 @@ def batch(learner, n=64, seed=0):
 @pytest.mark.parametrize("compile", [True, False])
 def test_ppo_reports_every_minibatch_steps_gradient_and_change(compile):
     recorder = StepRecorder()
-    learner = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[recorder], hidden_sizes=[8],
+    learner = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[recorder], hidden_sizes=[8],
                   update_iters=2, batch_size=16, target_kl=1e9, compile=compile)
     start = learner.nets.actor_params.clone()
     learner._optimize(batch(learner))
@@ -54,7 +54,7 @@ def test_ppo_reports_every_minibatch_steps_gradient_and_change(compile):
     assert all(float(g.norm()) > 0 for g, _ in recorder.steps)
     # the gradient is the loss's before clipping: with a tiny clip norm the step shrinks, it does not
     tight = StepRecorder()
-    clipped = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[tight], hidden_sizes=[8],
+    clipped = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[tight], hidden_sizes=[8],
                   update_iters=2, batch_size=16, target_kl=1e9, max_grad_norm=1e-3, compile=compile)
     clipped._optimize(batch(clipped))
     torch.testing.assert_close(tight.steps[0][0], recorder.steps[0][0])  # same start, same minibatch
@@ -63,7 +63,7 @@ def test_ppo_reports_every_minibatch_steps_gradient_and_change(compile):
 
 def test_trpo_reports_its_epochs_step_and_the_surrogates_gradient():
     recorder = StepRecorder()
-    learner = TRPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[recorder], hidden_sizes=[8],
+    learner = TRPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[recorder], hidden_sizes=[8],
                    update_iters=1, batch_size=32)
     data = batch(learner)
     start = learner.nets.actor_params.clone()
@@ -77,7 +77,7 @@ def test_trpo_reports_its_epochs_step_and_the_surrogates_gradient():
 
 def test_the_path_integral_and_the_importance_are_the_hand_computation():
     si = SI(lam=2.0, xi=0.5)
-    learner = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[si], hidden_sizes=[4])
+    learner = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[si], hidden_sizes=[4])
     task = TaskInfo(name="nominal", index=0, visit=0, steps=100, start_step=0)
     si.on_task_start(task)
     theta0 = flat_params(learner.actor).detach().clone()
@@ -129,7 +129,7 @@ def test_a_mechanisms_own_actor_steps_are_reported_too():
     """CUP's projection and PackNet's retraining step the actor through the base
     (closed_form_actor_step, gradient_step): SI's path integral must see those steps as well."""
     recorder = StepRecorder()
-    learner = PPO(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[recorder], hidden_sizes=[8])
+    learner = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=1, mechanisms=[recorder], hidden_sizes=[8])
     obs = torch.randn(32, OBS, generator=torch.Generator().manual_seed(0))
     start = learner.nets.actor_params.clone()
 

@@ -19,11 +19,10 @@ from safecrl.algos.buffer import RolloutBuffer
 from safecrl.algos.fused import FlatNetworks
 from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault, TaskInfo, TaskView, UpdateStats
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer, normalize_per_step
+from safecrl.algos.settings import (EpisodeStats, Networks, Optimization, Returns, Rollout, Schedule, setting_keys,
+                                    split_keys)
 
 
-EPISODE_WINDOW_SCOPES = ("task", "run")
-EPISODE_STATS = ("window", "epoch_running_mean")
-TIMEOUT_BOOTSTRAPS = ("normalized", "raw_obs")  # the final observation of a truncated episode
 
 
 class OnPolicyBase:
@@ -42,74 +41,50 @@ class OnPolicyBase:
         act_high: np.ndarray,
         mechanisms: list[Mechanism] = (),
         total_steps: int = 1,
-        steps_per_epoch: int = 20000,
-        update_iters: int = 40,
-        batch_size: int = 64,
-        hidden_sizes: list[int] = (64, 64),
-        activation: str = "tanh",
-        actor_lr: float = 3e-4,
-        critic_lr: float = 3e-4,
-        lr_schedule: str = "constant",
-        lr_schedule_steps: int | None = None,
-        gamma: float = 0.99,
-        cost_gamma: float = 0.99,
-        gae_lambda: float = 0.95,
-        cost_gae_lambda: float = 0.95,
-        critic_l2: float = 1e-3,
-        max_grad_norm: float = 40.0,
-        log_std_init: float = 0.0,
-        obs_normalize: bool = True,
-        obs_clip: float | None = 5.0,
-        reward_normalize: bool = False,
-        cost_normalize: bool = False,
-        episode_window: int = 100,
-        episode_window_scope: str = "task",
-        episode_stats: str = "window",
-        action_clip: bool = True,
-        weight_init: str = "orthogonal",
-        grad_clip: str = "per_network",
-        critic_l2_placement: str = "after_clip",
-        timeout_bootstrap: str = "normalized",
-        compile: bool | str = False,
         seed: int = 0,
+        *,
+        schedule: Schedule = Schedule(),
+        networks: Networks = Networks(),
+        optimization: Optimization = Optimization(),
+        returns: Returns = Returns(),
+        rollout: Rollout = Rollout(),
+        episodes: EpisodeStats = EpisodeStats(),
     ):
-        for key, value, allowed in (("episode_window_scope", episode_window_scope, EPISODE_WINDOW_SCOPES),
-                                    ("episode_stats", episode_stats, EPISODE_STATS),
-                                    ("timeout_bootstrap", timeout_bootstrap, TIMEOUT_BOOTSTRAPS)):
-            if value not in allowed:
-                raise ValueError(f"algo.{key}={value!r}: allowed: {', '.join(allowed)}")
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.act_low, self.act_high = np.asarray(act_low), np.asarray(act_high)
-        self.steps_per_epoch, self.update_iters, self.batch_size = steps_per_epoch, update_iters, batch_size
-        self.gamma, self.cost_gamma = gamma, cost_gamma
-        self.gae_lambda, self.cost_gae_lambda = gae_lambda, cost_gae_lambda
-        self.max_grad_norm = max_grad_norm
-        self.actor_lr, self.lr_schedule = actor_lr, lr_schedule
+        self.steps_per_epoch, self.update_iters = schedule.steps_per_epoch, schedule.update_iters
+        self.batch_size = schedule.batch_size
+        self.gamma, self.cost_gamma = returns.gamma, returns.cost_gamma
+        self.gae_lambda, self.cost_gae_lambda = returns.gae_lambda, returns.cost_gae_lambda
+        self.max_grad_norm = optimization.max_grad_norm
+        self.actor_lr, self.lr_schedule = optimization.actor_lr, optimization.lr_schedule
         self.total_steps = max(1, int(total_steps))
         # a run cut short of a protocol (an ablation over its first tasks) keeps the protocol's decay
-        self.lr_schedule_steps = self.total_steps if lr_schedule_steps is None else max(1, int(lr_schedule_steps))
-        self.action_clip = bool(action_clip)
-        self.episode_window_scope, self.episode_stats = episode_window_scope, episode_stats
-        self.timeout_bootstrap = timeout_bootstrap
+        horizon = optimization.lr_schedule_steps
+        self.lr_schedule_steps = self.total_steps if horizon is None else max(1, int(horizon))
+        self.action_clip = bool(rollout.action_clip)
+        self.episode_window_scope, self.episode_stats = episodes.episode_window_scope, episodes.episode_stats
+        self.timeout_bootstrap = returns.timeout_bootstrap
 
-        hidden = list(hidden_sizes)
-        self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, log_std_init, weight_init)
-        self.reward_critic = Critic(obs_dim, hidden, activation, weight_init)
-        self.cost_critic = Critic(obs_dim, hidden, activation, weight_init)
+        hidden, activation, init = list(networks.hidden_sizes), networks.activation, networks.weight_init
+        self.actor = GaussianActor(obs_dim, act_dim, hidden, activation, networks.log_std_init, init)
+        self.reward_critic = Critic(obs_dim, hidden, activation, init)
+        self.cost_critic = Critic(obs_dim, hidden, activation, init)
         # one flat buffer and one Adam for all three networks (fused.py); the weight decay 2c is
         # the gradient of the reference library's L2 term c*|w|^2 on the critics
+        opt = optimization
         self.nets = FlatNetworks(self.actor, self.reward_critic, self.cost_critic,
-                                 lrs=(actor_lr, critic_lr), critic_weight_decay=2 * critic_l2,
-                                 max_grad_norm=max_grad_norm, activation=activation, grad_clip=grad_clip,
-                                 critic_l2_placement=critic_l2_placement, compile=compile)
-        self.normalizer = RunningNormalizer(obs_dim, obs_clip) if obs_normalize else None
+                                 lrs=(opt.actor_lr, opt.critic_lr), critic_weight_decay=2 * opt.critic_l2,
+                                 max_grad_norm=opt.max_grad_norm, activation=activation, grad_clip=opt.grad_clip,
+                                 critic_l2_placement=opt.critic_l2_placement, compile=opt.compile)
+        self.normalizer = RunningNormalizer(obs_dim, rollout.obs_clip) if rollout.obs_normalize else None
         # OmniSafe's (2023) RewardNormalize / CostNormalize: each step's value standardised by the
         # running mean and std of all steps so far, clipped to +-5; the critics and advantages
         # learn from these, the episode statistics and the mechanisms keep the env's own values
-        self.reward_normalizer = RunningNormalizer(1, 5.0) if reward_normalize else None
-        self.cost_normalizer = RunningNormalizer(1, 5.0) if cost_normalize else None
+        self.reward_normalizer = RunningNormalizer(1, 5.0) if returns.reward_normalize else None
+        self.cost_normalizer = RunningNormalizer(1, 5.0) if returns.cost_normalize else None
 
         self.mechanisms = list(mechanisms)
         self._check_hooks()
@@ -120,7 +95,7 @@ class OnPolicyBase:
             mechanism.bind(self)
         # the recent finished episodes (of the current task, or of the run: episode_window_scope)
         # as (return, cost, length)
-        self.recent_episodes: deque[tuple[float, float, int]] = deque(maxlen=episode_window)
+        self.recent_episodes: deque[tuple[float, float, int]] = deque(maxlen=episodes.episode_window)
         # episode_stats="epoch_running_mean": the window's means at each episode end of this epoch
         self.epoch_window_means: list[list[float]] = []
         self.batch: dict[str, torch.Tensor] | None = None  # the epoch's batch, during its update
@@ -131,6 +106,27 @@ class OnPolicyBase:
         self.seen_tasks: list[str] = []  # task names begun so far, in order
         self.on_nan = "stop"  # or "skip": drop the faulty step or update, count it, go on
         self.skipped = 0  # steps or updates dropped for non-finite values, this epoch
+
+    @classmethod
+    def from_config(cls, obs_dim: int, act_dim: int, act_low: np.ndarray, act_high: np.ndarray,
+                    mechanisms: list[Mechanism] = (), total_steps: int = 1, seed: int = 0, **keys):
+        """The learner of a preset's flat ``algo`` keys (the runner's way in): each key goes to
+        its settings object (``settings.py``), the rest to the subclass's own arguments."""
+        settings, own = split_keys(keys)
+        return cls(obs_dim, act_dim, act_low, act_high, mechanisms, total_steps, seed, **settings, **own)
+
+    @classmethod
+    def config_keys(cls) -> set[str]:
+        """The ``algo`` keys this class accepts: its settings objects' fields and the keyword
+        arguments of its own ``__init__`` and its parents' below this base."""
+        import inspect
+
+        keys = setting_keys()
+        for klass in cls.__mro__[:cls.__mro__.index(OnPolicyBase)]:
+            if "__init__" in klass.__dict__:
+                params = inspect.signature(klass.__dict__["__init__"]).parameters.values()
+                keys |= {p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)} - {"self"}
+        return keys
 
     def _check_hooks(self) -> None:
         for hook, base in self.OPTIONAL_HOOKS.items():
