@@ -10,6 +10,7 @@ import torch
 
 from safecrl import checkpoint
 from safecrl.config_check import ConfigError
+from safecrl.presets import options, preset_parts
 from safecrl.runner import Runner
 
 from conftest import TINY
@@ -134,26 +135,30 @@ def test_cli_runs_the_ant_sequence_and_writes_the_run_files(tmp_path):
         episodes.groupby("task")["cost"].sum().div(pd.Series({"nominal": 4, "back": 2, "front": 2})).mean())
 
 
-@pytest.mark.parametrize("algo", [
-    "algo=ppo", "algo=cpo", "algo=ppo_lag", "algo=cppo_pid", "algo=ppo_ewc", "algo=exp_replay",
-    "algo=safe_ewc", "algo=cf_ewc", "algo=ppo_lag continual_mechanism=ewc",
-    "algo=cppo_pid continual_mechanism=cf_ewc", "algo=cpo continual_mechanism=online_ewc",
-])
+# every option of the algo group (a new preset joins by itself), and a few pairs no preset names
+PRESET_RUNS = [f"algo={p}" for p in options("algo")] + [
+    "algo=ppo_lag continual_mechanism=ewc", "algo=cppo_pid continual_mechanism=cf_ewc",
+    "algo=cpo continual_mechanism=online_ewc"]
+
+
+@pytest.mark.parametrize("algo", PRESET_RUNS)
 def test_every_preset_and_combination_runs_a_short_sequence(compose_cfg, tmp_path, algo):
-    cfg = compose_cfg(TINY + algo.split() + ["task_sequence.tasks=[nominal,back,nominal]",
-                                             "continual_mechanism.capacity=10000"
-                                             if "replay" in algo else "seed=0"])
+    parts = preset_parts(algo.split()[0].removeprefix("algo="))
+    continual = algo.split("continual_mechanism=")[1] if "continual_mechanism=" in algo else parts["continual_mechanism"]
+    tiny = {"replay": "continual_mechanism.capacity=10000", "packnet": "continual_mechanism.retrain_steps=5"}
+    cfg = compose_cfg(TINY + algo.split() + ["task_sequence.tasks=[nominal,back,nominal]", tiny.get(continual, "seed=0")])
     Runner(cfg, tmp_path).run()
     updates = pd.read_csv(tmp_path / "updates.csv")
     assert len(updates) == 6 and updates["global_step"].iloc[-1] == 600
     assert np.isfinite(updates.select_dtypes("number").to_numpy()).all()
     columns = set(updates.columns)
-    if "lag" in algo or "pid" in algo:
+    safety = parts["safety_mechanism"]
+    if safety in ("lagrangian", "pid_lagrangian"):
         assert "safety/lambda" in columns
-    if "ewc" in algo:  # one Fisher per finished visit, and a live penalty after the first
+    if "ewc" in continual:  # one Fisher per finished visit, and a live penalty after the first
         assert updates["continual/visits"].tolist() == [0, 0, 1, 1, 2, 2]
         assert (updates["continual/penalty_grad_norm"].iloc[2:] > 0).all()
-    if "cpo" in algo:
+    if safety == "cpo":
         assert {"safety/case", "safety/step_fraction"} <= columns
 
 
