@@ -27,7 +27,7 @@ FONT_SIZE = 16
 
 def evaluate(policy, tasks: list[str], episodes: int, seed: int, deterministic: bool = True) -> dict:
     """{task: [EpisodeRecord, ...]} for ``episodes`` episodes of each task."""
-    from safecrl.evaluation import Evaluator
+    from safecrl.periodic_evaluation import Evaluator
     from safecrl.policy import make_run_env
 
     evaluator = Evaluator(lambda task: make_run_env(policy.config, task), tasks, episodes,
@@ -85,7 +85,7 @@ def film(policy, tasks: list[str], path: Path, seed: int, deterministic: bool = 
     import imageio.v2 as imageio
 
     from safecrl.envs.vector import reset_seed
-    from safecrl.evaluation import EVAL_SEED_OFFSET
+    from safecrl.periodic_evaluation import EVAL_SEED_OFFSET
     from safecrl.policy import make_run_env
 
     check_offscreen_rendering()

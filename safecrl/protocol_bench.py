@@ -129,7 +129,7 @@ def measure(overrides: list[str], steps: int) -> dict:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from safecrl.evaluation import Evaluator
+    from safecrl.periodic_evaluation import Evaluator
     from safecrl.paths import CONFIG_DIR
     from safecrl.platform_info import describe
     from safecrl.run_log import RunLog

@@ -25,7 +25,7 @@ from safecrl.config_check import ConfigError, check_config
 from safecrl.envs.guard import SimulationGuard
 from safecrl.envs.task_sequence import TaskSequence
 from safecrl.envs.vector import TaskVectorEnv
-from safecrl.evaluation import Evaluator
+from safecrl.periodic_evaluation import Evaluator
 from safecrl.metrics import read_csv, write_metrics
 from safecrl.run_log import RunLog
 
