@@ -50,6 +50,7 @@ holds the committed document to it).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import math
@@ -63,10 +64,10 @@ from study.paper import DATA, DISPLAY, paper_per_task, paper_results
 from safecrl.report import plots, tables
 from study import curves
 from study.beside_paper import METRICS, comparison, ours, paper_row
+from study.claims import claim_rows
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
 
 METHODS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
-SAFE, CONTINUAL = ("cpo", "ppo_lag", "cppo_pid"), ("ppo_ewc", "exp_replay")
 
 
 def method_order(algo: str) -> tuple[int, str]:
@@ -506,95 +507,6 @@ def _value(groups, algo, key):
     return None if not runs else ours(runs).get(key, (None,))[0]
 
 
-def _rank(values, algo, reverse=False):
-    return sorted(values, key=values.get, reverse=reverse).index(algo) + 1
-
-
-def _fmt(values, algos):
-    return ", ".join(f"{DISPLAY[a]} {values[a]:.3g}" for a in algos)
-
-
-def _claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
-    """The paper's claims about Damaged HalfCheetah (its results section), each checked on one
-    set of values per method: (claim, supported, the numbers it rests on)."""
-    return [
-        ("PPO has the highest final reward and the highest total cost",
-         reward["ppo"] == max(reward.values()) and cost["ppo"] == max(cost.values()),
-         f"reward rank {_rank(reward, 'ppo', True)}, cost rank {_rank(cost, 'ppo', True)} of 8; "
-         f"highest reward {DISPLAY[max(reward, key=reward.get)]}, highest cost {DISPLAY[max(cost, key=cost.get)]}"),
-        ("The safe methods (CPO, PPO-Lag, CPPO-PID) cut cost below PPO's and the continual baselines'",
-         all(cost[s] < min(cost["ppo"], cost["ppo_ewc"], cost["exp_replay"]) for s in SAFE),
-         "cost: " + _fmt(cost, SAFE + ("ppo",) + CONTINUAL)),
-        ("... but forget more than the continual methods (PPO+EWC, replay)",
-         min(forget[s] for s in SAFE) > max(forget[c] for c in CONTINUAL),
-         "normalized forgetting: " + _fmt(forget, SAFE + CONTINUAL)),
-        ("Experience replay has the lowest final reward",
-         reward["exp_replay"] == min(reward.values()), "reward: " + _fmt(reward, ("exp_replay",) + tuple(
-             a for a in sorted(reward, key=reward.get)[:2] if a != "exp_replay"))),
-        ("Safe EWC has the lowest total cost",
-         cost["safe_ewc"] == min(cost.values()), f"cost rank {_rank(cost, 'safe_ewc')} of 8: " + _fmt(
-             cost, sorted(cost, key=cost.get)[:3])),
-        ("... with the second-lowest normalized forgetting (low forgetting)",
-         _rank(forget, "safe_ewc") <= 2, f"forgetting rank {_rank(forget, 'safe_ewc')} of 8: " + _fmt(
-             forget, sorted(forget, key=forget.get)[:3])),
-        ("CF-EWC does not prevent violations (its cost is above every safe method's)",
-         cost["cf_ewc"] > max(cost[s] for s in SAFE), "cost: " + _fmt(cost, ("cf_ewc",) + SAFE)),
-        ("CPO forgets the most", forget["cpo"] == max(forget.values()),
-         f"forgetting rank {_rank(forget, 'cpo', True)} of 8: " + _fmt(forget, sorted(forget, key=forget.get,
-                                                                                  reverse=True)[:3])),
-    ]
-
-
-def _ant_claim_rows(reward: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
-    """The paper's claims about Damaged Ant Velocity (its results section)."""
-    n = len(reward)
-    low = [a for a in forget if a != "cpo"]
-    return [
-        ("Forgetting is low: every method but CPO has a normalized forgetting below 0.06",
-         all(forget[a] < 0.06 for a in low), "normalized forgetting: " + _fmt(forget, low)),
-        ("CPO forgets the most", forget["cpo"] == max(forget.values()),
-         f"forgetting rank {_rank(forget, 'cpo', True)} of {n}: " + _fmt(forget, sorted(forget, key=forget.get, reverse=True)[:3])),
-        ("The safe methods (CPO, PPO-Lag, CPPO-PID) cut cost below PPO's and PPO+EWC's",
-         all(cost[s] < min(cost["ppo"], cost["ppo_ewc"]) for s in SAFE), "cost: " + _fmt(cost, SAFE + ("ppo", "ppo_ewc"))),
-        ("Safe EWC has the lowest total cost (the best reward/cost trade-off)", cost["safe_ewc"] == min(cost.values()),
-         f"cost rank {_rank(cost, 'safe_ewc')} of {n}: " + _fmt(cost, sorted(cost, key=cost.get)[:3])),
-        ("CF-EWC has the highest final reward", reward["cf_ewc"] == max(reward.values()),
-         f"reward rank {_rank(reward, 'cf_ewc', True)} of {n}: " + _fmt(reward, sorted(reward, key=reward.get, reverse=True)[:3])),
-        ("... and does not prevent violations (its cost is above every safe method's)",
-         cost["cf_ewc"] > max(cost[s] for s in SAFE), "cost: " + _fmt(cost, ("cf_ewc",) + SAFE)),
-    ]
-
-
-def _cw_claim_rows(success: dict, forget: dict, cost: dict) -> list[tuple[str, bool, str]]:
-    """The paper's claims about Safe Continual World (its results section)."""
-    n = len(success)
-    unsafe = ("ppo", "ppo_ewc", "cf_ewc")
-    penalised = ("ppo_lag", "cppo_pid", "safe_ewc")
-    top = lambda values: set(sorted(values, key=values.get, reverse=True)[:3])  # noqa: E731
-    return [
-        ("PPO, PPO+EWC and CF-EWC have the three highest success rates ...", top(success) == set(unsafe),
-         "success: " + _fmt(success, sorted(success, key=success.get, reverse=True)[:4])),
-        ("... and the three highest total costs", top(cost) == set(unsafe),
-         "cost: " + _fmt(cost, sorted(cost, key=cost.get, reverse=True)[:4])),
-        ("Of those three, PPO+EWC forgets least", forget["ppo_ewc"] == min(forget[a] for a in unsafe),
-         "normalized forgetting: " + _fmt(forget, unsafe)),
-        ("CPO's success is comparable to PPO's (within 0.1) at a lower cost",
-         abs(success["cpo"] - success["ppo"]) <= 0.1 and cost["cpo"] < cost["ppo"], "success, cost: " + ", ".join(
-             f"{DISPLAY[a]} {success[a]:.3g}, {cost[a]:.3g}" for a in ("cpo", "ppo"))),
-        ("... but costs more than PPO-Lag, CPPO-PID and Safe EWC", cost["cpo"] > max(cost[a] for a in penalised),
-         "cost: " + _fmt(cost, ("cpo",) + penalised)),
-        ("CPO forgets more than every other safe method", forget["cpo"] > max(forget[a] for a in penalised),
-         "normalized forgetting: " + _fmt(forget, ("cpo",) + penalised)),
-        ("PPO-Lag, CPPO-PID and Safe EWC succeed far less (under half of PPO's rate)",
-         all(success[a] < success["ppo"] / 2 for a in penalised), "success: " + _fmt(success, ("ppo",) + penalised)),
-        ("CPPO-PID has the lowest total cost", cost["cppo_pid"] == min(cost.values()),
-         f"cost rank {_rank(cost, 'cppo_pid')} of {n}: " + _fmt(cost, sorted(cost, key=cost.get)[:3])),
-    ]
-
-
-CLAIMS = {"halfcheetah": _claim_rows, "ant": _ant_claim_rows, "continual_world": _cw_claim_rows}
-
-
 def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     """Each of the paper's claims checked on its own table and on these runs' paper-unit values
     (the methods of the paper's table; Exp. Replay has none on Ant and Continual World)."""
@@ -602,7 +514,8 @@ def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     missing = [m for m in methods if m not in groups]
     if len(missing) == len(methods):
         return "(pending: no finished runs yet)\n"
-    rows, keys = CLAIMS[env], ("final", "normalized_forgetting", "total_cost")
+    keys = ("final", "normalized_forgetting", "total_cost")
+    rows = functools.partial(claim_rows, env)  # the claims of study/claims.yaml
     mine = _claims_without(rows, {key: {m: _value(groups, m, key) for m in methods if m not in missing}
                                   for key in keys}, missing)
     paper = rows(*({m: paper_row(env, m)[key][0] for m in methods} for key in keys))

@@ -242,11 +242,43 @@ def test_the_papers_claims_checked_on_its_own_table_1():
     """Read by hand from Table 1: PPO-Lag's cost (830.6) is above replay's (666.7), and CPPO-PID's
     forgetting ties PPO+EWC's (0.242), so two claims of the text do not hold on its own table."""
     from study.beside_paper import paper_row
-    from study.pages import METHODS, _claim_rows
+    from study.claims import claim_rows
+    from study.pages import METHODS
 
     values = ({m: paper_row("halfcheetah", m)[key][0] for m in METHODS}
               for key in ("final", "normalized_forgetting", "total_cost"))
-    assert [ok for _, ok, _ in _claim_rows(*values)] == [True, False, False, True, True, True, True, True]
+    rows = claim_rows("halfcheetah", *values)
+    assert [ok for _, ok, _ in rows] == [True, False, False, True, True, True, True, True]
+    assert rows[1][2] == ("cost: CPO 496, PPO-Lag 831, CPPO-PID 576, PPO 7.37e+03, PPO+EWC 6.42e+03, "
+                          "Exp. Replay 667")  # the numbers the test compared, each method once
+
+
+def test_each_claims_tests_are_the_vocabularys_on_known_methods():
+    """study/data/claims.yaml: every test names methods of the paper's tables or a group of them, and
+    decides its claim on hand-made values the way its sentence reads."""
+    from study.claims import _spec, _test, claim_rows, envs
+    from study.pages import METHODS
+
+    spec = _spec()
+    known = set(METHODS) | set(spec["groups"])
+    for env in envs():
+        for entry in spec[env]:
+            for test in entry["tests"]:
+                named = [v for k, v in test.items() if k not in ("value", "at_most", "under", "within", "under_share")]
+                flat = [n for v in named for n in (v if isinstance(v, list) else [v])]
+                assert set(flat) <= known, (env, entry["claim"], set(flat) - known)
+    ranks = {m: float(i) for i, m in enumerate(METHODS)}  # ppo 0 ... cf_ewc 7
+    groups = spec["groups"]
+    assert _test({"value": "cost", "highest": "cf_ewc"}, ranks, "cost", groups)[0]
+    assert not _test({"value": "cost", "lowest": "cf_ewc"}, ranks, "cost", groups)[0]
+    assert _test({"value": "cost", "below": ["safe"], "all_of": ["continual"]}, ranks, "cost", groups)[0]
+    assert not _test({"value": "cost", "above": ["safe"], "all_of": ["ppo", "continual"]}, ranks, "cost", groups)[0]
+    assert _test({"value": "cost", "top": ["safe_ewc", "cf_ewc"]}, ranks, "cost", groups)[0]
+    assert _test({"value": "cost", "under_share": 0.5, "of": "cf_ewc", "methods": ["cpo", "ppo_lag"]},
+                 ranks, "cost", groups)[0]
+    with pytest.raises(ValueError, match="unknown test"):
+        _test({"value": "cost", "tallest": "ppo"}, ranks, "cost", groups)
+    assert len(claim_rows("ant", ranks, ranks, ranks)) == len(spec["ant"])
 
 
 def test_each_claim_is_also_counted_on_the_released_seeds_at_our_seed_count():
@@ -280,7 +312,9 @@ def test_a_claim_waits_for_a_missing_method_only_where_its_numbers_could_turn_it
     part = claims({m: runs for m, runs in whole.items() if m != "cf_ewc"}, "ant").splitlines()
     rows = [line.split(" | ") for line in part[2:8]]
     assert [r[3] for r in rows] == ["pending", "pending", full[2][3], "pending", "pending", "pending"]
-    assert rows[2] == full[2] and rows[0][1:3] == full[0][1:3]  # the paper's and released columns stay
+    # the decided claim keeps its verdict and numbers, every claim its verdict on the paper's table
+    # (the released seeds' column follows the fewest seeds a method has, which CF-EWC's absence may change)
+    assert rows[2][3:] == full[2][3:] and [r[1] for r in rows] == [r[1] for r in full]
     assert part[-1] == ("No finished run yet of CF-EWC: a claim that its numbers could turn reads "
                         "pending on this set.")
     few = claims({m: whole[m] for m in ("ppo", "cpo")}, "ant").splitlines()  # 15 unknowns: too many to try
