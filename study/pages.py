@@ -515,7 +515,7 @@ def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     if len(missing) == len(methods):
         return "(pending: no finished runs yet)\n"
     keys = ("final", "normalized_forgetting", "total_cost")
-    rows = functools.partial(claim_rows, env)  # the claims of study/claims.yaml
+    rows = functools.partial(claim_rows, env)  # the claims of study/data/claims.yaml
     mine = _claims_without(rows, {key: {m: _value(groups, m, key) for m in methods if m not in missing}
                                   for key in keys}, missing)
     paper = rows(*({m: paper_row(env, m)[key][0] for m in methods} for key in keys))
