@@ -27,11 +27,12 @@ import sys
 import time
 from pathlib import Path
 
+from safecrl.presets import options
+
 SETTINGS = {"steps_per_epoch": 20000, "update_iters": 40, "batch_size": 64, "hidden": 64}
 ENV_IDS = {"halfcheetah": ("safecrl/DamagedHalfCheetahVelocity-v0", "damage", ["nominal", "back"]),
            "ant": ("safecrl/DamagedAntVelocity-v0", "damage", ["nominal", "back"]),
            "continual_world": ("safecrl/SafeContinualWorld-v0", "task", ["faucet-close", "button-press"])}
-PRESETS = ["ppo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]
 
 
 def _peak_rss_mb() -> float:
@@ -141,13 +142,17 @@ def main(argv=None) -> None:
         return profile_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m safecrl.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--envs", default="halfcheetah,ant")
-    parser.add_argument("--presets", default=",".join(PRESETS))
+    parser.add_argument("--presets", help="comma-separated presets (default: every option of conf/algo/)")
     parser.add_argument("--steps", type=int, default=40000, help="env steps per run (2 epochs at default)")
     parser.add_argument("--num-envs", type=int, default=8)
     parser.add_argument("--no-sb3", action="store_true")
     parser.add_argument("--out", default="bench-results")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    presets = args.presets.split(",") if args.presets else options("algo")
+    unknown = [p for p in presets if p not in options("algo")]
+    if unknown:
+        raise SystemExit(f"safecrl.bench: --presets: unknown {', '.join(unknown)}; allowed: {', '.join(options('algo'))}")
     if args.worker:  # one measurement, in a fresh process
         job = json.loads(args.worker)
         kind = job.pop("kind")
@@ -160,7 +165,7 @@ def main(argv=None) -> None:
         if not args.no_sb3:
             rows.append(_in_subprocess("sb3", env=env, steps=args.steps))
             print(f"{env} sb3_ppo {rows[-1]['steps_per_s']:,.0f} env-steps/s", flush=True)
-        for preset in args.presets.split(","):
+        for preset in presets:
             rows.append(_in_subprocess("safecrl", env=env, preset=preset, steps=args.steps,
                                        num_envs=args.num_envs))
             print(f"{env} {preset} {rows[-1]['steps_per_s']:,.0f} env-steps/s", flush=True)
