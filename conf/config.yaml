@@ -44,8 +44,6 @@ fault:
   on_nan: stop         # a NaN/inf in data, a loss or a gradient: stop (exit non-zero) | skip (count, go on)
 
 hydra:
-  searchpath:  # a preset without tuned/<env>/<preset>.yaml gets its family's (safecrl/tuned.py)
-    - safecrl-tuned://conf/tuned
   help:  # python -m safecrl --help (the groups a user picks; internal ones such as tuned/* are left out)
     app_name: safecrl
     template: |-

@@ -143,7 +143,12 @@ def _announce(run_dir: Path, hydra_cfg, resume: bool) -> None:
         "run directory: %s (%s on %s, conventions=%s%s); watch it with: tensorboard --logdir %s",
         run_dir, choices.get("algo"), choices.get("env"), choices.get("conventions"),
         "; resuming" if resume else "", run_dir)
-    logging.getLogger("safecrl").info(describe_tuned(choices))
+    # which tuned file the run composed with, as it was when it started (files may change since)
+    record = run_dir / SAVED_CONFIG / "tuned.txt"
+    if not resume:
+        record.write_text(describe_tuned(choices) + "\n")
+    logging.getLogger("safecrl").info(record.read_text().strip() if record.exists() else
+                                      "tuned numbers: those of the run's saved config (run_config/config.yaml)")
 
 
 def _main(cfg: DictConfig) -> float | None:

@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from safecrl.presets import options
+from safecrl.presets import options, preset_parts
 
 SETTINGS = {"steps_per_epoch": 20000, "update_iters": 40, "batch_size": 64, "hidden": 64}
 ENV_IDS = {"halfcheetah": ("safecrl/DamagedHalfCheetahVelocity-v0", "damage", ["nominal", "back"]),
@@ -55,7 +55,8 @@ def run_safecrl(env: str, preset: str, steps: int, num_envs: int, compile: str =
                  f"algo.hidden_sizes=[{SETTINGS['hidden']},{SETTINGS['hidden']}]",
                  f"task_sequence.tasks=[{','.join(tasks)}]", f"task_sequence.steps_per_task={steps // 2}",
                  "eval.enabled=false", "progress=false", f"algo.compile={compile}"]
-    if preset != "cpo":  # equal work: all 40 passes, as SB3 (no KL early stop by default)
+    if preset_parts(preset)["base"] != "TRPO":  # equal work: all 40 passes, as SB3 (no KL early stop by
+        # default); on TRPO target_kl is the trust region's radius, not a stop
         overrides.append("algo.target_kl=1e9")
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
         cfg = compose(config_name="config", overrides=overrides)

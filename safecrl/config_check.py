@@ -72,7 +72,24 @@ PASSED = {"algo": {"obs_dim", "act_dim", "act_low", "act_high", "mechanisms", "t
           "safety_mechanism": set(), "continual_mechanism": set()}
 
 
+def _conventions_complete(cfg: DictConfig) -> None:
+    """A conventions file of one's own must set every switch: the modules' configs read each
+    one from ``conventions`` (conf/conventions/safecrl.yaml lists them with their defaults)."""
+    from omegaconf import OmegaConf
+
+    from safecrl.paths import CONFIG_PATH
+
+    every = OmegaConf.load(CONFIG_PATH / "conventions" / "safecrl.yaml")
+    have = cfg.get("conventions") or {}
+    missing = [f"{group}.{key}" for group, keys in every.items() for key in keys
+               if group not in have or key not in have[group]]
+    if missing:
+        raise ConfigError(f"conventions: lacks {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}; "
+                          "start a conventions file from safecrl's: defaults: [safecrl, _self_]")
+
+
 def check_config(cfg: DictConfig) -> None:
+    _conventions_complete(cfg)
     for group, passed in PASSED.items():
         _known_keys(cfg, group, passed)
     for key in ("metrics.window", "metrics.boundary_episodes", "num_envs", "torch_threads",

@@ -51,10 +51,15 @@ def env_factory(env_cfg: DictConfig, wrappers=(), **extra):
     return make
 
 
-def build_group(cfg: DictConfig, group: str, **kwargs):
-    """Instantiate a config group's ``_target_`` (only from the trusted packages); a bad key
-    becomes a one-line ConfigError."""
+def build_group(cfg: DictConfig, group: str, constructor: str | None = None, **kwargs):
+    """Instantiate a config group's ``_target_`` (only from the trusted packages), or call its
+    class's ``constructor`` (a classmethod) with the group's keys; a bad key becomes a one-line
+    ConfigError."""
     try:  # Hydra only builds classes from the trusted packages
+        if constructor is not None:  # the trust check is on the class itself, then its constructor
+            made = instantiate(cfg[group], _partial_=True, _execution_whitelist_=list(cfg.trusted_targets),
+                               _convert_="all")
+            return getattr(made.func, constructor)(*made.args, **made.keywords, **kwargs)
         return instantiate(cfg[group], _execution_whitelist_=list(cfg.trusted_targets),
                            _convert_="all", **kwargs)
     except InstantiationException as err:
@@ -216,7 +221,7 @@ class Runner:
         obs_dim = probe.observation_space.shape[0]
         space = probe.action_space
         self.learner = self._build(  # from the preset's flat keys, sorted into its settings objects
-            "algo", _target_=f"{cfg.algo._target_}.from_config", obs_dim=obs_dim, act_dim=space.shape[0], act_low=space.low, act_high=space.high,
+            "algo", constructor="from_config", obs_dim=obs_dim, act_dim=space.shape[0], act_low=space.low, act_high=space.high,
             mechanisms=mechanisms, total_steps=self.sequence.total_steps, seed=cfg.seed,
         )
         self.vec_env = TaskVectorEnv(self.make_env, cfg.num_envs, cfg.seed)

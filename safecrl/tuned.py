@@ -5,8 +5,8 @@ The primary config asks for ``tuned/<env>/<preset>`` (an optional default). A pr
 there gets its family's: the nearest preset its defaults list builds on that has one (``ppo_si``
 builds on ``ppo``, so on HalfCheetah it runs with ``tuned/halfcheetah/ppo.yaml``); a preset none
 of whose family has one keeps its own numbers, which are its base's defaults. The family's file is
-served by a Hydra config source (``safecrl-tuned://``, on the primary config's search path; Hydra
-finds the class through the ``hydra.plugins`` entry point in pyproject.toml), so
+served by a Hydra config source (``safecrl-tuned://``, put on every search path by a search-path
+plugin; Hydra finds both through the ``hydra.plugins`` entry points in pyproject.toml), so
 ``--cfg job``, sweeps, ``tuned=...`` overrides and the run itself all see the same config; the
 run's first log line says which file it got (``describe``)."""
 
@@ -15,8 +15,11 @@ from __future__ import annotations
 import builtins
 import re
 
+from hydra.core.config_search_path import ConfigSearchPath
 from hydra.core.object_type import ObjectType
+from hydra.core.plugins import Plugins
 from hydra.plugins.config_source import ConfigLoadError, ConfigResult, ConfigSource
+from hydra.plugins.search_path_plugin import SearchPathPlugin
 from omegaconf import OmegaConf
 
 from safecrl.paths import CONFIG_PATH
@@ -101,3 +104,16 @@ class FamilyTunedSource(ConfigSource):
             return []
         return sorted(p for p in options("algo") if family_file(parts[1], p))
 
+
+class FamilyTunedSearchPath(SearchPathPlugin):
+    """Puts the family's source on every composition's search path, after the config files (so a
+    preset's own file always wins), whatever ``hydra.searchpath`` a user sets."""
+
+    def manipulate_search_path(self, search_path: ConfigSearchPath) -> None:
+        search_path.append(provider="safecrl-tuned", path=f"{SCHEME}://conf/tuned")
+
+
+# Hydra finds both classes through safecrl's entry points once installed; registered on import
+# too, so a checkout installed before those existed composes the same (the CLI imports this)
+for _plugin in (FamilyTunedSource, FamilyTunedSearchPath):
+    Plugins.instance().register(_plugin)

@@ -67,6 +67,11 @@ def print_status(name: str, sets: list[str] | None) -> None:
 
 
 def main(argv=None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["report"]:  # its own options, --help included (argparse's REMAINDER misses a leading one)
+        from study.beside_paper import main as report_main
+
+        return report_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m study", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     report = sub.add_parser("report", add_help=False, help="safecrl.report's tables and figures of many runs, "
@@ -99,10 +104,6 @@ def main(argv=None) -> None:
                                 "e.g. partition=cpu, timeout_min=600, python='apptainer exec safecrl.sif python'")
             p.add_argument("--poll", type=float, default=30.0, help="seconds between looks at the jobs (slurm)")
     args = parser.parse_args(argv)
-    if args.command == "report":
-        from study.beside_paper import main as report_main
-
-        return report_main(args.arguments)
     sets = args.sets.split(",") if args.sets else None
     study_spec.RESULTS_ROOT = Path(args.results)
     if args.command != "status" and args.results != "results" and not study_spec.RESULTS_ROOT.is_dir():

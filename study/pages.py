@@ -559,7 +559,9 @@ def _claims_without(rows, values: dict[str, dict[str, float]], missing: list[str
     out = []
     for j, (claim, _, why) in enumerate(outcomes[0]):
         verdicts = {table[j][1] for table in outcomes}
-        decided = tried and len(verdicts) == 1 and not any(name in why for name in names)
+        # a missing method shown among the numbers ("PPO 1.2e+300"; not the PPO of "CPPO-PID")
+        shown = any(re.search(rf"(?:^|: |, ){re.escape(name)} ", why) for name in names)
+        decided = tried and len(verdicts) == 1 and not shown
         out.append((claim, verdicts.pop(), why) if decided else (claim, None, "(pending)"))
     return out
 

@@ -147,6 +147,9 @@ def test_every_preset_and_combination_runs_a_short_sequence(compose_cfg, tmp_pat
     continual = algo.split("continual_mechanism=")[1] if "continual_mechanism=" in algo else parts["continual_mechanism"]
     tiny = {"replay": "continual_mechanism.capacity=10000", "packnet": "continual_mechanism.retrain_steps=5"}
     cfg = compose_cfg(TINY + algo.split() + ["task_sequence.tasks=[nominal,back,nominal]", tiny.get(continual, "seed=0")])
+    # the parts read from the files are the composed ones (else the checks below would test nothing)
+    assert (parts["safety_mechanism"] == "none") == cfg.safety_mechanism._target_.endswith(".NoSafety")
+    assert (continual == "none") == cfg.continual_mechanism._target_.endswith(".NoContinual")
     Runner(cfg, tmp_path).run()
     updates = pd.read_csv(tmp_path / "updates.csv")
     assert len(updates) == 6 and updates["global_step"].iloc[-1] == 600

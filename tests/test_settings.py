@@ -39,3 +39,37 @@ def test_a_bad_setting_names_its_key():
         PPO.from_config(3, 2, -np.ones(2), np.ones(2), episode_stats="mean")
     with pytest.raises(TypeError, match="hidden_size"):
         PPO.from_config(3, 2, -np.ones(2), np.ones(2), hidden_size=[8])
+
+
+class KnobPPO(PPO):
+    """A user's own base: one argument of its own, the rest passed on."""
+
+    def __init__(self, *args, knob: float = 1.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.knob = knob
+
+
+class ShadowingPPO(PPO):
+    def __init__(self, *args, batch_size: int = 64, **kwargs):
+        super().__init__(*args, **kwargs)
+
+
+def test_a_users_own_base_gets_its_keys_and_the_bases_from_a_trusted_package(compose_cfg, tmp_path):
+    from safecrl.config_check import ConfigError
+    from safecrl.runner import Runner
+
+    from tests.conftest import TINY
+
+    assert {"knob", "hidden_sizes"} <= KnobPPO.config_keys()
+    own = ["algo._target_=tests.test_settings.KnobPPO", "+algo.knob=2.5", "task_sequence.tasks=[nominal]"]
+    runner = Runner(compose_cfg(TINY + own + ["trusted_targets=[safecrl.*,tests.*]"]), tmp_path / "a")
+    assert type(runner.learner).__name__ == "KnobPPO" and runner.learner.knob == 2.5
+    first = next(m for m in runner.learner.actor.modules() if isinstance(m, torch.nn.Linear))
+    assert first.out_features == 16  # TINY's hidden_sizes reached the base
+    with pytest.raises(ConfigError, match="not in the Hydra execution whitelist"):
+        Runner(compose_cfg(TINY + own), tmp_path / "b")  # tests.* is not trusted by default
+
+
+def test_a_subclass_argument_named_like_a_setting_is_refused():
+    with pytest.raises(TypeError, match="ShadowingPPO.__init__ takes batch_size, a key of the base's settings"):
+        ShadowingPPO.from_config(3, 2, -np.ones(2), np.ones(2), batch_size=256)

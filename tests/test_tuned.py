@@ -62,4 +62,22 @@ def test_a_run_logs_its_tuned_numbers(tmp_path):
                           "task_sequence.tasks=[nominal]", f"hydra.run.dir={tmp_path / 'run'}"],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "tuned numbers: conf/tuned/halfcheetah/ppo.yaml, ppo_si's family" in out.stdout + out.stderr
+    line = "tuned numbers: conf/tuned/halfcheetah/ppo.yaml, ppo_si's family"
+    assert line in out.stdout + out.stderr
+    assert (tmp_path / "run" / "run_config" / "tuned.txt").read_text().startswith(line)  # what a resume logs
+
+
+def test_the_source_answers_only_for_a_missing_file_with_a_family():
+    from hydra.core.object_type import ObjectType
+
+    from safecrl.tuned import FamilyTunedSource
+
+    source = FamilyTunedSource(provider="test", path="safecrl-tuned://conf/tuned")
+    assert source.is_config("tuned/ant/ppo_si") and source.is_config("tuned/ant/ppo_si.yaml")
+    assert not source.is_config("tuned/ant/ppo")  # its own file: the config files' source serves it
+    assert not source.is_config("tuned/ant/trpo") and not source.is_config("algo/ppo_si")
+    assert source.is_group("tuned/ant") and not source.is_group("tuned/mars")
+    assert source.list("tuned/ant", ObjectType.CONFIG) == ["ppo_si"]
+    loaded = source.load_config("tuned/ant/ppo_si")
+    assert loaded.header["package"] == "_global_"
+    assert OmegaConf.to_container(loaded.config) == OmegaConf.to_container(OmegaConf.load("conf/tuned/ant/ppo.yaml"))

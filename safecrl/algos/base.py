@@ -112,21 +112,34 @@ class OnPolicyBase:
                     mechanisms: list[Mechanism] = (), total_steps: int = 1, seed: int = 0, **keys):
         """The learner of a preset's flat ``algo`` keys (the runner's way in): each key goes to
         its settings object (``settings.py``), the rest to the subclass's own arguments."""
+        own_names, _ = cls._own_arguments()
+        shadowed = sorted(own_names & setting_keys())
+        if shadowed:  # the key would reach the base's settings and never the subclass
+            raise TypeError(f"{cls.__name__}.__init__ takes {', '.join(shadowed)}, a key of the base's settings "
+                            "(safecrl/algos/settings.py): rename the argument, or read the base's attribute")
         settings, own = split_keys(keys)
         return cls(obs_dim, act_dim, act_low, act_high, mechanisms, total_steps, seed, **settings, **own)
 
     @classmethod
-    def config_keys(cls) -> set[str]:
-        """The ``algo`` keys this class accepts: its settings objects' fields and the keyword
-        arguments of its own ``__init__`` and its parents' below this base."""
+    def _own_arguments(cls) -> tuple[set[str], bool]:
+        """The keyword arguments the ``__init__`` of ``cls`` and its parents below this base
+        name, and whether every one of them passes further keywords on (``**kwargs``)."""
         import inspect
 
-        keys = setting_keys()
+        names, forwards = set(), True
         for klass in cls.__mro__[:cls.__mro__.index(OnPolicyBase)]:
             if "__init__" in klass.__dict__:
                 params = inspect.signature(klass.__dict__["__init__"]).parameters.values()
-                keys |= {p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)} - {"self"}
-        return keys
+                names |= {p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)} - {"self"}
+                forwards &= any(p.kind == p.VAR_KEYWORD for p in params)
+        return names, forwards
+
+    @classmethod
+    def config_keys(cls) -> set[str]:
+        """The ``algo`` keys this class accepts: its own ``__init__``'s keyword arguments and its
+        parents', and the settings objects' fields where those pass keywords on to this base."""
+        names, forwards = cls._own_arguments()
+        return names | setting_keys() if forwards else names
 
     def _check_hooks(self) -> None:
         for hook, base in self.OPTIONAL_HOOKS.items():

@@ -127,9 +127,10 @@ def parser(prog: str = "python -m safecrl.report") -> argparse.ArgumentParser:
 def main(argv=None) -> None:
     cli = parser()
     cli.add_argument("--paper", action="store_true", help=argparse.SUPPRESS)
+    cli.add_argument("--paper-any-protocol", action="store_true", help=argparse.SUPPRESS)
     args = cli.parse_args(argv)
-    if args.paper:  # the paper's numbers belong to its study, which the library does not carry
-        cli.error("--paper moved to the paper's study: python -m study report DIRS --out DIR "
+    if args.paper or args.paper_any_protocol:  # the paper's numbers belong to its study, not the library
+        cli.error("--paper moved to the paper's study: python -m study report DIRS --out DIR [--any-protocol] "
                   "(from a checkout of the repository; docs/reproduction.md)")
     print(build_report(args.dirs, Path(args.out), args.boundary_episodes, args.window, args.ci))
 
