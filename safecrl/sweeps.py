@@ -100,9 +100,11 @@ def _sweep_config(name: str):
         return compose(config_name="config", overrides=[f"sweep={name}"], return_hydra_config=True)
 
 
-def tuned_file(params: dict, comment: str, left_out: list | None = None) -> str:
+def tuned_file(params: dict, comment: str, left_out: list | None = None, family: str | None = None) -> str:
     """A ``conf/tuned`` file for the given trial parameters (the sweep's config keys); keys a
-    tuned file cannot set (a search key of your own) go to ``left_out`` when given."""
+    tuned file cannot set (a search key of your own) go to ``left_out`` when given. ``family``:
+    the family's file the trials ran on (the preset had none), which the new file starts from so
+    that the numbers the sweep did not search stay the trials' own."""
     algo, tuned = {}, {}
     for key, value in params.items():
         if key == "search.width":
@@ -116,6 +118,9 @@ def tuned_file(params: dict, comment: str, left_out: list | None = None) -> str:
         else:
             raise ValueError(f"{key}: not a key a tuned file sets")
     lines = ["# @package _global_", f"# {comment}"]
+    if family:
+        lines += [f"# the numbers not searched: {family}'s, which the trials ran with", "defaults:",
+                  f"  - {family}", "  - _self_"]
     for section, values in (("algo", algo), ("tuned", tuned)):
         if values:
             lines.append(f"{section}:")
@@ -141,9 +146,11 @@ def best(name: str, storage: str | None, out: str | None) -> Path:
         print(f"  {key}={value}")
     env, algo = cfg.hydra.runtime.choices["env"], cfg.hydra.runtime.choices["algo"]
     left_out: list[str] = []
+    from safecrl.tuned import family_file
+
     text = tuned_file(trial.params, f"{algo} on {env}: best of study {study.study_name} (trial "
                                     f"{trial.number}, objective {trial.value:.4g}, "
-                                    f"{len(complete)} complete trials)", left_out)
+                                    f"{len(complete)} complete trials)", left_out, family=family_file(env, algo))
     if left_out:
         print(f"left out of the tuned file (not tuned numbers): {', '.join(left_out)}")
     if out == "-":  # print it only

@@ -121,3 +121,17 @@ def test_every_preset_and_convention_set_passes_the_key_check(compose_cfg, env):
     for algo in ["ppo", "trpo", "cpo", "ppo_lag", "cppo_pid", "ppo_ewc", "exp_replay", "safe_ewc", "cf_ewc"]:
         for conventions in ("safecrl", "paper_code"):
             check_config(compose_cfg([f"env={env}", f"algo={algo}", f"conventions={conventions}"]))
+
+
+def test_a_conventions_file_of_ones_own_must_start_from_safecrls(compose_cfg, tmp_path):
+    from safecrl.config_check import ConfigError, check_config
+
+    (tmp_path / "conventions").mkdir()
+    (tmp_path / "conventions" / "mine.yaml").write_text("algo:\n  action_clip: false\n")
+    (tmp_path / "conventions" / "good.yaml").write_text("defaults:\n  - safecrl\n  - _self_\nalgo:\n  action_clip: false\n")
+    search = f"hydra.searchpath=[file://{tmp_path}]"
+    with pytest.raises(ConfigError, match=r"conventions: lacks algo.lr_schedule, .*defaults: \[safecrl, _self_\]"):
+        check_config(compose_cfg(["conventions=mine", search]))
+    good = compose_cfg(["conventions=good", search])
+    check_config(good)
+    assert good.algo.action_clip is False and good.algo.obs_clip == 5.0

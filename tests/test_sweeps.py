@@ -168,3 +168,22 @@ def test_the_containerfile_builds_in_one_stage_and_runs_from_another_as_a_non_ro
     makefile = (ROOT / "Makefile").read_text()
     assert re.search(r"^run: install", makefile, re.M) and re.search(r"^test: \$\(TEST_STAMP\)", makefile, re.M)
     assert re.search(r"^test-container:", makefile, re.M) and re.search(r"^image:", makefile, re.M)
+
+def test_a_tuned_file_for_a_preset_that_ran_on_its_familys_keeps_the_familys_other_numbers(tmp_path):
+    """ppo_si has no tuned file: a sweep's trials run on PPO's; the best trial's file starts from it."""
+    import shutil
+
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    conf = tmp_path / "conf"
+    shutil.copytree(ROOT / "conf", conf, symlinks=True)
+    (conf / "tuned" / "halfcheetah" / "ppo_si.yaml").write_text(
+        tuned_file({"algo.batch_size": 512, "algo.actor_lr": 1e-4}, "best", family="ppo"))
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(conf), version_base=None):
+        cfg = compose("config", overrides=["algo=ppo_si", "env=halfcheetah"])
+    GlobalHydra.instance().clear()
+    assert (cfg.algo.batch_size, cfg.algo.actor_lr) == (512, 1e-4)  # the searched numbers
+    ppo = OmegaConf.load(ROOT / "conf" / "tuned" / "halfcheetah" / "ppo.yaml").algo
+    assert list(cfg.algo.hidden_sizes) == list(ppo.hidden_sizes) and cfg.algo.update_iters == ppo.update_iters
