@@ -101,6 +101,9 @@ def main(argv: list[str]) -> None:
     if unknown:
         raise SystemExit(f"golden: unknown case(s) {', '.join(unknown)}; known: {', '.join(cases())}")
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
+    if subprocess.run(["git", "status", "--porcelain", "--", "safecrl", "conf"], capture_output=True, text=True,
+                      cwd=ROOT).stdout.strip():  # made from the change that is about to be committed with them
+        commit += " + the uncommitted change to safecrl/ or conf/ committed with these files"
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             run_case(name, Path(tmp) / name)

@@ -100,7 +100,7 @@ def test_the_kl_hessian_products_reuse_one_graph_and_equal_a_fresh_one_bit_for_b
 
     torch.manual_seed(0)
     learner = TRPO.from_config(obs_dim=3, act_dim=2, act_low=-np.ones(2), act_high=np.ones(2), mechanisms=[Probe()],
-                   hidden_sizes=[8, 8], seed=0)
+                   hidden_sizes=[8, 8], seed=0, fisher_product="autograd")
     n = 50
     obs = torch.randn(n, 3)
     with torch.no_grad():
@@ -112,3 +112,53 @@ def test_the_kl_hessian_products_reuse_one_graph_and_equal_a_fresh_one_bit_for_b
     for when in ("before", "after"):
         for reused, fresh in seen[when]:
             assert torch.equal(reused, fresh), when
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+@pytest.mark.parametrize("kl_action_dims", ["sum", "mean"])
+def test_the_analytic_fisher_products_equal_double_backward_through_the_kl(activation, kl_action_dims):
+    """GaussianFisher (the default) against double backward through the trust region's KL at the
+    KL's zero, on a TRPO learner's own batch, with PackNet-style frozen entries: the same
+    mathematics, equal to float rounding; the conjugate gradient's solution and TRPO's step too."""
+    from safecrl.algos.hooks import Mechanism
+    from safecrl.algos.trpo import TRPO, conjugate_gradient
+
+    seen = {}
+
+    class Probe(Mechanism):
+        name = "safety"
+
+        def trust_region_step(self, region):
+            vs = [torch.randn_like(region.reward_grad) for _ in range(3)]
+            seen[learner.fisher_product] = ([region.hvp(v) for v in vs], region.solve(region.reward_grad))
+            return None
+
+    results = {}
+    for product in ("analytic", "autograd"):
+        torch.manual_seed(0)
+        learner = TRPO.from_config(obs_dim=4, act_dim=3, act_low=-np.ones(3), act_high=np.ones(3), mechanisms=[Probe()],
+                                   hidden_sizes=[16, 16], activation=activation, seed=0, weight_init="torch_default",
+                                   kl_action_dims=kl_action_dims, fisher_product=product)
+        with torch.no_grad():
+            learner.actor.log_std.copy_(torch.tensor([-0.5, 0.0, 0.3]))
+        learner.nets.actor_grad_mask = (torch.arange(learner.nets.actor_params.numel()) % 5 != 0).float()
+        n = 200
+        obs = torch.randn(n, 4)
+        with torch.no_grad():
+            mean = learner.actor.mean(obs)
+        act = mean + torch.randn(n, 3)
+        batch = {"obs": obs, "act": act, "act_mean": mean, "log_std": learner.actor.log_std.detach().clone(),
+                 "logp": learner.actor.log_prob(obs, act).detach(), "adv": torch.randn(n), "adv_c": torch.randn(n)}
+        learner._actor_step(batch)
+        results[product] = learner.nets.actor_params.detach().clone()
+    for fast, reference in zip(seen["analytic"][0], seen["autograd"][0]):
+        assert torch.allclose(fast, reference, rtol=1e-5, atol=1e-7)
+    assert torch.allclose(seen["analytic"][1], seen["autograd"][1], rtol=1e-4, atol=1e-6)
+    assert torch.allclose(results["analytic"], results["autograd"], rtol=1e-4, atol=1e-6)
+
+
+def test_an_unknown_fisher_product_is_refused():
+    from safecrl.algos.trpo import TRPO
+
+    with pytest.raises(ValueError, match=r"algo.fisher_product='fast': allowed: analytic, autograd"):
+        TRPO.from_config(3, 2, -np.ones(2), np.ones(2), fisher_product="fast")

@@ -21,6 +21,7 @@ algo:
   line_search_steps: 15
   line_search_decay: 0.8
   kl_action_dims: ${conventions.algo.kl_action_dims}   # the trust region's KL over action dims: sum | mean (the paper's code)
+  fisher_product: analytic   # the conjugate gradient's Fisher-vector products: analytic (closed form, ~half the cost) | autograd (double backward: the rounding of runs before 2026-12-24)
   max_grad_norm: 40.0
   critic_l2: 1.0e-3
   log_std_init: 0.0

@@ -11,6 +11,7 @@ from torch.nn.utils import parameters_to_vector
 
 from safecrl.algos.base import OnPolicyBase
 from safecrl.algos.buffer import shuffled_minibatches
+from safecrl.algos.gaussian import GaussianFisher
 from safecrl.algos.hooks import TrustRegion
 
 
@@ -44,6 +45,10 @@ def conjugate_gradient(hvp, b: torch.Tensor, iters: int, tol: float = 1e-10) -> 
 # how the KL of the diagonal Gaussian is reduced over action dimensions: sum (the true KL, as
 # PPO's early stop uses) or mean (the paper's code and OmniSafe: an act_dim times wider region)
 KL_ACTION_DIMS = ("sum", "mean")
+# how the conjugate gradient's Fisher-vector products are computed: analytic (GaussianFisher: the
+# Fisher in closed form, about half the cost) or autograd (double backward through the KL, the
+# rounding of every run before 2026-12-24); the same mathematics
+FISHER_PRODUCTS = ("analytic", "autograd")
 
 
 class TRPO(OnPolicyBase):
@@ -51,13 +56,15 @@ class TRPO(OnPolicyBase):
 
     def __init__(self, *args, target_kl: float = 0.01, cg_iters: int = 15, cg_damping: float = 0.1,
                  line_search_steps: int = 15, line_search_decay: float = 0.8,
-                 kl_action_dims: str = "sum", **kwargs):
+                 kl_action_dims: str = "sum", fisher_product: str = "analytic", **kwargs):
         if kl_action_dims not in KL_ACTION_DIMS:
             raise ValueError(f"algo.kl_action_dims={kl_action_dims!r}: allowed: {', '.join(KL_ACTION_DIMS)}")
+        if fisher_product not in FISHER_PRODUCTS:
+            raise ValueError(f"algo.fisher_product={fisher_product!r}: allowed: {', '.join(FISHER_PRODUCTS)}")
         super().__init__(*args, **kwargs)
         self.target_kl, self.cg_iters, self.cg_damping = target_kl, cg_iters, cg_damping
         self.line_search_steps, self.line_search_decay = line_search_steps, line_search_decay
-        self.kl_action_dims = kl_action_dims
+        self.kl_action_dims, self.fisher_product = kl_action_dims, fisher_product
 
     def _optimize(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         info, extra = self._actor_step(batch)
@@ -122,6 +129,10 @@ class TRPO(OnPolicyBase):
             return {"loss_pi": -objective_old, "kl": 0.0, "step_norm": 0.0}, extra
 
         kl_gradient = {"versions": None, "flat": None}
+        # the Fisher at the current (old) parameters, where the KL and its gradient are 0: every
+        # product of this step is taken there (evaluate() puts the parameters back)
+        fisher = GaussianFisher(self.actor, batch["obs"], self.kl_action_dims) \
+            if self.fisher_product == "analytic" else None
 
         def kl_grad() -> torch.Tensor:
             """The KL's gradient with its graph, built once per parameter state and reused by every
@@ -137,7 +148,10 @@ class TRPO(OnPolicyBase):
         def hvp(v: torch.Tensor) -> torch.Tensor:
             if mask is not None:  # M H M v: conjugate gradient from a masked vector stays masked
                 v = v * mask
-            product = parameters_to_vector(torch.autograd.grad(kl_grad() @ v, params, retain_graph=True))
+            if fisher is not None:
+                product = fisher(v)
+            else:
+                product = parameters_to_vector(torch.autograd.grad(kl_grad() @ v, params, retain_graph=True))
             product = product + self.cg_damping * v
             return product if mask is None else product * mask
 
