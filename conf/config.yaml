@@ -75,6 +75,7 @@ hydra:
 
       Other commands:
         python -m safecrl.report DIRS --out DIR                tables and figures of many runs
+        python -m study report DIRS --out DIR                  the same, the paper's numbers beside (a checkout)
         python -m safecrl.metrics RUN_DIR                      recompute a run's metrics.json
         python -m safecrl.evaluate RUN_DIR [--video out.mp4]   evaluate and film a trained policy
         python -m study run NAME                               a checkout's paper study (study/): many runs
