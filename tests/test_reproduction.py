@@ -282,15 +282,16 @@ def test_each_claims_tests_are_the_vocabularys_on_known_methods():
 
 
 def test_each_claim_is_also_counted_on_the_released_seeds_at_our_seed_count():
-    """Ant's set P has one seed: the count is of released seeds on which the claim holds, read by
-    hand for CF-EWC's highest reward. HalfCheetah's set P has three: means of 3 of 5, ten of them (Safe EWC's lowest cost)."""
+    """Ant's set P at one seed (its seed 0 alone: its other seeds land over time): the count is of
+    released seeds on which the claim holds, read by hand for CF-EWC's highest reward. HalfCheetah's set P has three: means of 3 of 5, ten of them (Safe EWC's lowest cost)."""
     from itertools import combinations
 
     from study.pages import claims, released_seeds, runs_by_set
 
     seeds = released_seeds("ant")
     by_hand = sum(max(seeds, key=lambda m: seeds[m]["final"][i]) == "cf_ewc" for i in range(5))
-    text = claims(runs_by_set(ROOT / "results" / "ant_paper")["P"], "ant")
+    seed0 = {m: [r for r in runs if r.seed == 0] for m, runs in runs_by_set(ROOT / "results" / "ant_paper")["P"].items()}
+    text = claims(seed0, "ant")
     row = next(line for line in text.splitlines() if line.startswith("| CF-EWC has the highest final reward"))
     assert row.split(" | ")[2] == f"{by_hand} of 5" and "one at a time" in text.splitlines()[0]
     seeds = released_seeds("halfcheetah")
@@ -429,7 +430,8 @@ def test_attempts_table_sets_each_released_exp_replay_seed_beside_ours_at_its_vi
     from study import curves
     from study.pages import attempts_table, runs_by_set
 
-    groups = runs_by_set(ROOT / "results" / "ant_paper")["P"]
+    # seed 0 alone (the set's other seeds land over time; each adds a row of its own)
+    groups = {m: [r for r in runs if r.seed == 0] for m, runs in runs_by_set(ROOT / "results" / "ant_paper")["P"].items()}
     rows = {r[1]: r for r in (line.split(" | ") for line in attempts_table("ant", {"P": groups}).splitlines()[2:])}
     assert list(rows) == [f"released seed {s}" for s in range(5)] + ["ours, seed 0"]  # only the method without a paper row
     logs = curves.released_curves("ant", "exp_replay", attempts=True)
