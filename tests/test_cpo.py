@@ -71,6 +71,16 @@ def test_random_problems_match_the_brute_force_optimum():
     assert {INFEASIBLE, FEASIBLE_RECOVERY, PARTLY_FEASIBLE, ALL_FEASIBLE} <= seen
 
 
+def actor_batch(learner, n: int) -> dict:
+    """An epoch's batch for ``learner``'s actor step, drawn from its own policy (the KL's zero)."""
+    obs = torch.randn(n, learner.obs_dim)
+    with torch.no_grad():
+        mean = learner.actor.mean(obs)
+    act = mean + torch.randn(n, learner.act_dim)
+    return {"obs": obs, "act": act, "act_mean": mean, "log_std": learner.actor.log_std.detach().clone(),
+            "logp": learner.actor.log_prob(obs, act).detach(), "adv": torch.randn(n), "adv_c": torch.randn(n)}
+
+
 def test_the_kl_hessian_products_reuse_one_graph_and_equal_a_fresh_one_bit_for_bit():
     """TRPO builds the KL's gradient graph once per parameter state for all its Hessian-vector
     products; each product equals one from a graph built afresh, and a trial step (the line
@@ -101,13 +111,7 @@ def test_the_kl_hessian_products_reuse_one_graph_and_equal_a_fresh_one_bit_for_b
     torch.manual_seed(0)
     learner = TRPO.from_config(obs_dim=3, act_dim=2, act_low=-np.ones(2), act_high=np.ones(2), mechanisms=[Probe()],
                    hidden_sizes=[8, 8], seed=0, fisher_product="autograd")
-    n = 50
-    obs = torch.randn(n, 3)
-    with torch.no_grad():
-        mean = learner.actor.mean(obs)
-    act = mean + torch.randn(n, 2)
-    batch = {"obs": obs, "act": act, "act_mean": mean, "log_std": learner.actor.log_std.detach().clone(),
-             "logp": learner.actor.log_prob(obs, act).detach(), "adv": torch.randn(n), "adv_c": torch.randn(n)}
+    batch = actor_batch(learner, 50)
     learner._actor_step(batch)
     for when in ("before", "after"):
         for reused, fresh in seen[when]:
@@ -142,14 +146,7 @@ def test_the_analytic_fisher_products_equal_double_backward_through_the_kl(activ
         with torch.no_grad():
             learner.actor.log_std.copy_(torch.tensor([-0.5, 0.0, 0.3]))
         learner.nets.actor_grad_mask = (torch.arange(learner.nets.actor_params.numel()) % 5 != 0).float()
-        n = 200
-        obs = torch.randn(n, 4)
-        with torch.no_grad():
-            mean = learner.actor.mean(obs)
-        act = mean + torch.randn(n, 3)
-        batch = {"obs": obs, "act": act, "act_mean": mean, "log_std": learner.actor.log_std.detach().clone(),
-                 "logp": learner.actor.log_prob(obs, act).detach(), "adv": torch.randn(n), "adv_c": torch.randn(n)}
-        learner._actor_step(batch)
+        learner._actor_step(actor_batch(learner, 200))
         results[product] = learner.nets.actor_params.detach().clone()
     for fast, reference in zip(seen["analytic"][0], seen["autograd"][0]):
         assert torch.allclose(fast, reference, rtol=1e-5, atol=1e-7)

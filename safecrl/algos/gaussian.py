@@ -44,8 +44,7 @@ class GaussianFisher:
 
     def __init__(self, actor, obs: torch.Tensor, kl_action_dims: str = "sum"):
         linears = [m for m in actor.mean if isinstance(m, torch.nn.Linear)]
-        tanh = isinstance(next(m for m in actor.mean if not isinstance(m, torch.nn.Linear)), torch.nn.Tanh) \
-            if len(linears) > 1 else True
+        tanh = not any(isinstance(m, torch.nn.ReLU) for m in actor.mean)  # the activations: tanh or relu
         self.weights = [layer.weight.detach() for layer in linears]
         self.inputs, self.slopes = [obs], []  # each layer's input; each hidden activation's derivative
         with torch.no_grad():
