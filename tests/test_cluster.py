@@ -167,8 +167,12 @@ def test_two_machines_share_one_study_through_postgresql(postgres, request, tmp_
         optuna.delete_study(study_name=name, storage=storage)
     failing = ["continual_mechanism._target_=helpers.NaNLoss", "trusted_targets=[safecrl.*,helpers.*]",
                "+continual_mechanism.at_epoch=choice(0,1000)"]
+    # two sweep processes at once, as on two machines. Their sampler seeds draw at_epoch 1000, 1000, 0
+    # and 0, 1000, 0: each process completes a trial of its own, so neither depends on the other's
+    # timing (Hydra's sweeper asks the study for its best trial at the end, which fails while none
+    # has completed; seed 2 would draw 0, 0, 0 and race the other process)
     procs = [_sweep(storage, seed, tmp_path / str(seed), env, hydra_launcher, failing, wait=False)
-             for seed in (1, 2)]  # two sweep processes at once, as on two machines
+             for seed in (1, 3)]
     for proc in procs:
         output = proc.communicate(timeout=600)[0]
         assert proc.returncode == 0, output[-3000:]
