@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from safecrl.algos.compiled import compiled_step_kernel
+from safecrl.algos.fused import unpack_policy_step
 from safecrl.algos.ppo import PPO
 
 OBS, ACT = 11, 3
@@ -118,6 +119,21 @@ def test_compiled_rollout_outputs_equal_the_modules():
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
     for a, b in zip(compiled._values(obs), eager._values(obs)):
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_the_packed_policy_step_is_the_same_draw_compiled_and_eager():
+    compiled, eager = pair(hidden_sizes=[32, 32])
+    obs = torch.from_numpy(np.random.default_rng(1).normal(size=(5, OBS)).astype(np.float32))
+    torch.manual_seed(7)
+    fast = compiled.nets.policy_step(obs)
+    torch.manual_seed(7)
+    slow = eager.nets.policy_step(obs)  # FlatNetworks' eager batched pass
+    assert fast.shape == slow.shape == (5, 2 * ACT + 3)
+    torch.testing.assert_close(fast, slow, rtol=1e-5, atol=1e-5)
+    act, mean, logp, v_r, v_c = unpack_policy_step(fast, ACT)
+    torch.testing.assert_close(logp, compiled.actor.log_prob(obs, act), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(v_c, compiled.cost_critic(obs), rtol=1e-5, atol=1e-6)
+    assert not torch.equal(act, mean)  # sampled, not the mean
 
 
 def test_without_a_compiler_the_eager_step_runs_after_one_warning_line(tmp_path):

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from safecrl.algos.buffer import RolloutBuffer
-from safecrl.algos.fused import FlatNetworks
+from safecrl.algos.fused import FlatNetworks, unpack_policy_step
 from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault, TaskInfo, TaskView, UpdateStats
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer, normalize_per_step
 from safecrl.algos.settings import (EpisodeStats, Networks, Optimization, Returns, Rollout, Schedule, setting_keys,
@@ -171,8 +171,8 @@ class OnPolicyBase:
     @torch.no_grad()
     def _policy_step(self, obs_n: np.ndarray):
         obs_t = torch.from_numpy(obs_n)
-        if self.nets.compiled:  # the three networks in one batched pass (fused.py)
-            return tuple(x.numpy() for x in self.nets.policy_step(obs_t))
+        if self.nets.compiled:  # the three networks in one batched pass (fused.py), one array back
+            return unpack_policy_step(self.nets.policy_step(obs_t).numpy(), self.act_dim)
         mean = self.actor.mean(obs_t)
         act = mean + self.actor.log_std.exp() * torch.randn_like(mean)
         logp = self.actor.log_prob(obs_t, act)

@@ -53,6 +53,13 @@ def _linears(module: nn.Module) -> list[nn.Linear]:
     return [m for m in module.modules() if isinstance(m, nn.Linear)]
 
 
+def unpack_policy_step(packed, act_dim: int) -> tuple:
+    """``FlatNetworks.policy_step``'s columns as (action, mean, log-prob, reward value, cost
+    value): views, no copies (of a tensor or its NumPy array alike)."""
+    a = act_dim
+    return packed[:, :a], packed[:, a:2 * a], packed[:, 2 * a], packed[:, 2 * a + 1], packed[:, 2 * a + 2]
+
+
 class FlatNetworks:
     """Actor and critics sharing one flat parameter tensor, one flat gradient, one Adam."""
 
@@ -315,18 +322,20 @@ class FlatNetworks:
         return torch.tensor(result[:4]), ok
 
     @torch.no_grad()
-    def policy_step(self, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """(action, mean, log-prob, reward value, cost value) for a batch of normalised
-        observations, actions sampled as mean + std * noise with torch's generator. Compiled:
-        one call; eager: the batched forward and a closed-form log-prob (z is the noise)."""
-        noise = torch.randn(obs.shape[0], self.act_dim)
+    def policy_step(self, obs: torch.Tensor) -> torch.Tensor:
+        """A rollout step's policy work for a batch of normalised observations, packed in one
+        (rows, 2A + 3) tensor: the actions (mean + std * noise, noise from torch's generator),
+        the means, the log-probabilities (z is the noise) and the two critics' values
+        (``unpack_policy_step`` names them). Compiled: one call; eager: the batched forward and
+        the closed-form log-prob."""
         if self.kernel is not None:
-            return tuple(self.kernel.policy_step(self._views[0], self._views[1], self.log_std, obs,
-                                                 noise, self.activation == "tanh"))
+            return self.kernel.policy_step(self._views[0], self._views[1], self.log_std, obs,
+                                           self.activation == "tanh")
+        noise = torch.randn(obs.shape[0], self.act_dim)
         out = self._forward(obs, slice(0, 3))[-1]
         mean = out[0]
         logp = -0.5 * noise.pow(2).sum(-1) - self.log_std.sum() - 0.5 * LOG_2PI * self.act_dim
-        return mean + self.log_std.exp() * noise, mean, logp, out[1, :, 0], out[2, :, 0]
+        return torch.cat([mean + self.log_std.exp() * noise, mean, logp[:, None], out[1:, :, 0].T], 1)
 
     @torch.no_grad()
     def values(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

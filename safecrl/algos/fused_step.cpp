@@ -204,21 +204,22 @@ at::Tensor forward(std::vector<at::Tensor> weights, std::vector<at::Tensor> bias
   return h;
 }
 
-// One rollout step's policy work: actions mean + std * noise, their log-probabilities (z is
-// the noise itself), and both critics' values. Returns {act, mean, logp, value_r, value_c}.
-std::vector<at::Tensor> policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
-                                    at::Tensor log_std, at::Tensor obs, at::Tensor noise,
-                                    bool tanh_activation) {
-  at::Tensor out = forward(weights, biases, obs, tanh_activation);
-  const int64_t rows = obs.size(0), A = noise.size(1);
-  at::Tensor mean = out[0].contiguous();
-  at::Tensor act = at::empty_like(mean);
-  at::Tensor logp = at::empty({rows}, mean.options());
+// One rollout step's policy work, in one (rows, 2A + 3) tensor (one tensor to hand back to
+// Python instead of five): columns [0, A) the actions mean + std * noise, [A, 2A) the mean, 2A
+// the log-probability (z is the noise itself), 2A + 1 and 2A + 2 both critics' values. The
+// noise is drawn here from torch's default generator, the same draws as torch.randn(rows, A).
+at::Tensor policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
+                       at::Tensor log_std, at::Tensor obs, bool tanh_activation) {
+  at::Tensor out = forward(weights, biases, obs, tanh_activation).contiguous();  // (3, rows, A)
+  const int64_t rows = obs.size(0), A = log_std.size(0), width = 2 * A + 3;
+  at::Tensor noise = at::randn({rows, A}, obs.options());
+  at::Tensor packed = at::empty({rows, width}, obs.options());
   const float* ls = log_std.data_ptr<float>();
   const float* nz = noise.data_ptr<float>();
-  const float* mu = mean.data_ptr<float>();
-  float* a_ptr = act.data_ptr<float>();
-  float* lp = logp.data_ptr<float>();
+  const float* mu = out.data_ptr<float>();
+  const float* v_r = mu + rows * A;
+  const float* v_c = v_r + rows * A;
+  float* p = packed.data_ptr<float>();
   double normalizer = 0.5 * std::log(2.0 * M_PI) * A;
   std::vector<float> std_dev(A);
   for (int64_t a = 0; a < A; ++a) {
@@ -226,15 +227,19 @@ std::vector<at::Tensor> policy_step(std::vector<at::Tensor> weights, std::vector
     normalizer += ls[a];
   }
   for (int64_t r = 0; r < rows; ++r) {
+    float* row = p + r * width;
     double sq = 0.0;
     for (int64_t a = 0; a < A; ++a) {
       const float e = nz[r * A + a];
-      a_ptr[r * A + a] = mu[r * A + a] + std_dev[a] * e;
+      row[a] = mu[r * A + a] + std_dev[a] * e;
+      row[A + a] = mu[r * A + a];
       sq += static_cast<double>(e) * e;
     }
-    lp[r] = static_cast<float>(-0.5 * sq - normalizer);
+    row[2 * A] = static_cast<float>(-0.5 * sq - normalizer);
+    row[2 * A + 1] = v_r[r * A];  // a critic's value is column 0 of its padded output
+    row[2 * A + 2] = v_c[r * A];
   }
-  return {act, mean, logp, out[1].select(1, 0).contiguous(), out[2].select(1, 0).contiguous()};
+  return packed;
 }
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
