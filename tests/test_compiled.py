@@ -88,6 +88,7 @@ def test_compiled_steps_equal_eager_steps(kw, case):
 def test_compiled_critic_steps_equal_eager_and_leave_the_actor_alone(kw):
     compiled, eager = pair(hidden_sizes=[32, 32], critic_lr=1e-3, **kw)
     actor = compiled.nets.actor_params.clone()
+    compiled.nets.actor_grads.fill_(0.5)  # a gradient left there: neither computed nor overwritten
     for i in range(10):
         mb = {k: v for k, v in batch(i, 128, eager).items() if k in ("obs", "ret_r", "ret_c")}
         out_c, _ = compiled.nets.critic_step(mb)
@@ -95,6 +96,7 @@ def test_compiled_critic_steps_equal_eager_and_leave_the_actor_alone(kw):
         torch.testing.assert_close(out_c, out_e, rtol=1e-4, atol=1e-5)
     assert_same_state(compiled, eager)
     assert torch.equal(compiled.nets.actor_params, actor) and compiled.nets.steps[0] == 0
+    assert bool((compiled.nets.actor_grads == 0.5).all())
 
 
 def test_a_non_finite_compiled_step_touches_nothing():

@@ -13,8 +13,9 @@
 #include <vector>
 
 // Returns {loss_pi, loss_v, loss_c, clip_fraction, ok}; when ok is 0 nothing was changed.
-// With critics_only, the actor is left alone (its rows of act/logp/adv are not read): the
-// critics' regression step of a trust-region base (FlatNetworks.critic_gradients + step).
+// With critics_only, the actor is left alone (neither computed nor its gradient written; its
+// rows of act/logp/adv are not read): the critics' regression step of a trust-region base
+// (FlatNetworks.critic_gradients + step).
 std::vector<double> ppo_step(
     at::Tensor params, at::Tensor grads, at::Tensor exp_avg, at::Tensor exp_avg_sq,
     // per layer, views of the flat tensors: weights (3, out, in), biases (3, 1, out), and the
@@ -32,23 +33,28 @@ std::vector<double> ppo_step(
   const int64_t critic_rows = ret_r.size(0);  // own samples, or also the extra ones' targets
   const int64_t A = act_dim;
   const int64_t S = segment;
+  // the networks computed: all three, or (critics_only) the critics alone, rows 1 and 2 of the
+  // batched layers (the actor's forward and backward would be thrown away)
+  const int64_t net0 = critics_only ? 1 : 0, nets = 3 - net0;
+  const int64_t v_row = (1 - net0) * rows, c_row = (2 - net0) * rows;  // the critics' rows in out
 
   // forward: every layer's input (hidden[l]) and the output
   std::vector<at::Tensor> hidden;
-  hidden.push_back(obs.unsqueeze(0).expand({3, rows, obs.size(1)}));
+  hidden.push_back(obs.unsqueeze(0).expand({nets, rows, obs.size(1)}));
   for (int64_t l = 0; l < n_layers; ++l) {
-    at::Tensor pre = at::baddbmm(biases[l], hidden.back(), weights[l].transpose(1, 2));
+    at::Tensor pre = at::baddbmm(biases[l].narrow(0, net0, nets), hidden.back(),
+                                 weights[l].narrow(0, net0, nets).transpose(1, 2));
     if (l + 1 < n_layers) {
       if (tanh_activation) pre.tanh_(); else pre.relu_();
     }
     hidden.push_back(pre);
   }
-  at::Tensor out = hidden.back().contiguous();  // (3, rows, A)
+  at::Tensor out = hidden.back().contiguous();  // (nets, rows, A)
   hidden.pop_back();
 
   // the outputs' gradient (3, rows, A): the actor's mean in row 0, the critics' values in
   // column 0 of rows 1 and 2 (their other columns are padding and stay 0)
-  at::Tensor grad_out = at::zeros({3, rows, A}, out.options());
+  at::Tensor grad_out = at::zeros({nets, rows, A}, out.options());
   const float* o_ptr = out.data_ptr<float>();
   float* g_ptr = grad_out.data_ptr<float>();
   const float* act_ptr = act.data_ptr<float>();
@@ -87,21 +93,22 @@ std::vector<double> ppo_step(
   }
   double loss_v = 0.0, loss_c = 0.0;
   for (int64_t r = 0; r < critic_rows; ++r) {
-    const double err_v = o_ptr[(rows + r) * A] - ret_r_ptr[r];
-    const double err_c = o_ptr[(2 * rows + r) * A] - ret_c_ptr[r];
+    const double err_v = o_ptr[(v_row + r) * A] - ret_r_ptr[r];
+    const double err_c = o_ptr[(c_row + r) * A] - ret_c_ptr[r];
     loss_v += err_v * err_v;
     loss_c += err_c * err_c;
-    g_ptr[(rows + r) * A] = static_cast<float>(2.0 * err_v / critic_rows);
-    g_ptr[(2 * rows + r) * A] = static_cast<float>(2.0 * err_c / critic_rows);
+    g_ptr[(v_row + r) * A] = static_cast<float>(2.0 * err_v / critic_rows);
+    g_ptr[(c_row + r) * A] = static_cast<float>(2.0 * err_c / critic_rows);
   }
 
   // backward through the layers into the flat gradient
   at::Tensor go = grad_out;
   for (int64_t l = n_layers - 1; l >= 0; --l) {
-    weight_grads[l].copy_(at::bmm(go.transpose(1, 2), hidden[l]));
-    at::sum_out(bias_grads[l], go, {1}, true);
+    weight_grads[l].narrow(0, net0, nets).copy_(at::bmm(go.transpose(1, 2), hidden[l]));
+    at::Tensor bias_grad = bias_grads[l].narrow(0, net0, nets);
+    at::sum_out(bias_grad, go, {1}, true);
     if (l > 0) {
-      go = at::bmm(go, weights[l]);
+      go = at::bmm(go, weights[l].narrow(0, net0, nets));
       const float* h = hidden[l].data_ptr<float>();  // contiguous: made by baddbmm
       float* gp = go.data_ptr<float>();
       const int64_t count = go.numel();
