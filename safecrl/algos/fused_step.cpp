@@ -37,13 +37,14 @@ std::vector<double> ppo_step(
   // batched layers (the actor's forward and backward would be thrown away)
   const int64_t net0 = critics_only ? 1 : 0, nets = 3 - net0;
   const int64_t v_row = (1 - net0) * rows, c_row = (2 - net0) * rows;  // the critics' rows in out
+  auto computed = [&](const at::Tensor& t) { return critics_only ? t.narrow(0, 1, 2) : t; };
 
   // forward: every layer's input (hidden[l]) and the output
   std::vector<at::Tensor> hidden;
   hidden.push_back(obs.unsqueeze(0).expand({nets, rows, obs.size(1)}));
   for (int64_t l = 0; l < n_layers; ++l) {
-    at::Tensor pre = at::baddbmm(biases[l].narrow(0, net0, nets), hidden.back(),
-                                 weights[l].narrow(0, net0, nets).transpose(1, 2));
+    at::Tensor pre = at::baddbmm(computed(biases[l]), hidden.back(),
+                                 computed(weights[l]).transpose(1, 2));
     if (l + 1 < n_layers) {
       if (tanh_activation) pre.tanh_(); else pre.relu_();
     }
@@ -104,11 +105,11 @@ std::vector<double> ppo_step(
   // backward through the layers into the flat gradient
   at::Tensor go = grad_out;
   for (int64_t l = n_layers - 1; l >= 0; --l) {
-    weight_grads[l].narrow(0, net0, nets).copy_(at::bmm(go.transpose(1, 2), hidden[l]));
-    at::Tensor bias_grad = bias_grads[l].narrow(0, net0, nets);
+    computed(weight_grads[l]).copy_(at::bmm(go.transpose(1, 2), hidden[l]));
+    at::Tensor bias_grad = computed(bias_grads[l]);
     at::sum_out(bias_grad, go, {1}, true);
     if (l > 0) {
-      go = at::bmm(go, weights[l].narrow(0, net0, nets));
+      go = at::bmm(go, computed(weights[l]));
       const float* h = hidden[l].data_ptr<float>();  // contiguous: made by baddbmm
       float* gp = go.data_ptr<float>();
       const int64_t count = go.numel();
