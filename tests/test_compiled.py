@@ -138,6 +138,47 @@ def test_the_packed_policy_step_is_the_same_draw_compiled_and_eager():
     assert not torch.equal(act, mean)  # sampled, not the mean
 
 
+def _activate(values: torch.Tensor, code: int) -> torch.Tensor:
+    """The compiled forward's hidden activation of ``values`` (identity layers around it)."""
+    eye = [torch.ones(3, 1, 1), torch.ones(3, 1, 1)]
+    return compiled_step_kernel("auto").forward(eye, [torch.zeros(3, 1, 1)] * 2, values[:, None], code)[0, :, 0]
+
+
+def test_the_rational_tanh_is_tanh_to_a_few_float_ulps():
+    x = torch.linspace(-12.0, 12.0, 400_001)
+    got = _activate(x, 2).double()
+    want = torch.tanh(x.double())
+    ulp = torch.from_numpy(np.spacing(np.abs(want.float().numpy())).astype(np.float64))
+    assert ((got - want).abs() / ulp).max() <= 8  # 6.1 measured; MKL's own tanh (code 1): 0.5
+    assert ((got - want).abs() / ulp).mean() < 1.0
+    assert got.abs().max() <= 1.0 and bool((got[x >= 9] == 1.0).all())
+    special = _activate(torch.tensor([float("nan"), float("inf"), -float("inf"), 0.0]), 2)
+    assert torch.isnan(special[0]) and special[1:].tolist() == [1.0, -1.0, 0.0]
+
+
+def test_the_rational_tanh_gives_the_same_bits_in_the_vector_loop_and_the_scalar_tail():
+    x = torch.randn(4003, generator=torch.Generator().manual_seed(0)) * 4
+    whole = _activate(x, 2)  # the last three elements go through the scalar tail
+    shifted = _activate(x[3999:].clone(), 2)  # the same three first: the vector loop
+    assert torch.equal(whole[3999:], shifted)
+
+
+def test_the_rational_tanh_trains_like_atens_to_float_tolerance():
+    rational = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True, hidden_sizes=[32, 32])
+    aten = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True, hidden_sizes=[32, 32],
+                           compiled_tanh="aten")
+    assert (rational.nets._activation_code, aten.nets._activation_code) == (2, 1)
+    for i in range(10):
+        mb = batch(i, 64, aten)
+        out_r, _ = rational.nets.train_step(mb, 0.2, 0.0, None, None)
+        out_a, _ = aten.nets.train_step(mb, 0.2, 0.0, None, None)
+        torch.testing.assert_close(out_r, out_a, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(rational.nets.params, aten.nets.params, rtol=1e-4, atol=1e-5)
+    assert not torch.equal(rational.nets.params, aten.nets.params)  # another rounding, not the same bits
+    with pytest.raises(ValueError, match="algo.compiled_tanh='mkl': allowed: rational, aten"):
+        PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compiled_tanh="mkl")
+
+
 def test_without_a_compiler_the_eager_step_runs_after_one_warning_line(tmp_path):
     code = ("import logging; logging.basicConfig(); import numpy as np; "
             "from safecrl.algos.ppo import PPO; "

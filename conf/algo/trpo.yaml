@@ -38,3 +38,4 @@ algo:
   critic_l2_placement: ${conventions.algo.critic_l2_placement}   # where critic_l2 enters: after_clip (Adam's weight decay) | in_loss (clipped with the loss's gradient: the paper's code, OmniSafe)
   timeout_bootstrap: ${conventions.algo.timeout_bootstrap}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
   compile: auto           # compiled rollout inference and critic steps (C++, built once per machine) where available | true | false
+  compiled_tanh: rational # their tanh: rational (within 6 float ulps, several times cheaper) | aten (MKL's; runs before 2026-12-24)

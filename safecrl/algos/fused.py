@@ -19,7 +19,9 @@ operation, not per multiply-add, so the minibatch step is written to use few ope
   and the finite check) in one call: compiled C++ (``fused_step.cpp``, built once per machine
   into torch's extension cache, for every shape: ``safecrl/algos/compiled.py``) when ``compile``
   allows and a C++ compiler is there, else the eager path. At these sizes eager pays ~60 dispatched torch operations per
-  step; the compiled step pays a few BLAS calls and plain loops.
+  step; the compiled step pays a few BLAS calls and plain loops. Its tanh (``compiled_tanh``) is
+  a rational function within 6 float ulps of tanh, several times cheaper than ATen's (MKL's), which
+  had been a third of the step; ``aten`` keeps MKL's rounding.
 
 * ``rule_gradients`` takes any actor loss given in closed form of the actor's outputs (a
   mechanism's own surrogate: FOCOPS, CUP's projection) through the same batched pass; the
@@ -49,6 +51,10 @@ GRAD_CLIPS = ("per_network", "joint")
 # gradient is clipped with the rest. They differ only where the clip binds: there, after_clip's
 # decay outweighs the critics' clipped data gradient.
 CRITIC_L2_PLACEMENTS = ("after_clip", "in_loss")
+# the compiled step's tanh: a rational function (within a couple of float ulps, several times
+# cheaper than MKL's on these CPUs) or ATen's (MKL's vector tanh: the rounding of runs before
+# 2026-12-24, and of the eager path)
+COMPILED_TANHS = ("rational", "aten")
 def _linears(module: nn.Module) -> list[nn.Linear]:
     return [m for m in module.modules() if isinstance(m, nn.Linear)]
 
@@ -67,16 +73,20 @@ class FlatNetworks:
                  lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
                  activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
                  grad_clip: str = "per_network", critic_l2_placement: str = "after_clip",
-                 compile: bool | str = False):
+                 compile: bool | str = False, compiled_tanh: str = "rational"):
         if grad_clip not in GRAD_CLIPS:
             raise ValueError(f"algo.grad_clip={grad_clip!r}: allowed: {', '.join(GRAD_CLIPS)}")
         if critic_l2_placement not in CRITIC_L2_PLACEMENTS:
             raise ValueError(f"algo.critic_l2_placement={critic_l2_placement!r}: allowed: "
                              f"{', '.join(CRITIC_L2_PLACEMENTS)}")
+        if compiled_tanh not in COMPILED_TANHS:
+            raise ValueError(f"algo.compiled_tanh={compiled_tanh!r}: allowed: {', '.join(COMPILED_TANHS)}")
         self.grad_clip = grad_clip
         self.l2_in_loss = critic_l2_placement == "in_loss"
         self.act_dim = actor.log_std.numel()
         self.activation = activation
+        # the compiled step's activation code (fused_step.cpp's Activation)
+        self._activation_code = 0 if activation != "tanh" else (2 if compiled_tanh == "rational" else 1)
         layers = [_linears(net) for net in (actor, reward_critic, cost_critic)]
         # layer shapes of the actor; the critics match except their 1-row output layer
         shapes = [(lin.out_features, lin.in_features) for lin in layers[0]]
@@ -310,7 +320,7 @@ class FlatNetworks:
     def _compiled_step(self, samples, n, penalty_grad, clip, entropy_coef, critics_only):
         result = self.kernel.ppo_step(
             self.params, self.grads, self.exp_avg, self.exp_avg_sq, *self._views, self.segment,
-            self.act_dim, self.activation == "tanh",
+            self.act_dim, self._activation_code,
             *(samples[k].contiguous() for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")), n,
             self._no_penalty if penalty_grad is None else penalty_grad.contiguous(),
             self._no_penalty if self.actor_grad_mask is None else self.actor_grad_mask,
@@ -330,7 +340,7 @@ class FlatNetworks:
         the closed-form log-prob."""
         if self.kernel is not None:
             return self.kernel.policy_step(self._views[0], self._views[1], self.log_std, obs,
-                                           self.activation == "tanh")
+                                           self._activation_code)
         noise = torch.randn(obs.shape[0], self.act_dim)
         out = self._forward(obs, slice(0, 3))[-1]
         mean = out[0]
@@ -341,7 +351,7 @@ class FlatNetworks:
     def values(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Both critics' values for a batch of normalised observations."""
         if self.kernel is not None:
-            out = self.kernel.forward(self._views[0], self._views[1], obs, self.activation == "tanh")
+            out = self.kernel.forward(self._views[0], self._views[1], obs, self._activation_code)
         else:
             out = self._forward(obs, slice(0, 3))[-1]
         return out[1, :, 0], out[2, :, 0]

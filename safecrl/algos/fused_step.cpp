@@ -9,8 +9,68 @@
 // serves every network size and minibatch, the last partial one included.
 #include <torch/extension.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
+
+// The hidden layers' activation (in place, on the contiguous output of baddbmm): relu; tanh by
+// ATen (MKL's vector tanh); or tanh as a 13/6-degree rational function of x (Eigen's fast tanh
+// coefficients: within 6 float ulps of tanh, 0.7 on average, clamped to [-1, 1]), a plain loop the
+// compiler vectorises, several times cheaper than MKL's tanh on the CPUs measured (it was a third
+// of a minibatch step: docs/performance.md). NaN passes through (the finite check then sees it).
+enum Activation : int64_t { RELU = 0, TANH = 1, TANH_RATIONAL = 2 };
+
+// The rational tanh's numerator p (odd, divided by x) and denominator q (even), in x^2.
+#define TANH_P(v2, mul, add, c) \
+  add(mul(v2, add(mul(v2, add(mul(v2, add(mul(v2, add(mul(v2, add(mul(v2, c(-2.76076847742355e-16f)), \
+      c(2.00018790482477e-13f))), c(-8.60467152213735e-11f))), c(5.12229709037114e-08f))), \
+      c(1.48572235717979e-05f))), c(6.37261928875436e-04f))), c(4.89352455891786e-03f))
+#define TANH_Q(v2, mul, add, c) \
+  add(mul(v2, add(mul(v2, add(mul(v2, c(1.19825839466702e-06f)), c(1.18534705686654e-04f))), \
+      c(2.26843463243900e-03f))), c(4.89352518554385e-03f))
+
+static inline float mul_s(float a, float b) { return a * b; }
+static inline float add_s(float a, float b) { return a + b; }
+static inline float set_s(float a) { return a; }
+
+// One element; the vector loop below computes each lane with the same operations in the same
+// order (no fused multiply-adds), so both give the same bits. The clamps keep NaN (std::max and
+// std::min return their first argument when it is unordered, as maxps/minps their second).
+static inline float tanh_rational(float x) {
+  const float v = std::min(std::max(x, -9.0f), 9.0f);
+  const float v2 = v * v;
+  const float r = v * TANH_P(v2, mul_s, add_s, set_s) / TANH_Q(v2, mul_s, add_s, set_s);
+  return std::min(std::max(r, -1.0f), 1.0f);  // the rational overshoots 1 by an ulp near 9
+}
+
+static void tanh_rational_(float* x, int64_t n) {
+  int64_t k = 0;
+#if defined(__SSE2__)
+  const __m128 lo = _mm_set1_ps(-9.0f), hi = _mm_set1_ps(9.0f);
+  const __m128 minus_one = _mm_set1_ps(-1.0f), one = _mm_set1_ps(1.0f);
+  for (; k + 4 <= n; k += 4) {
+    const __m128 v = _mm_min_ps(hi, _mm_max_ps(lo, _mm_loadu_ps(x + k)));
+    const __m128 v2 = _mm_mul_ps(v, v);
+    const __m128 r = _mm_div_ps(_mm_mul_ps(v, TANH_P(v2, _mm_mul_ps, _mm_add_ps, _mm_set1_ps)),
+                                TANH_Q(v2, _mm_mul_ps, _mm_add_ps, _mm_set1_ps));
+    _mm_storeu_ps(x + k, _mm_min_ps(one, _mm_max_ps(minus_one, r)));
+  }
+#endif
+  for (; k < n; ++k) x[k] = tanh_rational(x[k]);
+}
+
+static void activate_(at::Tensor& h, int64_t activation) {
+  if (activation == RELU) {
+    h.relu_();
+  } else if (activation == TANH) {
+    h.tanh_();
+  } else {
+    tanh_rational_(h.data_ptr<float>(), h.numel());
+  }
+}
 
 // Returns {loss_pi, loss_v, loss_c, clip_fraction, ok}; when ok is 0 nothing was changed.
 // With critics_only, the actor is left alone (neither computed nor its gradient written; its
@@ -22,7 +82,7 @@ std::vector<double> ppo_step(
     // same views of the flat gradient
     std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
     std::vector<at::Tensor> weight_grads, std::vector<at::Tensor> bias_grads,
-    int64_t segment, int64_t act_dim, bool tanh_activation, at::Tensor obs, at::Tensor act,
+    int64_t segment, int64_t act_dim, int64_t activation, at::Tensor obs, at::Tensor act,
     at::Tensor logp, at::Tensor adv, at::Tensor ret_r, at::Tensor ret_c, int64_t n_own,
     at::Tensor penalty, at::Tensor actor_mask, double clip, double entropy_coef,
     double max_grad_norm, bool joint_clip, bool l2_in_loss, std::vector<double> lr, std::vector<double> weight_decay,
@@ -46,7 +106,7 @@ std::vector<double> ppo_step(
     at::Tensor pre = at::baddbmm(computed(biases[l]), hidden.back(),
                                  computed(weights[l]).transpose(1, 2));
     if (l + 1 < n_layers) {
-      if (tanh_activation) pre.tanh_(); else pre.relu_();
+      activate_(pre, activation);
     }
     hidden.push_back(pre);
   }
@@ -113,7 +173,7 @@ std::vector<double> ppo_step(
       const float* h = hidden[l].data_ptr<float>();  // contiguous: made by baddbmm
       float* gp = go.data_ptr<float>();
       const int64_t count = go.numel();
-      if (tanh_activation) {
+      if (activation != RELU) {  // tanh' = 1 - tanh^2, of either tanh
         for (int64_t k = 0; k < count; ++k) gp[k] *= 1.0f - h[k] * h[k];
       } else {
         for (int64_t k = 0; k < count; ++k) if (h[k] <= 0.0f) gp[k] = 0.0f;
@@ -199,14 +259,14 @@ std::vector<double> ppo_step(
 // The three networks' outputs (3, rows, A) for a batch of observations: actor means in row 0,
 // the critics' values in column 0 of rows 1 and 2.
 at::Tensor forward(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases, at::Tensor obs,
-                   bool tanh_activation) {
+                   int64_t activation) {
   at::NoGradGuard no_grad;
   const int64_t n_layers = static_cast<int64_t>(weights.size());
   at::Tensor h = obs.unsqueeze(0).expand({3, obs.size(0), obs.size(1)});
   for (int64_t l = 0; l < n_layers; ++l) {
     h = at::baddbmm(biases[l], h, weights[l].transpose(1, 2));
     if (l + 1 < n_layers) {
-      if (tanh_activation) h.tanh_(); else h.relu_();
+      activate_(h, activation);
     }
   }
   return h;
@@ -217,8 +277,8 @@ at::Tensor forward(std::vector<at::Tensor> weights, std::vector<at::Tensor> bias
 // the log-probability (z is the noise itself), 2A + 1 and 2A + 2 both critics' values. The
 // noise is drawn here from torch's default generator, the same draws as torch.randn(rows, A).
 at::Tensor policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
-                       at::Tensor log_std, at::Tensor obs, bool tanh_activation) {
-  at::Tensor out = forward(weights, biases, obs, tanh_activation).contiguous();  // (3, rows, A)
+                       at::Tensor log_std, at::Tensor obs, int64_t activation) {
+  at::Tensor out = forward(weights, biases, obs, activation).contiguous();  // (3, rows, A)
   const int64_t rows = obs.size(0), A = log_std.size(0), width = 2 * A + 3;
   at::Tensor noise = at::randn({rows, A}, obs.options());
   at::Tensor packed = at::empty({rows, width}, obs.options());

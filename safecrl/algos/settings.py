@@ -45,7 +45,8 @@ class Networks:
 @dataclass(frozen=True)
 class Optimization:
     """The one Adam over the three networks: learning rates and their schedule, the critics' L2
-    term and where it enters, the gradient clip; ``compile``: the compiled minibatch step."""
+    term and where it enters, the gradient clip; ``compile``: the compiled minibatch step, and
+    ``compiled_tanh`` its tanh (fused.py)."""
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
     lr_schedule: str = "constant"
@@ -55,6 +56,7 @@ class Optimization:
     max_grad_norm: float = 40.0
     grad_clip: str = "per_network"
     compile: bool | str = False
+    compiled_tanh: str = "rational"
 
 
 @dataclass(frozen=True)
