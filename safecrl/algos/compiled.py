@@ -19,7 +19,7 @@ log = logging.getLogger("safecrl")
 
 COMPILE_MODES = ("auto", True, False)
 _SOURCE = Path(__file__).with_name("fused_step.cpp")
-_CFLAGS = ["-O3"]
+_CFLAGS = ["-O3", "-fno-math-errno"]  # errno-free sqrt: the Adam loop vectorises, the same bits
 _extension = None  # the built extension; False once building failed in this process
 
 
