@@ -51,10 +51,12 @@ GRAD_CLIPS = ("per_network", "joint")
 # gradient is clipped with the rest. They differ only where the clip binds: there, after_clip's
 # decay outweighs the critics' clipped data gradient.
 CRITIC_L2_PLACEMENTS = ("after_clip", "in_loss")
-# the compiled step's tanh: a rational function (within a couple of float ulps, several times
-# cheaper than MKL's on these CPUs) or ATen's (MKL's vector tanh: the rounding of runs before
-# 2026-12-24, and of the eager path)
+# the compiled step's tanh: a rational function (within 6 float ulps, several times cheaper than
+# MKL's on these CPUs) or ATen's (MKL's vector tanh: the rounding of runs before 2026-12-24, and
+# of the eager path)
 COMPILED_TANHS = ("rational", "aten")
+
+
 def _linears(module: nn.Module) -> list[nn.Linear]:
     return [m for m in module.modules() if isinstance(m, nn.Linear)]
 
@@ -386,7 +388,7 @@ class FlatNetworks:
         grad = z * inv_std  # d log pi / d mean, per sample
         w = weights.unsqueeze(1)
         for layer in range(len(self.layers) - 1, -1, -1):
-            (weight, _), (out_f, in_f) = self.layers[layer], self.shapes[layer]
+            (weight, _), (out_f, _) = self.layers[layer], self.shapes[layer]
             w_off, b_off = self.offsets[layer]
             g2 = w * grad * grad
             fisher[w_off:b_off] = (g2.T @ (hidden[layer] * hidden[layer])).reshape(-1)

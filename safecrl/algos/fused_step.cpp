@@ -18,9 +18,9 @@
 
 // The hidden layers' activation (in place, on the contiguous output of baddbmm): relu; tanh by
 // ATen (MKL's vector tanh); or tanh as a 13/6-degree rational function of x (Eigen's fast tanh
-// coefficients: within 6 float ulps of tanh, 0.7 on average, clamped to [-1, 1]), a plain loop the
-// compiler vectorises, several times cheaper than MKL's tanh on the CPUs measured (it was a third
-// of a minibatch step: docs/performance.md). NaN passes through (the finite check then sees it).
+// coefficients: within 6 float ulps of tanh, 0.7 on average, clamped to [-1, 1]), four lanes at a
+// time with SSE, several times cheaper than MKL's tanh on the CPUs measured (it was a third of a
+// minibatch step: docs/performance.md). NaN passes through (the finite check then sees it).
 enum Activation : int64_t { RELU = 0, TANH = 1, TANH_RATIONAL = 2 };
 
 // The rational tanh's numerator p (odd, divided by x) and denominator q (even), in x^2.
