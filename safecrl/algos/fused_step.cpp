@@ -113,8 +113,8 @@ std::vector<double> ppo_step(
   at::Tensor out = hidden.back().contiguous();  // (nets, rows, A)
   hidden.pop_back();
 
-  // the outputs' gradient (3, rows, A): the actor's mean in row 0, the critics' values in
-  // column 0 of rows 1 and 2 (their other columns are padding and stay 0)
+  // the outputs' gradient (nets, rows, A): the actor's mean in row 0 (when computed), the
+  // critics' values in column 0 of their rows (their other columns are padding and stay 0)
   at::Tensor grad_out = at::zeros({nets, rows, A}, out.options());
   const float* o_ptr = out.data_ptr<float>();
   float* g_ptr = grad_out.data_ptr<float>();
