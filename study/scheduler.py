@@ -8,6 +8,7 @@ import gzip
 import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -254,6 +255,45 @@ def _lines(path: Path, until_step: int, drop: tuple[str, ...] = ("steps_per_s",)
     return [",".join(r[i] for i in keep) for r in [rows[0], *body]]
 
 
+def epoch_means(episodes: Path, epoch_ends: list[int], column: str) -> list[float | None]:
+    """The mean of ``column`` over the episodes that ended in each epoch (``epoch_ends``: the
+    global steps at which the epochs' updates ran); None for an epoch in which none ended."""
+    lines = _lines(episodes, epoch_ends[-1] if epoch_ends else 0)
+    at = lines[0].split(",").index(column)
+    sums, counts = [0.0] * len(epoch_ends), [0] * len(epoch_ends)
+    for line in lines[1:]:
+        row = line.split(",")
+        epoch = next(i for i, end in enumerate(epoch_ends) if int(float(row[0])) <= end)
+        sums[epoch] += float(row[at])
+        counts[epoch] += 1
+    return [s / n if n else None for s, n in zip(sums, counts)]
+
+
+def seed_spread(ours: Path, seeds: list[Path], epoch_ends: list[int]) -> dict:
+    """Where a rerun that is not byte-identical stands among the committed seeds, epoch by epoch:
+    how many of its per-epoch mean returns and costs lie inside the seeds' range, and the median
+    distance from the seeds' mean in their standard deviations. The test for "the same
+    computation, other rounding" when bit-exactness cannot hold (another CPU, a proven
+    floating-point reordering): a different computation drifts outside as training goes on."""
+    result = {"seeds": [p.parent.name for p in seeds]}
+    for column in ("return", "cost"):
+        mine = epoch_means(ours, epoch_ends, column)
+        theirs = [epoch_means(p, epoch_ends, column) for p in seeds]
+        inside, distances = 0, []
+        for epoch, value in enumerate(mine):
+            values = [t[epoch] for t in theirs if t[epoch] is not None]
+            if value is None or not values:
+                continue
+            inside += min(values) <= value <= max(values)
+            std = statistics.stdev(values) if len(values) > 1 else 0.0
+            if std > 0:
+                distances.append(abs(value - statistics.fmean(values)) / std)
+        result[column] = {"ours": [None if v is None else round(v, 3) for v in mine],
+                          "inside_range": inside, "epochs": len(mine),
+                          "median_abs_z": round(statistics.median(distances), 2) if distances else None}
+    return result
+
+
 def check_run(run: StudyRun, epochs: int, workdir: Path) -> dict:
     """Train the first ``epochs`` epochs of ``run`` from this checkout as the study would, and
     compare its episodes and updates with the committed results, line by line."""
@@ -284,6 +324,9 @@ def check_run(run: StudyRun, epochs: int, workdir: Path) -> dict:
         result[name] = {"lines": len(ours) - 1, "identical": first is None,
                         "first_difference": None if first is None else {"ours": ours[first] if first < len(ours) else None,
                                                                         "committed": theirs[first] if first < len(theirs) else None}}
+    if not result["episodes.csv"]["identical"]:
+        result["spread"] = seed_spread(run_dir / "episodes.csv", sorted(committed.parent.glob("seed*/episodes.csv.gz")),
+                                       [int(line.split(",")[0]) for line in mine[1:]])
     info = committed / "run_info.json"
     result["committed_cpu_flags"] = json.loads(info.read_text()).get("platform", {}).get("cpu_vector_flags") \
         if info.exists() else None

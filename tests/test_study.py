@@ -257,3 +257,30 @@ def test_runs_from_a_pinned_checkout_record_its_commit_and_land_in_another_check
 
     missing = study(work, "run", "tiny.yaml", "--results", str(tmp_path / "nowhere"))
     assert missing.returncode != 0 and "--results" in missing.stderr and "no such directory" in missing.stderr
+
+
+def test_a_rerun_that_differs_is_placed_among_the_committed_seeds_epoch_by_epoch(tmp_path):
+    from study.scheduler import epoch_means, seed_spread
+
+    header = "global_step,task_index,task,visit,return,cost,length,success,cut,env_index\n"
+
+    def episodes(name, rows):  # (step, return, cost) per episode
+        path = tmp_path / name / "episodes.csv.gz"
+        path.parent.mkdir()
+        path.write_bytes(gzip.compress((header + "".join(
+            f"{step},0,nominal,0,{ret},{cost},1000,,0,0\n" for step, ret, cost in rows)).encode()))
+        return path
+
+    ends = [100, 200, 300]  # three epochs; an episode at step 350 lies past the rerun's last update
+    seeds = [episodes("seed0", [(50, 1, 0), (90, 3, 2), (150, 10, 0), (250, 20, 5), (350, 99, 9)]),
+             episodes("seed1", [(60, 4, 1), (160, 14, 1), (260, 30, 3)]),
+             episodes("seed2", [(70, 0, 0), (170, 12, 0), (270, 40, 1)])]
+    assert epoch_means(seeds[0], ends, "return") == [2.0, 10.0, 20.0]
+    ours = episodes("rerun", [(80, 3, 0.5), (180, 100, 0), (280, 25, 4)])
+    spread = seed_spread(ours, seeds, ends)
+    assert spread["seeds"] == ["seed0", "seed1", "seed2"]
+    # returns: 3 in [0, 4]; 100 outside [10, 14]; 25 in [20, 40]
+    assert spread["return"]["inside_range"] == 2 and spread["return"]["epochs"] == 3
+    # |z| per epoch: (3-2)/2 = 0.5; (100-12)/2 = 44; (25-30)/10 = 0.5 -> median 0.5
+    assert spread["return"]["median_abs_z"] == 0.5
+    assert spread["cost"]["ours"] == [0.5, 0.0, 4.0] and spread["cost"]["inside_range"] == 3
