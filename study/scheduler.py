@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import scipy.stats
 
 from study import spec as study_spec
 from study.export import CODE_VERSION, _record_segment, publish, uncommitted
@@ -269,28 +270,41 @@ def epoch_means(episodes: Path, epoch_ends: list[int], column: str) -> list[floa
     return [s / n if n else None for s, n in zip(sums, counts)]
 
 
+def _placement(mine: list[float | None], theirs: list[list[float | None]]) -> tuple[int, list[float]]:
+    """How many of ``mine``'s epochs lie inside ``theirs``' range, and each epoch's |z| among them."""
+    inside, distances = 0, []
+    for epoch, value in enumerate(mine):
+        values = [t[epoch] for t in theirs if t[epoch] is not None]
+        if value is None or not values:
+            continue
+        inside += min(values) <= value <= max(values)
+        std = statistics.stdev(values) if len(values) > 1 else 0.0
+        if std > 0:
+            distances.append(abs(value - statistics.fmean(values)) / std)
+    return inside, distances
+
+
 def seed_spread(ours: Path, seeds: list[Path], epoch_ends: list[int]) -> dict:
     """Where a rerun that is not byte-identical stands among the committed seeds, epoch by epoch:
     how many of its per-epoch mean returns and costs lie inside the seeds' range, and the median
-    distance from the seeds' mean in their standard deviations. The test for "the same
-    computation, other rounding" when bit-exactness cannot hold (another CPU, a proven
-    floating-point reordering): a different computation drifts outside as training goes on."""
+    distance from the seeds' mean in their standard deviations; beside them what one more seed
+    of the same computation gives (an independent draw among n: inside their range with chance
+    (n-1)/(n+1); its |z| is |t_(n-1)| * sqrt(1 + 1/n)). The test for "the same computation,
+    other rounding" where bit-exactness cannot hold (another CPU, a proven floating-point
+    reordering): a rerun of the same computation places like one more seed."""
     result = {"seeds": [p.parent.name for p in seeds]}
     for column in ("return", "cost"):
         mine = epoch_means(ours, epoch_ends, column)
         theirs = [epoch_means(p, epoch_ends, column) for p in seeds]
-        inside, distances = 0, []
-        for epoch, value in enumerate(mine):
-            values = [t[epoch] for t in theirs if t[epoch] is not None]
-            if value is None or not values:
-                continue
-            inside += min(values) <= value <= max(values)
-            std = statistics.stdev(values) if len(values) > 1 else 0.0
-            if std > 0:
-                distances.append(abs(value - statistics.fmean(values)) / std)
+        inside, distances = _placement(mine, theirs)
         result[column] = {"ours": [None if v is None else round(v, 3) for v in mine],
                           "inside_range": inside, "epochs": len(mine),
                           "median_abs_z": round(statistics.median(distances), 2) if distances else None}
+        n = len([t for t in theirs if any(v is not None for v in t)])
+        if n >= 2:  # what one more seed of the same computation gives (independent draws)
+            result[column]["chance_inside"] = round((n - 1) / (n + 1), 3)
+            result[column]["chance_median_abs_z"] = round(float(
+                (1 + 1 / n) ** 0.5 * scipy.stats.t.ppf(0.75, n - 1)), 2)
     return result
 
 

@@ -284,3 +284,5 @@ def test_a_rerun_that_differs_is_placed_among_the_committed_seeds_epoch_by_epoch
     # |z| per epoch: (3-2)/2 = 0.5; (100-12)/2 = 44; (25-30)/10 = 0.5 -> median 0.5
     assert spread["return"]["median_abs_z"] == 0.5
     assert spread["cost"]["ours"] == [0.5, 0.0, 4.0] and spread["cost"]["inside_range"] == 3
+    # one more seed among three: inside their range with chance 2/4; median |z| = t_2's 75% point * sqrt(4/3)
+    assert spread["return"]["chance_inside"] == 0.5 and spread["return"]["chance_median_abs_z"] == 0.94
