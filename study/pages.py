@@ -847,8 +847,8 @@ _UPDATE_ROWS = (("update_iters_done", "passes", "passes per epoch", "mean", lamb
 
 
 def updates_table(sets: dict[str, dict[str, list[Run]]], name: str, env: str) -> str:
-    """One run's updates beside the released seeds', visit by visit (``name``: SET/algo, its first
-    seed, or SET/algo/seedK): passes per epoch, KL per epoch and Lagrange multiplier (means over
+    """Our runs' updates beside the released seeds', visit by visit (``name``: SET/algo, all its
+    seeds, shown as their range, or SET/algo/seedK): passes per epoch, KL per epoch and Lagrange multiplier (means over
     the visit's epochs) and the learning rate at the visit's last epoch, as each code logs them
     (``updates.csv``; the released ``Train/StopIter``, ``Train/KL``, ``Train/LR`` and
     ``Train/LagragianMultiplier``: ``curves.released_updates``). A row is left out where either
@@ -860,10 +860,10 @@ def updates_table(sets: dict[str, dict[str, list[Run]]], name: str, env: str) ->
     released = curves.released_updates(env, algo)
     if not runs or not released:
         return "(no finished run of this set yet)\n" if not runs else f"(the released logs hold no {algo})\n"
-    ours = read_csv(log_path(runs[0].path, "updates.csv"))
+    ours = [read_csv(log_path(run.path, "updates.csv")) for run in runs]
     epochs_per_task = curves.RELEASED_SEQUENCES[env][1]
-    ours_visit = ours["task_index"]  # the position in the task sequence: the visit
-    visits = sorted(set(ours_visit.unique()) & set.union(*(set(log.index // epochs_per_task) for log in released.values())))
+    visits = sorted(set(ours[0]["task_index"].unique())  # task_index: the position in the sequence, the visit
+                    & set.union(*(set(log.index // epochs_per_task) for log in released.values())))
 
     def summary(values: pd.Series, visit_of: pd.Series, how: str) -> dict[int, float]:
         grouped = values.groupby(visit_of.to_numpy())
@@ -872,19 +872,23 @@ def updates_table(sets: dict[str, dict[str, list[Run]]], name: str, env: str) ->
     header = "| visit | " + " | ".join(f"{v + 1} ({runs[0].tasks[v]})" if v < len(runs[0].tasks) else str(v + 1)
                                      for v in visits) + " |"
     lines = [header, "|---" * (len(visits) + 1) + "|"]
+    def ranges(summaries: list[dict[int, float]], fmt) -> str:
+        cells = []
+        for v in visits:
+            values = [t[v] for t in summaries if v in t]
+            low, high = fmt(min(values)), fmt(max(values))
+            cells.append(low if low == high else f"{low} to {high}")
+        return " | ".join(cells)
+
+    ours_label = "ours" if len(runs) == 1 else f"our seeds ({', '.join(str(r.seed) for r in runs)})"
     for ours_column, released_column, label, how, fmt in _UPDATE_ROWS:
         logged = [log[released_column] for log in released.values() if log[released_column].notna().any()]
-        if ours_column not in ours or not logged:
+        if ours_column not in ours[0] or not logged:
             continue
-        mine = summary(ours[ours_column], ours_visit, how)
+        mine = [summary(log[ours_column], log["task_index"], how) for log in ours]
         theirs = [summary(log.dropna(), pd.Series(log.dropna().index // epochs_per_task), how) for log in logged]
-        lines.append(f"| {label}: ours | " + " | ".join(fmt(mine[v]) for v in visits) + " |")
-        ranges = []
-        for v in visits:
-            values = [t[v] for t in theirs if v in t]
-            low, high = fmt(min(values)), fmt(max(values))
-            ranges.append(low if low == high else f"{low} to {high}")
-        lines.append(f"| {label}: released seeds | " + " | ".join(ranges) + " |")
+        lines.append(f"| {label}: {ours_label} | {ranges(mine, fmt)} |")
+        lines.append(f"| {label}: released seeds | {ranges(theirs, fmt)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -65,15 +65,24 @@ def test_the_updates_table_sets_each_visits_means_beside_the_released_seeds_rang
     from study.pages import runs_by_set, updates_table
 
     sets = runs_by_set(ROOT / "results" / "ant_paper")
-    text = updates_table(sets, "P/ppo_lag", "ant")
+    text = updates_table(sets, "P/ppo_lag/seed0", "ant")
     rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in text.splitlines()[2:]}
-    ours = pd.read_csv(sets["P"]["ppo_lag"][0].path / "updates.csv.gz")
+    seed0 = next(r for r in sets["P"]["ppo_lag"] if r.seed == 0)
+    ours = pd.read_csv(seed0.path / "updates.csv.gz")
     assert rows["KL per epoch: ours"][1] == f"{ours['kl'].iloc[50:100].mean():.4f}"
     released = [log["kl"].loc[50:99].mean() for log in curves.released_updates("ant", "ppo_lag").values()]
     assert rows["KL per epoch: released seeds"][1] == f"{min(released):.4f} to {max(released):.4f}"
     assert rows["rate at the visit's end: ours"][-1] == "0" and len(rows["passes per epoch: ours"]) == 8
     assert "Lagrange multiplier: ours" in rows
-    assert "Lagrange multiplier: ours" not in updates_table(sets, "P/ppo", "ant")
+    assert "Lagrange multiplier: ours" not in updates_table(sets, "P/ppo/seed0", "ant")
+
+    # all of a set's seeds: their range, beside the released seeds'
+    runs = sorted(sets["P"]["ppo_lag"], key=lambda r: r.seed)
+    label = f"our seeds ({', '.join(str(r.seed) for r in runs)})"
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+            for line in updates_table(sets, "P/ppo_lag", "ant").splitlines()[2:]}
+    kl = [pd.read_csv(r.path / "updates.csv.gz")["kl"].iloc[50:100].mean() for r in runs]
+    assert len(runs) >= 2 and rows[f"KL per epoch: {label}"][1] == f"{min(kl):.4f} to {max(kl):.4f}"
 
 
 def test_the_sweep_section_draws_its_trials_and_links_the_figure(tmp_path):
