@@ -41,7 +41,7 @@ document (e.g. ``docs/reproduction.md``) and its figures:
   curve distance against the released code's own seed-to-seed distance, and the nearest
   released method of each (``study.curves``);
 - ``{{outside SET}}``: what the set's analysis must account for: every cell beyond 2 paper
-  stds, overall and by task, and every curve distance ratio above 1.5;
+  stds, overall and by task, and every curve distance ratio above 1.25;
 - ``{{runs}}``: every run's start date, wall time, training time and speed, and peak memory.
 
 The same command rebuilds the same text from the same results (``tests/test_reproduction.py``
@@ -305,7 +305,7 @@ def per_task_table(env: str, groups: dict[str, list[Run]]) -> str:
             f"\n{within} of these {counted} per-task cells lie within 2 of the paper's stds.\n")
 
 
-RATIO_WELL_ABOVE = 1.5  # a curve distance ratio the analysis must account for
+RATIO_WELL_ABOVE = 1.25  # a curve distance ratio the analysis must account for
 
 
 def outside_table(env: str, groups: dict[str, list[Run]]) -> str:
