@@ -93,6 +93,9 @@ def main(argv=None) -> None:
         if name == "check":
             p.add_argument("--only", required=True, help="comma-separated run keys (P/ppo/seed0) to check")
             p.add_argument("--epochs", type=int, default=2, help="epochs to rerun (default 2)")
+            p.add_argument("--with", dest="extra", action="append", default=[], metavar="KEY=VALUE",
+                           help="an override added to each rerun, e.g. algo.compiled_tanh=aten: does this "
+                                "checkout with a floating-point-order change switched back give the committed bytes?")
         if name == "run":
             p.add_argument("--jobs", type=int, help="runs at a time (here: one core each, default 2; "
                                                     "on Slurm: jobs queued at once, default all)")
@@ -130,7 +133,7 @@ def main(argv=None) -> None:
         same = True
         with tempfile.TemporaryDirectory() as tmp:
             for run in chosen:
-                result = check_run(run, args.epochs, Path(tmp))
+                result = check_run(run, args.epochs, Path(tmp), args.extra)
                 print(json.dumps(result), flush=True)
                 same &= result["updates.csv"]["identical"] and result["episodes.csv"]["identical"]
         sys.exit(0 if same else 1)

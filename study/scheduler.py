@@ -308,14 +308,15 @@ def seed_spread(ours: Path, seeds: list[Path], epoch_ends: list[int]) -> dict:
     return result
 
 
-def check_run(run: StudyRun, epochs: int, workdir: Path) -> dict:
-    """Train the first ``epochs`` epochs of ``run`` from this checkout as the study would, and
-    compare its episodes and updates with the committed results, line by line."""
+def check_run(run: StudyRun, epochs: int, workdir: Path, extra: list[str] = ()) -> dict:
+    """Train the first ``epochs`` epochs of ``run`` from this checkout as the study would (plus
+    the overrides ``extra``), and compare its episodes and updates with the committed results,
+    line by line."""
     committed = run.results_dir
     if not (committed / "updates.csv.gz").exists():
         raise SystemExit(f"study: check {run.key}: no committed results in {committed}")
     run_dir = workdir / run.key
-    proc = subprocess.Popen([sys.executable, "-m", "safecrl", *run.overrides, f"hydra.run.dir={run_dir}"],
+    proc = subprocess.Popen([sys.executable, "-m", "safecrl", *run.overrides, *extra, f"hydra.run.dir={run_dir}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     updates = run_dir / "updates.csv"
     stopped = False
@@ -329,7 +330,7 @@ def check_run(run: StudyRun, epochs: int, workdir: Path) -> dict:
         raise SystemExit(f"study: check {run.key}: the run failed: {proc.stderr.read()[-2000:]}")
     mine = _lines(updates, 10**12)
     until = int(mine[-1].split(",")[0]) if len(mine) > 1 else 0
-    result = {"run": run.key, "epochs": len(mine) - 1, "until_step": until}
+    result = {"run": run.key, **({"with": list(extra)} if extra else {}), "epochs": len(mine) - 1, "until_step": until}
     for name in ("updates.csv", "episodes.csv"):
         ours, theirs = _lines(run_dir / name, until), _lines(committed / f"{name}.gz", until)
         first = next((i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b), None)

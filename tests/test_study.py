@@ -91,6 +91,19 @@ def test_a_killed_study_continues_exactly_and_exports_its_results(tmp_path):
     assert status.stdout.count(" finished ") == 3 and status.stdout.count("exported") == 3
     assert "tiny: 3 finished" in status.stdout
 
+    # this checkout is the committed computation: its rerun of the first epochs gives the same
+    # bytes, and with a changed number it does not, and is placed among the committed seeds
+    same = study(tmp_path, "check", "tiny.yaml", "--only", "A/ppo_lag/seed0", "--epochs", "2")
+    assert same.returncode == 0, same.stdout + same.stderr
+    checked = json.loads(same.stdout)
+    assert checked["updates.csv"]["identical"] and checked["updates.csv"]["lines"] >= 2  # stopped at an epoch's end
+    assert checked["episodes.csv"]["identical"] and "spread" not in checked
+    other = study(tmp_path, "check", "tiny.yaml", "--only", "A/ppo_lag/seed0", "--with", "algo.update_iters=1")
+    assert other.returncode == 1, other.stdout + other.stderr
+    differs = json.loads(other.stdout)
+    assert differs["with"] == ["algo.update_iters=1"] and not differs["updates.csv"]["identical"]
+    assert differs["spread"]["seeds"] == ["seed0"] and differs["spread"]["return"]["epochs"] >= 2
+
     # a new machine keeps only what is committed: results without run directories are done
     shutil.rmtree(tmp_path / "study_runs")
     fresh = study(tmp_path, "run", "tiny.yaml")
