@@ -1,0 +1,11 @@
+- env=ant
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=exp_replay
+- seed=2
+- conventions=paper_code
+- env.healthy_reward_at_fall=false
+- algo.critic_l2_placement=after_clip
+- conventions.replay.stored_advantage=epoch
+- num_envs=1
