@@ -306,7 +306,8 @@ def test_each_claim_is_also_counted_on_the_released_seeds_at_our_seed_count():
     seeds = released_seeds("halfcheetah")
     means = [{m: sum(seeds[m]["total_cost"][i] for i in c) / 3 for m in seeds} for c in combinations(range(5), 3)]
     by_hand = sum(min(cost, key=cost.get) == "safe_ewc" for cost in means)
-    text = claims(runs_by_set(RESULTS)["P"])
+    first_three = {m: [r for r in runs if r.seed < 3] for m, runs in runs_by_set(RESULTS)["P"].items()}
+    text = claims(first_three)
     row = next(line for line in text.splitlines() if line.startswith("| Safe EWC has the lowest total cost"))
     assert row.split(" | ")[2] == f"{by_hand} of 10" and 0 < by_hand < 10 and "means of 3" in text.splitlines()[0]
 
@@ -338,7 +339,7 @@ def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_append
     groups = runs_by_set(RESULTS)["P"]
     text = per_task_table("halfcheetah", groups)
     row = next(line for line in text.splitlines() if line.startswith("| PPO | nominal |")).split(" | ")
-    mine = sum(r.metrics["per_task"]["nominal"]["final_return_paper_unit"] for r in groups["ppo"]) / 3
+    mine = sum(r.metrics["per_task"]["nominal"]["final_return_paper_unit"] for r in groups["ppo"]) / len(groups["ppo"])
     paper = paper_results()["per_task"]["halfcheetah"]["final"]["ppo"]["nominal"]
     assert row[2] == f"{paper[0]:.1f} ± {paper[1]:.1f}" and row[3] == f"{mine:.1f}"
     assert row[4] == f"{(mine - paper[0]) / paper[1]:+.2f} {'✓' if abs(mine - paper[0]) <= 2 * paper[1] else '✗'}"
@@ -349,7 +350,7 @@ def test_per_task_cells_are_the_seed_mean_of_each_runs_metrics_beside_the_append
 
 def test_the_outside_list_holds_every_cell_the_tables_mark_and_every_ratio_above_its_bar():
     """HalfCheetah's set S: each ✗ of the overall and per-task tables is one row of the list, each
-    method whose curve distance ratio passes 1.5 one more, and nothing else is."""
+    method whose curve distance ratio passes RATIO_WELL_ABOVE one more, and nothing else is."""
     from study import curves
     from study.paper import DISPLAY
     from study.pages import RATIO_WELL_ABOVE, outside_table, per_task_table, runs_by_set, wide_table
@@ -379,9 +380,9 @@ def test_table4_sets_each_location_beside_the_papers_row():
     sets = runs_by_set(RESULTS)
     rows = [line.split(" | ") for line in table4(sets, ["L/P"]).splitlines()[2:]]
     assert rows[0][:3] == ["| L", "loss", "2"] and rows[0][3] == "2036.6 ± 555.9"  # the paper's "Loss Function" row
-    assert rows[1][:3] == ["| P", "reward", "3"] and rows[1][3] == "1631.3 ± 240.6"
     safe_ewc = [r.metrics["overall"]["final_return_paper_unit"] for r in sets["P"]["safe_ewc"]]
-    assert rows[1][4].startswith(f"{sum(safe_ewc) / 3:.1f} ± ")
+    assert rows[1][:3] == ["| P", "reward", str(len(safe_ewc))] and rows[1][3] == "1631.3 ± 240.6"
+    assert rows[1][4].startswith(f"{sum(safe_ewc) / len(safe_ewc):.1f} ± ")
 
 
 @pytest.mark.parametrize("n_ours", [1, 3])
