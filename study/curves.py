@@ -20,10 +20,11 @@ is set against the released code's own re-runs at the same number of seeds n:
 - ours: d(mean of our n seeds, mean of the released seeds the paper used, 0-4);
 - reference: where the released logs hold seeds beyond the paper's (HalfCheetah's 5-9), d(mean
   of n of them, mean of seeds 0-4) over every such choice of n seeds: like with like. Elsewhere,
-  d(mean of n seeds, mean of the other 5 - n) over every choice of n of the 5, times
-  sqrt((1/n + 1/5) / (1/n + 1/(5 - n))): the other mean, of fewer seeds, is noisier than the
-  5-seed mean ours is set against, and where seeds differ by independent noise the squared
-  distance between a mean of n and a mean of m seeds grows as 1/n + 1/m.
+  d(mean of k seeds, mean of the other 5 - k) over every choice of k of the 5, with k = n, or 4
+  (leave one out) once n reaches 5, times sqrt((1/n + 1/5) / (1/k + 1/(5 - k))): the two
+  released means, of fewer seeds, are noisier than our n-seed mean and the 5-seed mean ours is
+  set against, and where seeds differ by independent noise the squared distance between a mean
+  of n and a mean of m seeds grows as 1/n + 1/m.
 
 The ratio ours / mean reference near 1: we differ from the paper's runs no more than its own
 re-runs do; well above 1: a difference to explain.
@@ -170,12 +171,13 @@ def reference_distances(benchmark: str, algo: str, n: int) -> list[float]:
         target = mean_curve([curves[s] for s in paper])
         return [distance(mean_curve([curves[s] for s in pick]), target, benchmark)
                 for pick in itertools.combinations(extra, n)]
-    if len(paper) <= n:
+    k = min(n, len(paper) - 1)  # as many as n of them, or all but one: leave-one-out
+    if k < 1:
         return []
-    like = math.sqrt((1 / n + 1 / len(paper)) / (1 / n + 1 / (len(paper) - n)))
+    like = math.sqrt((1 / n + 1 / len(paper)) / (1 / k + 1 / (len(paper) - k)))
     return [like * distance(mean_curve([curves[s] for s in pick]),
                             mean_curve([curves[s] for s in paper if s not in pick]), benchmark)
-            for pick in itertools.combinations(paper, n)]
+            for pick in itertools.combinations(paper, k)]
 
 
 def _paper_mean(benchmark: str, algo: str) -> pd.DataFrame | None:

@@ -91,6 +91,12 @@ def test_reference_distances_compare_like_with_like():
     others = sum(ant[s] for s in range(1, 5)) / 4
     like = math.sqrt((1 + 1 / 5) / (1 + 1 / 4))
     assert len(refs) == 5 and refs[0] == pytest.approx(like * curves.distance(ant[0], others, "ant"))
+    # five of ours against the five released: no split of five gives two means of five, so four
+    # against the one left out, scaled to a 5-against-5 comparison
+    refs = curves.reference_distances("ant", "ppo", 5)
+    like = math.sqrt((1 / 5 + 1 / 5) / (1 / 4 + 1))
+    first_four = sum(ant[s] for s in range(4)) / 4
+    assert len(refs) == 5 and refs[0] == pytest.approx(like * curves.distance(first_four, ant[4], "ant"))
 
 
 def test_a_released_seed_sits_near_its_methods_own_noise_and_a_shifted_one_does_not():
@@ -113,7 +119,9 @@ def test_set_p_methods_are_nearest_their_own_released_method_or_one_it_cannot_be
         assert near.loc[algo, "match"] == "same", algo
     assert near.loc["ppo", "match"] == "within released noise"  # PPO's nearest is CF-EWC (PPO in the released code)
     dist = curves.distance_table("halfcheetah", sets["P"]).set_index("method")
-    assert (dist["ratio"] < 2).all() and (dist["released splits"] == 10).all()
+    assert (dist["ratio"] < 2).all()
+    # like with like: the released seeds 5-9 (HalfCheetah's re-runs), n at a time, against 0-4
+    assert (dist["released splits"] == [math.comb(5, n) for n in dist["seeds"]]).all()
 
 
 def test_identical_released_methods_are_named_the_same_computation():
