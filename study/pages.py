@@ -476,9 +476,15 @@ def released_seeds(env: str) -> dict[str, dict[str, list[float]]]:
     return json.loads(RELEASED_SEEDS.read_text()).get(env, {})
 
 
+def _mean_sd(values: list[float], digits: int) -> str:
+    return f"{np.mean(values):.{digits}f} ± {np.std(values, ddof=1):.{digits}f}"
+
+
 def seeds_table(env: str, groups: dict[str, list[Run]]) -> str:
     """Per method and metric: the paper's seeds' range (min to max of its 5) and each of ours, marked
-    where it falls outside that range."""
+    where it falls outside that range; then each side's mean ± sample std over its seeds, the
+    seed spread alone (the paper's own ± is another spread: over tasks, and on Continual World
+    over tasks and seeds together)."""
     released = released_seeds(env)
     rows = []
     for algo, runs in groups.items():
@@ -491,15 +497,21 @@ def seeds_table(env: str, groups: dict[str, list[Run]]) -> str:
                                            ("normalized_forgetting", "norm. forgetting",
                                             "normalized_forgetting_paper_unit", 3),
                                            ("total_cost", "total cost", "total_cost_paper_unit", 0)):
-            low, high = min(released[algo][metric]), max(released[algo][metric])
+            theirs = released[algo][metric]
+            low, high = min(theirs), max(theirs)
             mine = [r.metrics["overall"].get(key) for r in runs]
-            row[f"{short}: paper's seeds"] = f"{low:.{digits}f} to {high:.{digits}f}"
+            row[f"{short}: paper's seeds"] = f"{low:.{digits}f} to {high:.{digits}f} ({_mean_sd(theirs, digits)})"
             row[f"{short}: ours"] = ", ".join(
-                "-" if v is None else f"{v:.{digits}f}{'' if low <= v <= high else ' ✗'}" for v in mine)
+                "-" if v is None else f"{v:.{digits}f}{'' if low <= v <= high else ' ✗'}" for v in mine) + (
+                f" ({_mean_sd(mine, digits)})" if len(mine) > 1 and None not in mine else "")
         rows.append(row)
     if not rows:
         return "(no method of this set has released seeds)\n"
-    return tables.to_markdown(pd.DataFrame(rows))
+    return tables.to_markdown(pd.DataFrame(rows)) + (
+        "\nIn parentheses: the mean ± the sample std over each side's seeds, the seed spread alone. The "
+        "paper's seeds are recomputed by us from its released logs with its notebook's formulas "
+        "(`study/released_logs.py`); the normalized forgetting's mean is the mean of the seeds' ratios, "
+        "not the ratio of the means that the tables above print.\n")
 
 
 def _value(groups, algo, key):

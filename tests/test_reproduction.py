@@ -455,3 +455,23 @@ def test_attempts_table_sets_each_released_exp_replay_seed_beside_ours_at_its_vi
     both = attempts_table("ant", {"P": groups, "A": groups}).splitlines()[2:]
     assert [r.split(" | ")[1] for r in both][-7:] == [f"released seed {s}" for s in range(5)] + [
         "ours (P), seed 0", "ours (A), seed 0"]
+
+
+def test_the_seed_table_sets_each_sides_seed_spread_alone_beside_the_other():
+    """Continual World's paper ± runs over tasks and seeds together; the seed table gives each
+    side's mean ± sample std over its seeds alone, by hand here."""
+    import numpy as np
+
+    from study.pages import released_seeds, runs_by_set, seeds_table
+
+    groups = runs_by_set(ROOT / "results" / "halfcheetah_paper")["P"]
+    text = seeds_table("halfcheetah", groups)
+    header = [c.strip() for c in text.splitlines()[0].split("|")[1:-1]]
+    row = next([c.strip() for c in line.split("|")[1:-1]] for line in text.splitlines() if line.startswith("| PPO |"))
+    cells = dict(zip(header, row))
+    theirs = released_seeds("halfcheetah")["ppo"]["final"]
+    assert cells["final reward: paper's seeds"] == (f"{min(theirs):.0f} to {max(theirs):.0f} "
+                                                    f"({np.mean(theirs):.0f} ± {np.std(theirs, ddof=1):.0f})")
+    mine = [r.metrics["overall"]["final_return_paper_unit"] for r in groups["ppo"]]
+    assert cells["final reward: ours"].endswith(f"({np.mean(mine):.0f} ± {np.std(mine, ddof=1):.0f})")
+    assert "the seed spread alone" in text
