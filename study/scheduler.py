@@ -14,8 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import scipy.stats
-
 from study import spec as study_spec
 from study.export import CODE_VERSION, _record_segment, publish, uncommitted
 from study.spec import StudyRun, command, load_study, run_arguments, select, state
@@ -292,6 +290,8 @@ def seed_spread(ours: Path, seeds: list[Path], epoch_ends: list[int]) -> dict:
     (n-1)/(n+1); its |z| is |t_(n-1)| * sqrt(1 + 1/n)). The test for "the same computation,
     other rounding" where bit-exactness cannot hold (another CPU, a proven floating-point
     reordering): a rerun of the same computation places like one more seed."""
+    import scipy.stats  # here: the study's other commands start without it
+
     result = {"seeds": [p.parent.name for p in seeds]}
     for column in ("return", "cost"):
         mine = epoch_means(ours, epoch_ends, column)
