@@ -2,7 +2,6 @@
 tables), the distance is what its formula says, and it tells methods apart."""
 
 import importlib.util
-import itertools
 import math
 from pathlib import Path
 
@@ -34,7 +33,7 @@ def test_stored_released_logs_give_back_the_papers_table(benchmark, algo, tasks,
         table = pd.DataFrame({"task_index": np.arange(len(curve)) // epochs_per_task,
                               score: curve["score"].to_numpy(), "cost": curve["cost"].to_numpy()})
         per_task, _ = notebook_metrics(table, dict(enumerate(tasks)), score)
-        finals.append([per_task[t][f"final_return_paper_unit"] for t in dict.fromkeys(tasks)])
+        finals.append([per_task[t]["final_return_paper_unit"] for t in dict.fromkeys(tasks)])
         costs.append([per_task[t]["total_cost_paper_unit"] for t in dict.fromkeys(tasks)])
     paper = paper_results()["main"][benchmark][algo]
     assert np.mean(finals) == pytest.approx(paper["final"][0], rel=2e-3, abs=0.01)
