@@ -53,3 +53,11 @@ sets:
     seeds: [0]
     algos: [ppo, ppo_lag, safe_ewc]
     overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=in_loss, num_envs=1]
+  # A_l2_ewc: PPO+EWC (set P's, whose gradients the clip shrinks the most: a median joint norm of
+  # 417 against the clip's 40) with the released placement over the first three tasks, the rate as
+  # set P's: do its nominal revisits, below the released range on all three of set P's seeds, move?
+  A_l2_ewc:
+    seeds: [0]
+    algos: [ppo_ewc]
+    overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=in_loss, num_envs=1,
+                "task_sequence.tasks=[nominal,back,nominal]", algo.lr_schedule_steps=8000000]
