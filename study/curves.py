@@ -19,7 +19,9 @@ is set against the released code's own re-runs at the same number of seeds n:
 
 - ours: d(mean of our n seeds, mean of the released seeds the paper used, 0-4);
 - reference: where the released logs hold seeds beyond the paper's (HalfCheetah's 5-9), d(mean
-  of n of them, mean of seeds 0-4) over every such choice of n seeds: like with like. Elsewhere,
+  of n of them, mean of seeds 0-4) over every such choice of n seeds: like with like. At n = 5
+  that is one choice, so there every split of the ten seeds into two groups of five counts (126:
+  the re-runs are the same code, so any five stand for the paper's as well as 0-4). Elsewhere,
   d(mean of k seeds, mean of the other 5 - k) over every choice of k of the 5, with k = n, or 4
   (leave one out) once n reaches 5, times sqrt((1/n + 1/5) / (1/k + 1/(5 - k))): the two
   released means, of fewer seeds, are noisier than our n-seed mean and the 5-seed mean ours is
@@ -167,10 +169,15 @@ def reference_distances(benchmark: str, algo: str, n: int) -> list[float]:
     curves = released_curves(benchmark, algo)
     paper = [s for s in PAPER_SEEDS if s in curves]
     extra = sorted(set(curves) - set(paper))
-    if len(extra) >= n:  # re-runs beyond the paper's seeds against the paper's seeds' mean
+    if len(extra) >= n and math.comb(len(extra), n) > 1:  # re-runs beyond the paper's seeds against their mean
         target = mean_curve([curves[s] for s in paper])
         return [distance(mean_curve([curves[s] for s in pick]), target, benchmark)
                 for pick in itertools.combinations(extra, n)]
+    pool = paper + extra
+    if len(extra) >= n:  # as many re-runs as the paper's seeds: every split of all of them into two such groups
+        return [distance(mean_curve([curves[s] for s in pick]),
+                         mean_curve([curves[s] for s in pool if s not in pick]), benchmark)
+                for pick in itertools.combinations(pool, n) if pool[0] in pick and len(pool) - n == len(paper)]
     k = min(n, len(paper) - 1)  # as many as n of them, or all but one: leave-one-out
     if k < 1:
         return []

@@ -94,6 +94,12 @@ def test_reference_distances_compare_like_with_like():
     # against the one left out, scaled to a 5-against-5 comparison
     refs = curves.reference_distances("ant", "ppo", 5)
     like = math.sqrt((1 / 5 + 1 / 5) / (1 / 4 + 1))
+    # HalfCheetah at five: one choice of five re-runs would be one draw, so every split of all
+    # ten released seeds into two fives (126, each pair once) is the yardstick
+    fives = curves.reference_distances("halfcheetah", "ppo", 5)
+    assert len(fives) == 126 and fives[-1] == pytest.approx(curves.distance(
+        (seeds[0] + seeds[6] + seeds[7] + seeds[8] + seeds[9]) / 5, sum(seeds[s] for s in range(1, 6)) / 5,
+        "halfcheetah"))
     first_four = sum(ant[s] for s in range(4)) / 4
     assert len(refs) == 5 and refs[0] == pytest.approx(like * curves.distance(first_four, ant[4], "ant"))
 
@@ -114,13 +120,20 @@ def test_a_released_seed_sits_near_its_methods_own_noise_and_a_shifted_one_does_
 def test_set_p_methods_are_nearest_their_own_released_method_or_one_it_cannot_be_told_from():
     sets = runs_by_set(ROOT / "results" / "halfcheetah_paper")
     near = curves.nearest_table("halfcheetah", sets["P"]).set_index("method")
-    for algo in ("cpo", "ppo_lag", "cppo_pid", "exp_replay", "safe_ewc"):
+    for algo in ("cpo", "ppo_lag", "exp_replay", "safe_ewc"):
         assert near.loc[algo, "match"] == "same", algo
+    # CPPO-PID's own released curve and Safe EWC's lie about as near it (0.127 and 0.127 at seeds 0-3)
+    assert near.loc["cppo_pid", "match"] in ("same", "within released noise")
     assert near.loc["ppo", "match"] == "within released noise"  # PPO's nearest is CF-EWC (PPO in the released code)
     dist = curves.distance_table("halfcheetah", sets["P"]).set_index("method")
     assert (dist["ratio"] < 2).all()
-    # like with like: the released seeds 5-9 (HalfCheetah's re-runs), n at a time, against 0-4
-    assert (dist["released splits"] == [math.comb(5, n) for n in dist["seeds"]]).all()
+    # like with like: the released seeds 5-9 (HalfCheetah's re-runs), n at a time, against 0-4;
+    # at n = 5, every split of the ten into two fives; CF-EWC has no re-runs: leave-one-out
+    def splits(algo, n):
+        if algo == "cf_ewc":
+            return math.comb(5, min(n, 4))
+        return math.comb(5, n) if n < 5 else math.comb(9, 4)
+    assert (dist["released splits"] == [splits(a, n) for a, n in zip(dist.index, dist["seeds"])]).all()
 
 
 def test_identical_released_methods_are_named_the_same_computation():
