@@ -189,6 +189,36 @@ def attempts_table(env: str, named: dict[str, dict[str, list[Run]]]) -> str:
     return tables.to_markdown(pd.DataFrame(rows))
 
 
+def visit_scores_table(env: str, sets: dict[str, dict[str, list[Run]]], name: str) -> str:
+    """SET/algo: each of our seeds' logged score and cost per episode at the last epoch of each task
+    visit (the released unit, ``curves.run_curve``) beside the range of the released seeds' (✗:
+    outside it), the per-visit view behind a cell outside the paper's band."""
+    set_name, _, algo = name.partition("/")
+    runs = sorted(sets.get(set_name, {}).get(algo, []), key=lambda r: r.seed)
+    released = curves.released_curves(env, algo)
+    if not runs or not released:
+        return "(no finished run of this set yet)\n" if not runs else f"(the released logs hold no {algo})\n"
+    sequence, epochs_per_task = curves.RELEASED_SEQUENCES[env]
+    ends = [(i + 1) * epochs_per_task - 1 for i in range(len(sequence))]
+    ours = {run.seed: curves.run_curve(run) for run in runs}
+    ends = [e for e in ends if all(len(c) > e for c in ours.values()) and all(len(c) > e for c in released.values())]
+    digits = {"score": 3 if env == "continual_world" else 0, "cost": 1}
+    score = "success" if env == "continual_world" else "return"
+    lines = ["| visit end | " + " | ".join(f"{i + 1} ({sequence[i]})" for i in range(len(ends))) + " |",
+             "|---" * (len(ends) + 1) + "|"]
+    for column, label in (("score", score), ("cost", "cost per episode")):
+        d = digits[column]
+        low = [min(c[column].iloc[e] for c in released.values()) for e in ends]
+        high = [max(c[column].iloc[e] for c in released.values()) for e in ends]
+        lines.append(f"| {label}: released seeds | " + " | ".join(
+            f"{lo:.{d}f} to {hi:.{d}f}" for lo, hi in zip(low, high)) + " |")
+        for seed, curve in ours.items():
+            values = [curve[column].iloc[e] for e in ends]
+            lines.append(f"| {label}: our seed {seed} | " + " | ".join(
+                f"{v:.{d}f}" + ("" if lo <= v <= hi else " ✗") for v, lo, hi in zip(values, low, high)) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def comparison_table(env: str, sets: dict[str, dict[str, list[Run]]], names: list[str]) -> str:
     """Every method of the named sets side by side (a protocol of our own: no paper column),
     labelled ``set/method``, in the paper's unit and ours."""
@@ -1010,6 +1040,7 @@ def build(results: Path, template: Path, out: Path, env: str = "halfcheetah", dr
         "attempts": lambda arg: attempts_table(env, {n: sets[n] for n in arg.split() if sets.get(n)}),
         "progress": lambda arg: progress_table(sets, arg.split()),
         "updates": lambda arg: updates_table(sets, arg, env),
+        "visit_scores": lambda arg: visit_scores_table(env, sets, arg),
         "sweep": lambda arg: sweep_section(results / f"{arg}.csv", figure_dir, figure_dir.name, draw),
     }
     # markers that read one set's runs (their argument: the set key)

@@ -475,3 +475,21 @@ def test_the_seed_table_sets_each_sides_seed_spread_alone_beside_the_other():
     mine = [r.metrics["overall"]["final_return_paper_unit"] for r in groups["ppo"]]
     assert cells["final reward: ours"].endswith(f"({np.mean(mine):.0f} ± {np.std(mine, ddof=1):.0f})")
     assert "the seed spread alone" in text
+
+
+def test_the_visit_scores_table_sets_each_seeds_visit_ends_beside_the_released_range():
+    """Ant's PPO-Lag: each seed's logged return at the last epoch of each visit (run_curve) and the
+    released seeds' range there, ✗ where a seed lies outside it."""
+    from study import curves
+    from study.pages import runs_by_set, visit_scores_table
+
+    sets = runs_by_set(ROOT / "results" / "ant_paper")
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+            for line in visit_scores_table("ant", sets, "P/ppo_lag").splitlines()[2:]}
+    seed0 = next(r for r in sets["P"]["ppo_lag"] if r.seed == 0)
+    third = curves.run_curve(seed0)["score"].iloc[149]
+    released = [c["score"].iloc[149] for c in curves.released_curves("ant", "ppo_lag").values()]
+    assert rows["return: released seeds"][2] == f"{min(released):.0f} to {max(released):.0f}"
+    mark = "" if min(released) <= third <= max(released) else " ✗"
+    assert rows["return: our seed 0"][2] == f"{third:.0f}{mark}" and len(rows["return: our seed 0"]) == 8
+    assert "(no finished run" in visit_scores_table("ant", sets, "P/nope")
