@@ -1,0 +1,8 @@
+- env=halfcheetah
+- progress=false
+- tensorboard=false
+- algo=cf_ewc
+- seed=4
+- conventions=paper_code
+- algo.critic_l2_placement=after_clip
+- conventions.replay.stored_advantage=epoch
