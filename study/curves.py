@@ -169,15 +169,15 @@ def reference_distances(benchmark: str, algo: str, n: int) -> list[float]:
     curves = released_curves(benchmark, algo)
     paper = [s for s in PAPER_SEEDS if s in curves]
     extra = sorted(set(curves) - set(paper))
-    if len(extra) >= n and math.comb(len(extra), n) > 1:  # re-runs beyond the paper's seeds against their mean
+    if len(extra) > n:  # re-runs beyond the paper's seeds, n at a time, against the paper's seeds' mean
         target = mean_curve([curves[s] for s in paper])
         return [distance(mean_curve([curves[s] for s in pick]), target, benchmark)
                 for pick in itertools.combinations(extra, n)]
-    pool = paper + extra
-    if len(extra) >= n:  # as many re-runs as the paper's seeds: every split of all of them into two such groups
+    if n == len(extra) == len(paper):  # one such choice: every split of all of them into two groups of n
+        pool = paper + extra
         return [distance(mean_curve([curves[s] for s in pick]),
                          mean_curve([curves[s] for s in pool if s not in pick]), benchmark)
-                for pick in itertools.combinations(pool, n) if pool[0] in pick and len(pool) - n == len(paper)]
+                for pick in itertools.combinations(pool, n) if pool[0] in pick]  # each split once
     k = min(n, len(paper) - 1)  # as many as n of them, or all but one: leave-one-out
     if k < 1:
         return []

@@ -890,9 +890,9 @@ _UPDATE_ROWS = (("update_iters_done", "passes", "passes per epoch", "mean", lamb
 
 def updates_table(sets: dict[str, dict[str, list[Run]]], name: str, env: str) -> str:
     """Our runs' updates beside the released seeds', visit by visit (``name``: SET/algo, all its
-    seeds, shown as their range, or SET/algo/seedK): passes per epoch, KL per epoch and Lagrange multiplier (means over
-    the visit's epochs) and the learning rate at the visit's last epoch, as each code logs them
-    (``updates.csv``; the released ``Train/StopIter``, ``Train/KL``, ``Train/LR`` and
+    seeds, shown as their range, or SET/algo/seedK): passes per epoch, KL per epoch and Lagrange
+    multiplier (means over the visit's epochs) and the learning rate at the visit's last epoch,
+    as each code logs them (``updates.csv``; the released ``Train/StopIter``, ``Train/KL``, ``Train/LR`` and
     ``Train/LagragianMultiplier``: ``curves.released_updates``). A row is left out where either
     side does not log it."""
     from safecrl.metrics import log_path, read_csv
@@ -914,6 +914,7 @@ def updates_table(sets: dict[str, dict[str, list[Run]]], name: str, env: str) ->
     header = "| visit | " + " | ".join(f"{v + 1} ({runs[0].tasks[v]})" if v < len(runs[0].tasks) else str(v + 1)
                                      for v in visits) + " |"
     lines = [header, "|---" * (len(visits) + 1) + "|"]
+
     def ranges(summaries: list[dict[int, float]], fmt) -> str:
         cells = []
         for v in visits:
