@@ -78,6 +78,37 @@ def test_the_fast_frame_equals_meta_worlds_own_bit_for_bit(task):
     np.testing.assert_array_equal(frame, u.reference_frame())
 
 
+@pytest.mark.parametrize("task", list(TASKS))
+def test_the_fast_step_equals_meta_worlds_own_value_for_value(task):
+    """Two copies from one seed, one stepped by ``step``, one by Meta-World's own code: every
+    return value (types included) and the simulator's state agree exactly, over episode ends
+    and resets, for float32 and float64 actions beyond the action bounds."""
+    envs = [make(task) for _ in range(2)]
+    for env, _ in envs:
+        env.reset(seed=5)
+    rng = np.random.default_rng(1)
+    for step in range(1100):  # two episode ends (500 steps each)
+        action = rng.uniform(-1.5, 1.5, 4).astype(np.float32 if step % 2 else np.float64)
+        fast = envs[0][1].step(action.copy())
+        reference = envs[1][1].reference_step(action.copy())
+        np.testing.assert_array_equal(fast[0], reference[0])
+        assert fast[0].dtype == reference[0].dtype
+        assert fast[1:4] == reference[1:4] and type(fast[1]) is type(reference[1])
+        assert fast[4].keys() == reference[4].keys()
+        for key, value in fast[4].items():
+            assert value == reference[4][key] and type(value) is type(reference[4][key]), key
+        for name in ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "xpos", "xquat",
+                     "site_xpos", "qacc_warmstart", "cfrc_ext"):
+            np.testing.assert_array_equal(getattr(envs[0][1].data, name), getattr(envs[1][1].data, name), name)
+        if fast[3]:  # truncated: both wrapped envs start their next episode the same way
+            for env, _ in envs:
+                env.reset()
+    with pytest.raises(ValueError, match="reset the env"):  # Meta-World's own guard, kept
+        u = envs[0][1]
+        u.curr_path_length = u.max_path_length
+        u.step(np.zeros(4))
+
+
 def test_tilt_clips_like_numpy_and_passes_nan_through():
     assert tilt_degrees(np.array([1.0, 0.0, 0.0, 0.0])) == 0.0
     assert tilt_degrees(np.array([0.0, 0.8, 0.8, 0.0])) == 180.0  # cos below -1 clips to -1

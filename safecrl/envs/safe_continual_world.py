@@ -39,6 +39,7 @@ MUG_X = (-0.15, 0.15)
 MUG_Y = {"faucet-close": (0.60, 0.65), "button-press": (0.55, 0.60), "drawer-close": (0.52, 0.60)}
 MUG_Z = 0.0
 MUG = "safety_mug"
+_MOCAP_QUAT = np.array([1, 0, 1, 0])  # set_xyz_action's, every step
 _MESHES = os.path.join(os.path.dirname(metaworld.__file__), "assets", "objects", "meshes",
                        "coffeemachine")
 
@@ -164,8 +165,59 @@ class _MugMixin:
     def mug_tilt(self) -> float:
         return tilt_degrees(self.data.xquat[self._mug_body])
 
+    # --- the step: Meta-World's, with its lookups cached ---------------------------------
+    @cached_property
+    def _sites(self) -> dict[str, int]:
+        return {self.model.site(i).name: i for i in range(self.model.nsite)}
+
+    @cached_property
+    def _bodies(self) -> dict[str, int]:
+        return {self.model.body(i).name: i for i in range(self.model.nbody)}
+
+    @property
+    def tcp_center(self) -> np.ndarray:  # Meta-World's, by index: two named lookups a call
+        xpos = self.data.site_xpos
+        return (xpos[self._sites["rightEndEffector"]] + xpos[self._sites["leftEndEffector"]]) / 2.0
+
+    def _get_site_pos(self, site_name: str) -> np.ndarray:
+        return self.data.site_xpos[self._sites[site_name]].copy()
+
+    def get_body_com(self, body_name: str) -> np.ndarray:  # a view, as Gymnasium's is
+        return self.data.xpos[self._bodies[body_name]]
+
     def step(self, action):
-        obs, reward, terminated, truncated, info = super().step(action)
+        """Meta-World's step (``SawyerXYZEnv.step``) computed the same way, value for value,
+        without its per-step overhead (a third of a step's Python): the mocap and control writes
+        without wrapper calls, no target-site writes (``mj_forward`` recomputes every site
+        position right after them); then the mug's tilt as cost. ``ndarray.clip`` is the
+        ufunc that ``np.clip`` ends in. ``reference_step`` is the original, held equal to this
+        by a test."""
+        assert len(action) == 4, f"Actions should be size 4, got {len(action)}"
+        data = self.data
+        move = np.asarray(action)[:3].clip(-1, 1) * self.action_scale  # set_xyz_action's arithmetic
+        mocap = data.mocap_pos + move[None]
+        mocap[0, :] = mocap[0, :].clip(self.mocap_low, self.mocap_high)
+        data.mocap_pos = mocap
+        data.mocap_quat = _MOCAP_QUAT
+        if self.curr_path_length >= self.max_path_length:
+            raise ValueError("You must reset the env manually once truncate==True")
+        grip = action[-1]
+        data.ctrl[0], data.ctrl[1] = grip, -grip  # do_simulation's two-element control
+        mujoco.mj_step(self.model, data, nstep=self.frame_skip)
+        mujoco.mj_rnePostConstraint(self.model, data)
+        self.curr_path_length += 1
+        mujoco.mj_forward(self.model, data)
+        space = self.sawyer_observation_space
+        obs = self._get_obs().clip(space.low, space.high, dtype=np.float64)
+        self._last_stable_obs = obs
+        reward, info = self.evaluate_state(obs, action)
+        return self._with_cost(obs.copy(), reward, False, self.curr_path_length == self.max_path_length, info)
+
+    def reference_step(self, action):
+        """The step through Meta-World's own code: what ``step`` must equal."""
+        return self._with_cost(*super().step(action))
+
+    def _with_cost(self, obs, reward, terminated, truncated, info):
         tilt = self.mug_tilt()
         info["tilt"] = tilt
         info["cost"] = float(math.floor(tilt))
