@@ -11,7 +11,9 @@ stops it the way a user does (SIGTERM: the epoch in progress ends, a checkpoint 
 set's own); further overrides come after them. Every phase of the run is timed exclusively
 (time inside a nested phase counts there only):
 
-* simulator: MuJoCo's own steps (``do_simulation``) of the training env copies;
+* simulator: MuJoCo's own steps (``_step_mujoco_simulation``, what Gymnasium's ``do_simulation``
+  and the envs' own steps call: the control write, ``mj_step``, ``mj_rnePostConstraint``) of the
+  training env copies;
 * env code: the rest of an env step: Gymnasium's or Meta-World's step code, safecrl's env classes
   and wrappers, the vector env's bookkeeping;
 * policy inference, observation normalisation, the rollout loop and its buffers;
@@ -102,7 +104,7 @@ def study_overrides(spec: str) -> list[str]:
 
 def simulator_floor(make_env, task: str, steps: int, seed: int) -> dict:
     """The env alone: ``steps`` steps with actions from a fixed random sequence; MuJoCo's time
-    (``do_simulation``) and the whole steps' time."""
+    (``_step_mujoco_simulation``) and the whole steps' time."""
     import numpy as np
 
     env = make_env(task)
@@ -110,7 +112,7 @@ def simulator_floor(make_env, task: str, steps: int, seed: int) -> dict:
     low, high = env.action_space.low, env.action_space.high
     actions = np.random.default_rng(seed).uniform(low, high, size=(steps, len(low))).astype(np.float32)
     clock = PhaseClock()
-    clock.wrap(raw, "do_simulation", "simulator")
+    clock.wrap(raw, "_step_mujoco_simulation", "simulator")
     env.reset(seed=seed)
     start = time.perf_counter()
     with clock.phase("env code"):
@@ -145,7 +147,7 @@ def measure(overrides: list[str], steps: int) -> dict:
 
         def instrumented(task):  # the training env copies: MuJoCo's steps apart from the rest
             env = make_env(task)
-            clock.wrap(env.unwrapped, "do_simulation", "simulator")
+            clock.wrap(env.unwrapped, "_step_mujoco_simulation", "simulator")
             return env
 
         vec.make_env = instrumented

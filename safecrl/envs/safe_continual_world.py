@@ -188,7 +188,7 @@ class _MugMixin:
     def step(self, action):
         """Meta-World's step (``SawyerXYZEnv.step``) computed the same way, value for value,
         without its per-step overhead (a third of a step's Python): the mocap and control writes
-        without wrapper calls, no target-site writes (``mj_forward`` recomputes every site
+        without wrapper calls or shape checks, no target-site writes (``mj_forward`` recomputes every site
         position right after them); then the mug's tilt as cost. ``ndarray.clip`` is the
         ufunc that ``np.clip`` ends in. ``reference_step`` is the original, held equal to this
         by a test."""
@@ -202,9 +202,7 @@ class _MugMixin:
         if self.curr_path_length >= self.max_path_length:
             raise ValueError("You must reset the env manually once truncate==True")
         grip = action[-1]
-        data.ctrl[0], data.ctrl[1] = grip, -grip  # do_simulation's two-element control
-        mujoco.mj_step(self.model, data, nstep=self.frame_skip)
-        mujoco.mj_rnePostConstraint(self.model, data)
+        self._step_mujoco_simulation((grip, -grip), self.frame_skip)  # do_simulation, unchecked
         self.curr_path_length += 1
         mujoco.mj_forward(self.model, data)
         space = self.sawyer_observation_space
