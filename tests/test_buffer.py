@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
+import torch
 
-from safecrl.algos.buffer import RolloutBuffer
+from safecrl.algos.buffer import RolloutBuffer, shuffled_minibatches
 
 
 def reference_gae(rewards, values, next_values, terminated, done, gamma, lam):
@@ -73,3 +74,19 @@ def test_flat_keeps_only_valid_entries_in_time_major_order():
     buf.cost[:] = np.arange(6).reshape(2, 3)
     out = buf.flat(cost=buf.cost)
     assert out["cost"].tolist() == [0, 1, 2, 3]
+
+
+def test_shuffled_minibatches_are_the_permuted_rows_in_order():
+    """Every minibatch holds exactly the rows ``perm`` names, in its order, for each tensor's
+    shape and dtype (a non-contiguous one included), the last one short."""
+    gen = torch.Generator().manual_seed(0)
+    data = {"obs": torch.randn(103, 53, generator=gen), "logp": torch.randn(103, generator=gen),
+            "valid": torch.rand(103, generator=gen) > 0.5,
+            "act": torch.randn(4, 103, generator=gen).T}  # a transposed view
+    perm = torch.randperm(103, generator=gen)
+    batches = list(shuffled_minibatches(data, perm, 25))
+    assert [len(b["obs"]) for b in batches] == [25, 25, 25, 25, 3]
+    for key, tensor in data.items():
+        joined = torch.cat([b[key] for b in batches])
+        assert joined.dtype == tensor.dtype
+        assert torch.equal(joined, torch.stack([tensor[int(i)] for i in perm]))
