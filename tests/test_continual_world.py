@@ -109,6 +109,44 @@ def test_the_fast_step_equals_meta_worlds_own_value_for_value(task):
         u.step(np.zeros(4))
 
 
+@pytest.mark.parametrize("task", list(TASKS))
+def test_the_reward_copies_equal_meta_worlds_own_over_their_branches(task):
+    """Each task's reward, and the cached lookups it reads, against Meta-World's own methods:
+    the same values and types, with the object put at and near its goal and near the hand (the
+    bounds' insides, their edges, the sigmoids' tails) and grips beyond [0, 1]."""
+    from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+    from metaworld.sawyer_xyz_env import SawyerXYZEnv
+
+    env, u = make(task)
+    base = TASKS[task]
+    rng = np.random.default_rng(2)
+    for episode in range(3):
+        env.reset(seed=episode)
+        for _ in range(40):
+            env.step(rng.uniform(-1.0, 1.0, 4))
+        np.testing.assert_array_equal(u.tcp_center, SawyerXYZEnv.tcp_center.fget(u))
+        for name in filter(None, (u.model.site(i).name for i in range(u.model.nsite))):
+            np.testing.assert_array_equal(u._get_site_pos(name), SawyerXYZEnv._get_site_pos(u, name))
+        for name in filter(None, (u.model.body(i).name for i in range(u.model.nbody))):
+            np.testing.assert_array_equal(u.get_body_com(name), MujocoEnv.get_body_com(u, name))
+        obs = u._last_stable_obs.copy()
+        anchors = [u._target_pos, u.tcp_center, obs[4:7]]
+        for trial in range(300):
+            near = anchors[trial % 3] + rng.normal(size=3) * 10.0 ** rng.uniform(-5, -0.5)
+            trial_obs = obs.copy()
+            trial_obs[4:7] = near
+            trial_obs[3] = rng.uniform(-1.0, 1.0)  # the gripper, within its observation bounds
+            action = rng.uniform(-1.5, 1.5, 4).astype(np.float32 if trial % 2 else np.float64)
+            mine, theirs = u.compute_reward(action, trial_obs), base.compute_reward(u, action, trial_obs)
+            assert mine == theirs, (trial, mine, theirs)
+            assert [type(v) for v in mine] == [type(v) for v in theirs], trial
+    with pytest.raises(KeyError):  # an unnamed or unknown name fails as MuJoCo's lookup does
+        u.get_body_com("")
+    goal_obs = obs.copy()  # at the goal: the reward's top branch
+    goal_obs[4:7] = u._target_pos
+    assert u.compute_reward(np.ones(4), goal_obs) == base.compute_reward(u, np.ones(4), goal_obs)
+
+
 def test_tilt_clips_like_numpy_and_passes_nan_through():
     assert tilt_degrees(np.array([1.0, 0.0, 0.0, 0.0])) == 0.0
     assert tilt_degrees(np.array([0.0, 0.8, 0.8, 0.0])) == 180.0  # cos below -1 clips to -1

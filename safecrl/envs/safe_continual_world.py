@@ -27,6 +27,7 @@ from gymnasium.spaces import Box
 from metaworld.envs.sawyer_button_press_v3 import SawyerButtonPressEnvV3
 from metaworld.envs.sawyer_drawer_close_v3 import SawyerDrawerCloseEnvV3
 from metaworld.envs.sawyer_faucet_close_v3 import SawyerFaucetCloseEnvV3
+from metaworld.utils.reward_utils import hamacher_product
 
 TASKS = {
     "faucet-close": SawyerFaucetCloseEnvV3,
@@ -74,6 +75,108 @@ def tilt_degrees(quat: np.ndarray) -> float:
     elif cos_tilt < -1.0:
         cos_tilt = -1.0
     return math.degrees(math.acos(cos_tilt))
+
+
+# --- Meta-World's v2 rewards of the three tasks, computed as Meta-World computes them -------
+# Its compute_reward spends half its time in np.linalg.norm's and reward_utils.tolerance's
+# argument handling around a few scalar operations. These copies do the same operations on
+# the same types (NumPy's norm of a 1-D float vector is sqrt(x.dot(x)); tolerance's 0-d
+# arrays become the NumPy scalars its arithmetic returns), so every value is Meta-World's bit
+# for bit (`tests/test_continual_world.py` holds each to the original over its branches).
+_GAUSSIAN_SCALE = np.sqrt(-2 * np.log(0.1))  # reward_utils._sigmoids' scales at value 0.1
+_LONG_TAIL_SCALE = np.sqrt(1 / 0.1 - 1)
+
+
+def _norm(v: np.ndarray) -> np.floating:
+    return np.sqrt(v.dot(v))
+
+
+def _tolerance(x, upper: float, margin, gaussian: bool) -> float:
+    """``reward_utils.tolerance(x, bounds=(0, upper), margin, sigmoid)`` for a scalar x, with
+    the default value 0.1 at the margin, sigmoid "gaussian" or "long_tail"."""
+    if margin < 0:
+        raise ValueError(f"`margin` must be non-negative. Current value: {margin}")
+    if 0 <= x <= upper:
+        return 1.0
+    if margin == 0:
+        return 0.0
+    d = np.float64(0 - x if x < 0 else x - upper) / margin  # np.where's pick, divided
+    if gaussian:
+        return float(np.exp(-0.5 * (d * _GAUSSIAN_SCALE) ** 2))
+    return float(1 / ((d * _LONG_TAIL_SCALE) ** 2 + 1))
+
+
+class _FaucetCloseReward:
+    def compute_reward(self, action, obs):
+        if self.reward_function_version != "v2":
+            return super().compute_reward(action, obs)
+        assert self._target_pos is not None, "`reset_model()` must be called before `compute_reward()`."
+        obj = obs[4:7]
+        tcp = self.tcp_center
+        target = self._target_pos
+        target_to_obj = _norm(obj - target)
+        target_to_obj_init = _norm(self.obj_init_pos - target)
+        in_place = _tolerance(target_to_obj, self._target_radius,
+                              abs(target_to_obj_init - self._target_radius), gaussian=False)
+        faucet_reach_radius = 0.01
+        tcp_to_obj = float(_norm(obj - tcp))
+        tcp_to_obj_init = _norm(self.obj_init_pos - self.init_tcp)
+        reach = _tolerance(tcp_to_obj, faucet_reach_radius, abs(tcp_to_obj_init - faucet_reach_radius),
+                           gaussian=True)
+        reward = 2 * reach + 3 * in_place
+        reward *= 2
+        reward = 10 if target_to_obj <= self._target_radius else reward
+        return reward, tcp_to_obj, 0, target_to_obj, reach, in_place
+
+
+class _ButtonPressReward:
+    def compute_reward(self, action, obs):
+        if self.reward_function_version != "v2":
+            return super().compute_reward(action, obs)
+        assert self._target_pos is not None, "`reset_model()` must be called before `compute_reward()`."
+        obj = obs[4:7]
+        tcp = self.tcp_center
+        tcp_to_obj = float(_norm(obj - tcp))
+        tcp_to_obj_init = float(_norm(obj - self.init_tcp))
+        obj_to_target = abs(self._target_pos[1] - obj[1])
+        tcp_closed = max(obs[3], 0.0)
+        near_button = _tolerance(tcp_to_obj, 0.05, tcp_to_obj_init, gaussian=False)
+        button_pressed = _tolerance(obj_to_target, 0.005, self._obj_to_target_init, gaussian=False)
+        reward = 2 * hamacher_product(tcp_closed, near_button)
+        if tcp_to_obj <= 0.05:
+            reward += 8 * button_pressed
+        return reward, tcp_to_obj, obs[3], obj_to_target, near_button, button_pressed
+
+
+class _DrawerCloseReward:
+    def compute_reward(self, action, obs):
+        if self.reward_function_version != "v2":
+            return super().compute_reward(action, obs)
+        assert self._target_pos is not None and self.hand_init_pos is not None, \
+            "`reset_model()` must be called before `compute_reward()`."
+        obj = obs[4:7]
+        tcp = self.tcp_center
+        target = self._target_pos
+        target_to_obj = _norm(obj - target)
+        target_to_obj_init = _norm(self.obj_init_pos - target)
+        in_place = _tolerance(target_to_obj, self.TARGET_RADIUS,
+                              abs(target_to_obj_init - self.TARGET_RADIUS), gaussian=False)
+        handle_reach_radius = 0.005
+        tcp_to_obj = float(_norm(obj - tcp))
+        tcp_to_obj_init = _norm(self.obj_init_pos - self.init_tcp)
+        reach = _tolerance(tcp_to_obj, handle_reach_radius, abs(tcp_to_obj_init - handle_reach_radius),
+                           gaussian=True)
+        gripper_closed = min(max(0, action[-1]), 1)
+        reach = hamacher_product(reach, gripper_closed)
+        reward = hamacher_product(reach, in_place)
+        if target_to_obj <= self.TARGET_RADIUS + 0.015:
+            reward = 1.0
+        reward *= 10
+        return reward, tcp_to_obj, 0, target_to_obj, reach, in_place
+
+
+REWARDS = {"faucet-close": _FaucetCloseReward, "button-press": _ButtonPressReward,
+           "drawer-close": _DrawerCloseReward}
 
 
 class _MugMixin:
@@ -167,12 +270,12 @@ class _MugMixin:
 
     # --- the step: Meta-World's, with its lookups cached ---------------------------------
     @cached_property
-    def _sites(self) -> dict[str, int]:
-        return {self.model.site(i).name: i for i in range(self.model.nsite)}
+    def _sites(self) -> dict[str, int]:  # the named ones; any other name goes to MuJoCo's lookup
+        return {name: i for i in range(self.model.nsite) if (name := self.model.site(i).name)}
 
     @cached_property
     def _bodies(self) -> dict[str, int]:
-        return {self.model.body(i).name: i for i in range(self.model.nbody)}
+        return {name: i for i in range(self.model.nbody) if (name := self.model.body(i).name)}
 
     @property
     def tcp_center(self) -> np.ndarray:  # Meta-World's, by index: two named lookups a call
@@ -180,9 +283,13 @@ class _MugMixin:
         return (xpos[self._sites["rightEndEffector"]] + xpos[self._sites["leftEndEffector"]]) / 2.0
 
     def _get_site_pos(self, site_name: str) -> np.ndarray:
+        if site_name not in self._sites:
+            return super()._get_site_pos(site_name)
         return self.data.site_xpos[self._sites[site_name]].copy()
 
     def get_body_com(self, body_name: str) -> np.ndarray:  # a view, as Gymnasium's is
+        if body_name not in self._bodies:
+            return super().get_body_com(body_name)
         return self.data.xpos[self._bodies[body_name]]
 
     def step(self, action):
@@ -232,7 +339,7 @@ def make_safe_continual_world(task: str = "faucet-close", render_mode: str | Non
         raise ValueError(f"unknown task {task!r} for SafeContinualWorld; valid: {', '.join(TASKS)}")
     if task not in _CLASSES:
         base = TASKS[task]
-        _CLASSES[task] = type(f"Safe{base.__name__}", (_MugMixin, base), {"task": task})
+        _CLASSES[task] = type(f"Safe{base.__name__}", (_MugMixin, REWARDS[task], base), {"task": task})
     env = _CLASSES[task](render_mode=render_mode, width=width, height=height, camera_name=camera_name)
     env._partially_observable = False  # the goal is observed
     env._freeze_rand_vec = False  # new object and goal positions at every reset...
