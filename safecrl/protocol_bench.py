@@ -179,6 +179,14 @@ def measure(overrides: list[str], steps: int) -> dict:
             return info
 
         learner.update = update_then_stop
+        optimize, passes = learner._optimize, []
+
+        def counted_optimize(batch):  # the passes each update made: a KL stop varies them
+            info = optimize(batch)
+            passes.append(int(info.get("update_iters_done", 0)))
+            return info
+
+        learner._optimize = counted_optimize
         start = time.perf_counter()
         try:
             with clock.phase("other"):
@@ -218,6 +226,8 @@ def measure(overrides: list[str], steps: int) -> dict:
         "floor": floor, "wall_over_simulator_floor": (wall / done) / (floor["simulator_s"] / done),
         "wall_over_env_floor": (wall / done) / (floor["env_step_s"] / done),
         "simulator_in_run_us_per_step": 1e6 * clock.seconds["simulator"] / done,
+        "update_passes": passes,
+        "update_ms_per_pass": 1e3 * clock.seconds["update"] / sum(passes) if sum(passes) else None,
         "one_evaluation_s": eval_s, "one_checkpoint_s": checkpoint_s, "one_task_switch_s": switch_s,
         "projection": {"total_steps": total, "evaluations": n_evals, "checkpoints": n_checkpoints,
                        "task_switches": len(runner.sequence),
@@ -240,6 +250,10 @@ def table(result: dict) -> str:
     for phase, seconds in result["phases_s"].items():
         if seconds > 0:
             lines.append(f"| {phase} | {seconds:.2f} | {seconds / wall:.1%} | {1e6 * seconds / steps:.1f} |")
+    if result.get("update_ms_per_pass"):
+        lines += ["", f"update: {sum(result['update_passes'])} passes over {len(result['update_passes'])} "
+                      f"updates ({', '.join(map(str, result['update_passes']))}), "
+                      f"{result['update_ms_per_pass']:.1f} ms per pass"]
     p = result["projection"]
     lines.append("")
     lines.append(f"projected whole run: {p['minutes']:.0f} min for {p['total_steps']:,} steps "
@@ -255,12 +269,19 @@ def run_key(result: dict) -> str:
 
 def compare(before: list[dict], after: list[dict]) -> str:
     """Two protocol.json files (e.g. a start commit's and today's, measured side by side): per run
-    both, the speed-up, wall over the simulator floor, and the projected minutes of a whole run.
-    A run measured more than once in a file counts by its last row."""
+    both, the speed-up, wall over the simulator floor, the projected minutes of a whole run, and
+    the update's passes and time per pass (where a KL stop ends the two sides' updates after
+    different numbers of passes, the per-pass time compares like with like). A run measured more
+    than once in a file counts by its last row."""
     old = {run_key(r): r for r in before}
     new = {run_key(r): r for r in after}
     lines = ["| run | env-steps/s before | after | x | wall / simulator floor before | after | "
-             "projected min before | after |", "|---|---|---|---|---|---|---|---|"]
+             "projected min before | after | update passes before | after | ms per pass before | after |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def per_pass(row):
+        return "-" if row.get("update_ms_per_pass") is None else f"{row['update_ms_per_pass']:.1f}"
+
     for key, b in new.items():
         a = old.get(key)
         if a is None:
@@ -268,7 +289,8 @@ def compare(before: list[dict], after: list[dict]) -> str:
         lines.append(f"| {key} | {a['env_steps_per_s']:,.0f} | {b['env_steps_per_s']:,.0f} | "
                      f"{b['env_steps_per_s'] / a['env_steps_per_s']:.2f} | {a['wall_over_simulator_floor']:.2f} | "
                      f"{b['wall_over_simulator_floor']:.2f} | {a['projection']['minutes']:.0f} | "
-                     f"{b['projection']['minutes']:.0f} |")
+                     f"{b['projection']['minutes']:.0f} | {sum(a.get('update_passes', [])) or '-'} | "
+                     f"{sum(b.get('update_passes', [])) or '-'} | {per_pass(a)} | {per_pass(b)} |")
     if len(lines) == 2:
         raise SystemExit("safecrl.bench protocol --compare: no run is in both files (rows match by their overrides)")
     return "\n".join(lines)

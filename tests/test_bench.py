@@ -70,7 +70,9 @@ def test_the_protocol_benchmark_times_a_runs_first_steps_phase_by_phase(tmp_path
     assert result["wall_over_simulator_floor"] > 1
     assert result["projection"]["total_steps"] == 8 * 1500 and result["projection"]["task_switches"] == 8
     assert result["one_task_switch_s"] > 0  # the first task's start, two crossings: paid per switch, not per step
-    assert "env-steps/s" in proc.stdout and "| simulator |" in proc.stdout
+    assert len(result["update_passes"]) == 3 and all(1 <= n <= 2 for n in result["update_passes"])
+    assert result["update_ms_per_pass"] == 1e3 * phases["update"] / sum(result["update_passes"])
+    assert "env-steps/s" in proc.stdout and "| simulator |" in proc.stdout and "ms per pass" in proc.stdout
 
     bad = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--study", f"{study}:Q"],
                          capture_output=True, text=True, timeout=60)
@@ -116,14 +118,18 @@ def test_two_protocol_files_compare_run_by_run(tmp_path):
                 "projection": {"minutes": minutes}}
 
     before = [row(["env=ant", "algo=ppo"], 2000.0, 3.0, 66.0), row(["env=ant", "algo=cpo"], 1000.0, 5.0, 130.0),
-              row(["env=ant", "algo=ppo"], 2500.0, 2.4, 53.0)]  # measured twice: the last row counts
-    after = [row(["env=ant", "algo=ppo"], 3000.0, 2.0, 44.0), row(["env=hc", "algo=ppo"], 9000.0, 9.0, 15.0)]
+              row(["env=ant", "algo=ppo"], 2500.0, 2.4, 53.0),  # measured twice: the last row counts
+              {**row(["env=cw", "algo=ppo"], 1000.0, 4.0, 200.0), "update_passes": [2, 2], "update_ms_per_pass": 20.0}]
+    after = [row(["env=ant", "algo=ppo"], 3000.0, 2.0, 44.0), row(["env=hc", "algo=ppo"], 9000.0, 9.0, 15.0),
+             {**row(["env=cw", "algo=ppo"], 900.0, 3.6, 220.0), "update_passes": [3, 4], "update_ms_per_pass": 12.34}]
     (tmp_path / "a.json").write_text(json.dumps(before))
     (tmp_path / "b.json").write_text(json.dumps(after))
     out = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--compare", str(tmp_path / "a.json"),
                           str(tmp_path / "b.json")], capture_output=True, text=True, check=True).stdout
     rows = [line for line in out.splitlines() if line.startswith("| env=")]
-    assert rows == ["| env=ant algo=ppo | 2,500 | 3,000 | 1.20 | 2.40 | 2.00 | 53 | 44 |"]  # only runs in both
+    assert rows == ["| env=ant algo=ppo | 2,500 | 3,000 | 1.20 | 2.40 | 2.00 | 53 | 44 | - | - | - | - |",  # in both
+                    # slower per env step, faster per pass: its KL stop came later
+                    "| env=cw algo=ppo | 1,000 | 900 | 0.90 | 4.00 | 3.60 | 200 | 220 | 4 | 7 | 20.0 | 12.3 |"]
     none = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--compare", str(tmp_path / "b.json"),
                            str(tmp_path / "b.json").replace("b.json", "c.json")], capture_output=True, text=True)
     assert none.returncode != 0 and "no such file" in none.stderr
