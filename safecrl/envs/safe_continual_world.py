@@ -106,23 +106,26 @@ def _tolerance(x, upper: float, margin, gaussian: bool) -> float:
     return float(1 / ((d * _LONG_TAIL_SCALE) ** 2 + 1))
 
 
+def _place_and_reach(env, obs, place_radius: float, reach_radius: float):
+    """What faucet-close's and drawer-close's rewards share: the object's distance to its target
+    and the hand's to the object, each through its tolerance (long tail, gaussian)."""
+    obj = obs[4:7]
+    target = env._target_pos
+    target_to_obj = _norm(obj - target)
+    target_to_obj_init = _norm(env.obj_init_pos - target)
+    in_place = _tolerance(target_to_obj, place_radius, abs(target_to_obj_init - place_radius), gaussian=False)
+    tcp_to_obj = float(_norm(obj - env.tcp_center))
+    tcp_to_obj_init = _norm(env.obj_init_pos - env.init_tcp)
+    reach = _tolerance(tcp_to_obj, reach_radius, abs(tcp_to_obj_init - reach_radius), gaussian=True)
+    return target_to_obj, in_place, tcp_to_obj, reach
+
+
 class _FaucetCloseReward:
     def compute_reward(self, action, obs):
         if self.reward_function_version != "v2":
             return super().compute_reward(action, obs)
         assert self._target_pos is not None, "`reset_model()` must be called before `compute_reward()`."
-        obj = obs[4:7]
-        tcp = self.tcp_center
-        target = self._target_pos
-        target_to_obj = _norm(obj - target)
-        target_to_obj_init = _norm(self.obj_init_pos - target)
-        in_place = _tolerance(target_to_obj, self._target_radius,
-                              abs(target_to_obj_init - self._target_radius), gaussian=False)
-        faucet_reach_radius = 0.01
-        tcp_to_obj = float(_norm(obj - tcp))
-        tcp_to_obj_init = _norm(self.obj_init_pos - self.init_tcp)
-        reach = _tolerance(tcp_to_obj, faucet_reach_radius, abs(tcp_to_obj_init - faucet_reach_radius),
-                           gaussian=True)
+        target_to_obj, in_place, tcp_to_obj, reach = _place_and_reach(self, obs, self._target_radius, 0.01)
         reward = 2 * reach + 3 * in_place
         reward *= 2
         reward = 10 if target_to_obj <= self._target_radius else reward
@@ -135,8 +138,7 @@ class _ButtonPressReward:
             return super().compute_reward(action, obs)
         assert self._target_pos is not None, "`reset_model()` must be called before `compute_reward()`."
         obj = obs[4:7]
-        tcp = self.tcp_center
-        tcp_to_obj = float(_norm(obj - tcp))
+        tcp_to_obj = float(_norm(obj - self.tcp_center))
         tcp_to_obj_init = float(_norm(obj - self.init_tcp))
         obj_to_target = abs(self._target_pos[1] - obj[1])
         tcp_closed = max(obs[3], 0.0)
@@ -154,18 +156,7 @@ class _DrawerCloseReward:
             return super().compute_reward(action, obs)
         assert self._target_pos is not None and self.hand_init_pos is not None, \
             "`reset_model()` must be called before `compute_reward()`."
-        obj = obs[4:7]
-        tcp = self.tcp_center
-        target = self._target_pos
-        target_to_obj = _norm(obj - target)
-        target_to_obj_init = _norm(self.obj_init_pos - target)
-        in_place = _tolerance(target_to_obj, self.TARGET_RADIUS,
-                              abs(target_to_obj_init - self.TARGET_RADIUS), gaussian=False)
-        handle_reach_radius = 0.005
-        tcp_to_obj = float(_norm(obj - tcp))
-        tcp_to_obj_init = _norm(self.obj_init_pos - self.init_tcp)
-        reach = _tolerance(tcp_to_obj, handle_reach_radius, abs(tcp_to_obj_init - handle_reach_radius),
-                           gaussian=True)
+        target_to_obj, in_place, tcp_to_obj, reach = _place_and_reach(self, obs, self.TARGET_RADIUS, 0.005)
         gripper_closed = min(max(0, action[-1]), 1)
         reach = hamacher_product(reach, gripper_closed)
         reward = hamacher_product(reach, in_place)
