@@ -48,10 +48,12 @@ sets:
   # conventions=paper_code now puts the critics' L2 term inside the gradient clip, as the released
   # code does; set P ran it after the clip, and on Ant the clip shrinks every gradient 4 to 10
   # times (docs/conventions.md). A_l2: the full protocol with the released placement, for the
-  # methods whose gaps are not yet explained (PPO's last visits, PPO-Lag's lead, Safe EWC's front)
+  # methods whose gaps are not yet explained (PPO's last visits, PPO-Lag's lead, Safe EWC's front;
+  # PPO+EWC's nominal revisits and cost, after A_l2_ewc moved its third visit: CF-EWC's runs are
+  # PPO+EWC's under paper_code, byte for byte)
   A_l2:
     seeds: [0]
-    algos: [ppo, ppo_lag, safe_ewc]
+    algos: [ppo, ppo_lag, safe_ewc, ppo_ewc]
     overrides: [conventions=paper_code, env.healthy_reward_at_fall=false, algo.critic_l2_placement=in_loss, num_envs=1]
   # A_l2_ewc: PPO+EWC (set P's, whose gradients the clip shrinks the most: a median joint norm of
   # 417 against the clip's 40) with the released placement over the first three tasks, the rate as
