@@ -203,7 +203,7 @@ def visit_scores_table(env: str, sets: dict[str, dict[str, list[Run]]], name: st
     ours = {run.seed: curves.run_curve(run) for run in runs}
     ends = [e for e in ends if all(len(c) > e for c in ours.values()) and all(len(c) > e for c in released.values())]
     digits = {"score": 3 if env == "continual_world" else 0, "cost": 1}
-    score = "success" if env == "continual_world" else "return"
+    score = curves.score_name(env)
     lines = ["| visit end | " + " | ".join(f"{i + 1} ({sequence[i]})" for i in range(len(ends))) + " |",
              "|---" * (len(ends) + 1) + "|"]
     for column, label in (("score", score), ("cost", "cost per episode")):

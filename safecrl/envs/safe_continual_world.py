@@ -274,14 +274,12 @@ class _MugMixin:
         return (xpos[self._sites["rightEndEffector"]] + xpos[self._sites["leftEndEffector"]]) / 2.0
 
     def _get_site_pos(self, site_name: str) -> np.ndarray:
-        if site_name not in self._sites:
-            return super()._get_site_pos(site_name)
-        return self.data.site_xpos[self._sites[site_name]].copy()
+        index = self._sites.get(site_name)
+        return super()._get_site_pos(site_name) if index is None else self.data.site_xpos[index].copy()
 
     def get_body_com(self, body_name: str) -> np.ndarray:  # a view, as Gymnasium's is
-        if body_name not in self._bodies:
-            return super().get_body_com(body_name)
-        return self.data.xpos[self._bodies[body_name]]
+        index = self._bodies.get(body_name)
+        return super().get_body_com(body_name) if index is None else self.data.xpos[index]
 
     def step(self, action):
         """Meta-World's step (``SawyerXYZEnv.step``) computed the same way, value for value,
