@@ -90,3 +90,35 @@ def test_shuffled_minibatches_are_the_permuted_rows_in_order():
         joined = torch.cat([b[key] for b in batches])
         assert joined.dtype == tensor.dtype
         assert torch.equal(joined, torch.stack([tensor[int(i)] for i in perm]))
+
+
+def test_a_minibatch_reads_like_a_dict_and_gathers_only_the_keys_read():
+    """Keys are gathered for the whole pass at their first read, from any minibatch: a key read
+    first in a later minibatch, and one never read, cost no gather of their own beforehand; the
+    mapping has the data's keys and unpacks into a dict."""
+    gen = torch.Generator().manual_seed(1)
+    data = {"obs": torch.randn(10, 3, generator=gen), "adv": torch.randn(10, generator=gen),
+            "unread": torch.randn(10, generator=gen)}
+    perm = torch.randperm(10, generator=gen)
+    gathers = []
+    original = torch.index_select
+
+    def counting(tensor, dim, index):
+        gathers.append(tensor.shape)
+        return original(tensor, dim, index)
+
+    torch.index_select = counting
+    try:
+        batches = list(shuffled_minibatches(data, perm, 4))
+        assert gathers == []  # nothing read yet
+        assert torch.equal(batches[2]["adv"], data["adv"][perm[8:]])  # first read: the last minibatch
+        assert torch.equal(batches[0]["obs"], data["obs"][perm[:4]])
+        assert torch.equal(batches[1]["adv"], data["adv"][perm[4:8]])  # gathered once per pass
+        assert gathers == [data["adv"].shape, data["obs"].shape]
+    finally:
+        torch.index_select = original
+    assert list(batches[1]) == list(data) and len(batches[1]) == 3 and "unread" in batches[1]
+    as_dict = {**batches[1], "extra": 1}
+    assert torch.equal(as_dict["unread"], data["unread"][perm[4:8]]) and as_dict["extra"] == 1
+    with pytest.raises(KeyError):
+        batches[0]["missing"]

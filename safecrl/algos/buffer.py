@@ -9,18 +9,57 @@ for an env that did not step in the last row its (unused) value there is the boo
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 import torch
 
 
+class Minibatch(Mapping):
+    """One minibatch of a pass, read like a dict of tensors. A key's rows are gathered for the
+    whole pass when some minibatch first reads it (``index_select`` in ``perm`` order, then one
+    split into views): keys nobody reads (PPO's batch carries a dozen, its step reads six) cost
+    nothing, and every key read gives the values an eager gather would."""
+
+    __slots__ = ("_pass", "_index")
+
+    def __init__(self, pass_rows: "_PassRows", index: int):
+        self._pass, self._index = pass_rows, index
+
+    def __getitem__(self, key: str) -> torch.Tensor:
+        return self._pass.chunks(key)[self._index]
+
+    def __iter__(self):
+        return iter(self._pass.data)
+
+    def __len__(self) -> int:
+        return len(self._pass.data)
+
+
+class _PassRows:
+    """A pass's gathered and split tensors, by key, made on first use."""
+
+    __slots__ = ("data", "perm", "size", "_chunks")
+
+    def __init__(self, data: dict[str, torch.Tensor], perm: torch.Tensor, size: int):
+        self.data, self.perm, self.size, self._chunks = data, perm, size, {}
+
+    def chunks(self, key: str) -> tuple[torch.Tensor, ...]:
+        chunks = self._chunks.get(key)
+        if chunks is None:
+            chunks = self._chunks[key] = torch.split(torch.index_select(self.data[key], 0, self.perm), self.size)
+        return chunks
+
+
 def shuffled_minibatches(data: dict[str, torch.Tensor], perm: torch.Tensor, size: int):
-    """One pass's minibatches over ``data`` in ``perm`` order: each tensor gathered once, then
-    split into views (one split per tensor instead of a slice per tensor and minibatch: the same
-    values, for a fraction of the Python calls). The gather is ``index_select``, the same copy as
-    ``tensor[perm]`` at a fifth of its time for rows of 53 floats. Yields dicts of the same keys."""
-    keys = list(data)
-    for chunk in zip(*(torch.split(torch.index_select(data[k], 0, perm), size) for k in keys)):
-        yield dict(zip(keys, chunk))
+    """One pass's minibatches over ``data`` in ``perm`` order (``Minibatch`` mappings of the
+    same keys). Each tensor read is gathered once per pass with ``index_select`` (the same copy
+    as ``tensor[perm]`` at a fifth of its time for rows of 53 floats) and split into views (one
+    split per tensor instead of a slice per tensor and minibatch: the same values, for a
+    fraction of the Python calls)."""
+    rows = _PassRows(data, perm, size)
+    for index in range(-(-len(perm) // size)):
+        yield Minibatch(rows, index)
 
 
 class RolloutBuffer:

@@ -64,7 +64,7 @@ class CUP(Lagrangian):
         for _ in range(learner.update_iters):
             perm = torch.from_numpy(learner.rng.permutation(n))
             for mb in shuffled_minibatches(data, perm, learner.batch_size):
-                mb |= fixed
+                mb = {**mb, **fixed}  # every key of data is read: gathered now
                 # the actor alone, the loss by hand (projection_loss_of is its autograd definition)
                 losses.append(learner.closed_form_actor_step(mb["obs"], self.projection_rule(mb, nu, coef)))
             passes += 1
