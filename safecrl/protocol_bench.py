@@ -41,7 +41,8 @@ PHASES = ("simulator", "env code", "policy inference", "observation normalisatio
           "advantages and batch", "update", "mechanisms", "evaluation", "logging", "checkpoints",
           "task switches", "other")
 MECHANISM_HOOKS = ("on_task_start", "on_task_end", "before_update", "after_update", "shape_rewards",
-                   "surrogate_advantage", "surrogate_samples", "actor_loss", "actor_penalty", "log_values")
+                   "surrogate_advantage", "surrogate_samples", "actor_loss", "actor_penalty",
+                   "actor_penalty_gradient", "log_values")
 
 
 class PhaseClock:

@@ -248,6 +248,7 @@ def test_l2_is_a_unit_importance_per_parameter_summed_over_visits_and_needs_no_s
     value, gradient = l2.actor_penalty(moved)  # (lam / 2) * 2 * |theta - latest anchor|^2
     assert float(value) == pytest.approx(0.5 * 0.3 * 2 * 0.05 ** 2 * len(theta), rel=1e-4)
     torch.testing.assert_close(gradient, torch.full_like(theta, 0.3 * 2 * 0.05))
+    assert torch.equal(l2.actor_penalty_gradient(moved), gradient)  # PPO's steps read it alone
 
 
 def test_reservoir_keeps_a_uniform_sample_of_the_stream():

@@ -222,6 +222,10 @@ def test_ewc_gradient_is_zero_in_paper_code_mode_and_not_by_default():
     assert value > 0 and torch.count_nonzero(grad) > 0
     assert paper_value == pytest.approx(float(value))  # the same penalty is computed and logged
     assert torch.count_nonzero(paper_grad) == 0
+    # PPO's minibatch steps read the gradient alone: the same tensor, and None for the zeros
+    assert torch.equal(working.actor_penalty_gradient(learner.nets.actor_params), grad)
+    assert broken.actor_penalty_gradient(learner.nets.actor_params) is None
+    assert EWC(lam=5.0).actor_penalty_gradient(learner.nets.actor_params) is None  # no memory yet
 
 
 def test_the_released_penalty_gradient_is_zero_only_up_to_a_rounding_that_depends_on_the_fisher():

@@ -141,7 +141,7 @@ def test_the_closed_form_step_equals_the_autograd_step_with_an_extra_term_and_a_
         extra = {k: batch[k][50:80] for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")}
         extra_loss = 0.3 * learner.actor.mean(mb["obs"]).pow(2).mean()
         theta = learner.nets.actor_params
-        penalty = (0.5 * theta.pow(2).sum(), 0.7 * theta.detach().clone())
+        penalty = 0.7 * theta.detach().clone()  # a closed-form penalty's gradient (PPO reads it alone)
         if path == "rule":
             losses, ok = learner._rule_step(mb, extra, focops.surrogate_gradient, extra_loss, penalty)
         else:

@@ -417,6 +417,15 @@ class OnPolicyBase:
                 total = term if total is None else (total[0] + term[0], total[1] + term[1])
         return total
 
+    def actor_penalty_gradient(self, theta: torch.Tensor) -> torch.Tensor | None:
+        """The gradient of ``actor_penalty``'s sum alone, or None when no mechanism adds one."""
+        total = None
+        for mechanism in self.mechanisms:
+            term = mechanism.actor_penalty_gradient(theta)
+            if term is not None:
+                total = term if total is None else total + term
+        return total
+
     def actor_snapshot(self) -> torch.Tensor | None:
         """The actor's parameters before a step, kept only when a mechanism follows actor steps."""
         return self.nets.actor_params.clone() if self.actor_step_watchers else None

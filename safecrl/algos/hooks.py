@@ -28,7 +28,9 @@ Order of calls during one epoch of training:
                                           instead, and takes the step in its batched fast path
     actor_loss(batch)                     every actor gradient step: extra loss terms
     actor_penalty(theta)                  every actor gradient step: a closed-form term on the
-                                          actor's parameters alone (value and gradient)
+                                          actor's parameters alone (value and gradient); PPO's
+                                          minibatch steps read only its gradient, through
+                                          actor_penalty_gradient(theta)
     trust_region_step(region)             trust-region bases only: choose the actor's step
     after_actor_step(gradient, change)    after every actor step the base takes (PPO: each
                                           minibatch; TRPO: each epoch's; and the steps a mechanism
@@ -213,6 +215,13 @@ class Mechanism:
         (flat, in ``actor.parameters()`` order), as (value, gradient) in closed form: the base
         adds the gradient straight to the actor's, with no autograd (EWC's quadratic penalty)."""
         return None
+
+    def actor_penalty_gradient(self, theta: torch.Tensor) -> torch.Tensor | None:
+        """``actor_penalty``'s gradient alone (None: none), for a base that never reads the
+        value (PPO's minibatch steps). Override it where the value costs work the gradient does
+        not need; it must equal ``actor_penalty(theta)[1]`` (None standing for zeros)."""
+        term = self.actor_penalty(theta)
+        return None if term is None else term[1]
 
     def trust_region_step(self, region: TrustRegion) -> torch.Tensor | None:
         """Return the actor's parameter step, or None to let the base take its own."""

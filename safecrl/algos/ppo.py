@@ -57,7 +57,7 @@ class PPO(OnPolicyBase):
             for mb in shuffled_minibatches(data, perm, self.batch_size):
                 extra = self.surrogate_samples(mb)
                 extra_loss = self.extra_actor_loss(mb)  # a mechanism's autograd term, if any
-                penalty = self.actor_penalty(self.nets.actor_params)  # a closed-form one
+                penalty = self.actor_penalty_gradient(self.nets.actor_params)  # a closed-form one
                 before = self.actor_snapshot()
                 replaced = None if rule is not None else self.replaced_surrogate(mb, extra)
                 if rule is not None:  # a mechanism's own update rule, by hand
@@ -65,15 +65,14 @@ class PPO(OnPolicyBase):
                 elif replaced is not None:  # a mechanism's own update rule, by autograd
                     losses, ok = self._replaced_step(mb, extra, replaced, extra_loss, penalty)
                 elif extra_loss is None:  # the whole step in one call (compiled where available)
-                    losses, ok = self.nets.train_step(mb, self.clip, self.entropy_coef, extra,
-                                                      None if penalty is None else penalty[1])
+                    losses, ok = self.nets.train_step(mb, self.clip, self.entropy_coef, extra, penalty)
                     if not ok:
                         self.fault("non-finite loss or gradient")  # raises, or the step is dropped
                 else:  # gradient of ppo_loss into the flat gradient, then the extra terms
                     losses = self.nets.ppo_gradients(mb, self.clip, self.entropy_coef, extra)
                     extra_loss.backward()
                     if penalty is not None:
-                        self.nets.actor_grads.add_(penalty[1])
+                        self.nets.actor_grads.add_(penalty)
                     ok = self.gradients_finite(losses)  # else the step is dropped (or the run stops)
                     if ok:
                         self.nets.step()
@@ -81,7 +80,7 @@ class PPO(OnPolicyBase):
                     totals += losses
                     steps += 1
                     if before is not None:  # the step's gradient (the penalty's taken out) and change
-                        gradient = self.nets.actor_grads if penalty is None else self.nets.actor_grads - penalty[1]
+                        gradient = self.nets.actor_grads if penalty is None else self.nets.actor_grads - penalty
                         if self.nets.actor_grad_mask is not None:  # frozen entries: no gradient, as TRPO's
                             gradient = gradient * self.nets.actor_grad_mask
                         self.report_actor_step(gradient, before)
@@ -103,7 +102,7 @@ class PPO(OnPolicyBase):
         if extra_loss is not None:
             extra_loss.backward()
         if penalty is not None:
-            self.nets.actor_grads.add_(penalty[1])
+            self.nets.actor_grads.add_(penalty)
         ok = self.gradients_finite(losses if extra_loss is None else losses.sum() + extra_loss.detach())
         if ok:
             self.nets.step()
@@ -117,7 +116,7 @@ class PPO(OnPolicyBase):
         self.nets.zero_grad()
         total.backward()
         if penalty is not None:
-            self.nets.actor_grads.add_(penalty[1])
+            self.nets.actor_grads.add_(penalty)
         ok = self.gradients_finite(total)
         if ok:
             self.nets.step()

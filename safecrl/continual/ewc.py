@@ -130,6 +130,11 @@ class EWC(Mechanism):
             return 0.5 * grad.dot(displacement), torch.zeros_like(grad)
         return 0.5 * grad.dot(displacement), grad
 
+    def actor_penalty_gradient(self, theta):
+        if self.importance is None or not self.penalty_gradient:
+            return None  # no memory yet, or the paper's code: a gradient of exact zeros adds nothing
+        return self.lam_importance * (theta - self.center)
+
     def penalty(self) -> float:
         """The exact penalty, summed visit by visit (for logging)."""
         theta = flat_params(self.learner.actor).detach()
