@@ -164,7 +164,8 @@ def measure(overrides: list[str], steps: int) -> dict:
         clock.wrap(learner, "on_task_end", "task switches")
         for mechanism in learner.mechanisms:
             for hook in MECHANISM_HOOKS:
-                clock.wrap(mechanism, hook, "mechanisms")
+                if hasattr(mechanism, hook):  # an older commit's mechanisms (side-by-side runs) lack newer hooks
+                    clock.wrap(mechanism, hook, "mechanisms")
         clock.wrap(runner, "_save", "checkpoints")
         patched = [(RunLog, name, "logging") for name in ("episode", "update", "evaluation", "flush", "say")]
         patched += [(Evaluator, "evaluate", "evaluation")]
