@@ -399,14 +399,18 @@ class OnPolicyBase:
                 return mechanism.surrogate_gradient
         return None
 
-    def extra_actor_loss(self, mb: dict[str, torch.Tensor]) -> torch.Tensor | None:
-        """Sum of the mechanisms' actor-loss terms for one minibatch (None when none add any)."""
+    def _mechanisms_sum(self, hook: str, *args) -> torch.Tensor | None:
+        """The sum of the mechanisms' answers to ``hook(*args)`` (None when none gives one)."""
         total = None
         for mechanism in self.mechanisms:
-            term = mechanism.actor_loss(mb)
+            term = getattr(mechanism, hook)(*args)
             if term is not None:
                 total = term if total is None else total + term
         return total
+
+    def extra_actor_loss(self, mb: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        """Sum of the mechanisms' actor-loss terms for one minibatch (None when none add any)."""
+        return self._mechanisms_sum("actor_loss", mb)
 
     def actor_penalty(self, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
         """Sum of the mechanisms' closed-form parameter penalties: (value, gradient) or None."""
@@ -419,12 +423,7 @@ class OnPolicyBase:
 
     def actor_penalty_gradient(self, theta: torch.Tensor) -> torch.Tensor | None:
         """The gradient of ``actor_penalty``'s sum alone, or None when no mechanism adds one."""
-        total = None
-        for mechanism in self.mechanisms:
-            term = mechanism.actor_penalty_gradient(theta)
-            if term is not None:
-                total = term if total is None else total + term
-        return total
+        return self._mechanisms_sum("actor_penalty_gradient", theta)
 
     def actor_snapshot(self) -> torch.Tensor | None:
         """The actor's parameters before a step, kept only when a mechanism follows actor steps."""
