@@ -434,3 +434,58 @@ def test_packnet_leaves_the_last_visit_unpruned_and_keys_views_by_the_latest_vis
     assert packnet.task_view("C") is None  # never seen
     with pytest.raises(ValueError, match="sequence_length"):  # a TaskInfo that does not count the sequence
         packnet.on_task_start(TaskInfo("D", 3, 0, 100, 300))
+
+
+def _mechanism_classes():
+    import importlib
+    import pkgutil
+
+    import safecrl.continual
+    import safecrl.safety
+    from safecrl.algos.hooks import Mechanism
+
+    for package in (safecrl.continual, safecrl.safety):
+        for module in pkgutil.iter_modules(package.__path__):
+            importlib.import_module(f"{package.__name__}.{module.name}")
+    found, todo = [], [Mechanism]
+    while todo:
+        for sub in todo.pop().__subclasses__():
+            found.append(sub)
+            todo.append(sub)
+    return found
+
+
+def test_every_mechanism_gives_its_penalty_gradient_from_the_class_that_defines_its_penalty():
+    """PPO reads ``actor_penalty_gradient`` alone: a class that defines its own ``actor_penalty``
+    must not inherit a parent's shortcut for the gradient (it would add the parent's term)."""
+    from safecrl.algos.hooks import Mechanism
+
+    classes = [c for c in _mechanism_classes() if c.__module__.startswith("safecrl.")]
+    assert EWC in classes and CostFisherEWC in classes
+    for cls in classes:
+        penalty_from, gradient_from = (next(k for k in cls.__mro__ if hook in vars(k))
+                                       for hook in ("actor_penalty", "actor_penalty_gradient"))
+        assert gradient_from is Mechanism or issubclass(gradient_from, penalty_from), cls
+
+
+@pytest.mark.parametrize("make", [lambda g: EWC(lam=2.0, penalty_gradient=g),
+                                  lambda g: CostFisherEWC(lam=2.0, penalty_gradient=g),
+                                  lambda g: OnlineEWC(lam=2.0, gamma=0.5, penalty_gradient=g),
+                                  lambda g: L2(lam=0.3, penalty_gradient=g),
+                                  lambda g: MAS(lam=1.0, penalty_gradient=g)])
+@pytest.mark.parametrize("gradient", [True, False])
+def test_the_penalty_gradient_alone_is_the_penalty_s_gradient(make, gradient):
+    """Equal to ``actor_penalty(theta)[1]`` before and after a stored visit; None where that is
+    all zeros (no memory yet, or penalty_gradient=false)."""
+    learner = FakeLearner()
+    mechanism = make(gradient)
+    mechanism.bind(learner)
+    theta = flat_params(learner.actor).detach() + 0.05
+    assert mechanism.actor_penalty_gradient(theta) is None and mechanism.actor_penalty(theta) is None
+    mechanism.on_task_end(task(0))
+    mechanism.on_task_end(task(1, "b"))
+    alone, (_, full) = mechanism.actor_penalty_gradient(theta), mechanism.actor_penalty(theta)
+    if gradient:
+        assert torch.equal(alone, full) and torch.count_nonzero(full) > 0
+    else:
+        assert alone is None and torch.count_nonzero(full) == 0

@@ -27,10 +27,11 @@ Order of calls during one epoch of training:
                        mean, log_std)     if the mechanism gives one: the base then calls it
                                           instead, and takes the step in its batched fast path
     actor_loss(batch)                     every actor gradient step: extra loss terms
-    actor_penalty(theta)                  every actor gradient step: a closed-form term on the
-                                          actor's parameters alone (value and gradient); PPO's
-                                          minibatch steps read only its gradient, through
-                                          actor_penalty_gradient(theta)
+    actor_penalty(theta)                  every actor gradient step of a trust-region base: a
+                                          closed-form term on the actor's parameters alone (value
+                                          and gradient)
+    actor_penalty_gradient(theta)         every PPO minibatch step instead: that term's gradient
+                                          alone (by default, actor_penalty's)
     trust_region_step(region)             trust-region bases only: choose the actor's step
     after_actor_step(gradient, change)    after every actor step the base takes (PPO: each
                                           minibatch; TRPO: each epoch's; and the steps a mechanism
