@@ -1,0 +1,10 @@
+- env=ant
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=ppo_ewc
+- seed=0
+- conventions=paper_code
+- env.healthy_reward_at_fall=false
+- algo.critic_l2_placement=in_loss
+- num_envs=1
