@@ -57,22 +57,22 @@ class PPO(OnPolicyBase):
             for mb in shuffled_minibatches(data, perm, self.batch_size):
                 extra = self.surrogate_samples(mb)
                 extra_loss = self.extra_actor_loss(mb)  # a mechanism's autograd term, if any
-                penalty = self.actor_penalty_gradient(self.nets.actor_params)  # a closed-form one
+                penalty_grad = self.actor_penalty_gradient(self.nets.actor_params)  # a closed-form penalty's
                 before = self.actor_snapshot()
                 replaced = None if rule is not None else self.replaced_surrogate(mb, extra)
                 if rule is not None:  # a mechanism's own update rule, by hand
-                    losses, ok = self._rule_step(mb, extra, rule, extra_loss, penalty)
+                    losses, ok = self._rule_step(mb, extra, rule, extra_loss, penalty_grad)
                 elif replaced is not None:  # a mechanism's own update rule, by autograd
-                    losses, ok = self._replaced_step(mb, extra, replaced, extra_loss, penalty)
+                    losses, ok = self._replaced_step(mb, extra, replaced, extra_loss, penalty_grad)
                 elif extra_loss is None:  # the whole step in one call (compiled where available)
-                    losses, ok = self.nets.train_step(mb, self.clip, self.entropy_coef, extra, penalty)
+                    losses, ok = self.nets.train_step(mb, self.clip, self.entropy_coef, extra, penalty_grad)
                     if not ok:
                         self.fault("non-finite loss or gradient")  # raises, or the step is dropped
                 else:  # gradient of ppo_loss into the flat gradient, then the extra terms
                     losses = self.nets.ppo_gradients(mb, self.clip, self.entropy_coef, extra)
                     extra_loss.backward()
-                    if penalty is not None:
-                        self.nets.actor_grads.add_(penalty)
+                    if penalty_grad is not None:
+                        self.nets.actor_grads.add_(penalty_grad)
                     ok = self.gradients_finite(losses)  # else the step is dropped (or the run stops)
                     if ok:
                         self.nets.step()
@@ -80,7 +80,9 @@ class PPO(OnPolicyBase):
                     totals += losses
                     steps += 1
                     if before is not None:  # the step's gradient (the penalty's taken out) and change
-                        gradient = self.nets.actor_grads if penalty is None else self.nets.actor_grads - penalty
+                        gradient = self.nets.actor_grads
+                        if penalty_grad is not None:
+                            gradient = gradient - penalty_grad
                         if self.nets.actor_grad_mask is not None:  # frozen entries: no gradient, as TRPO's
                             gradient = gradient * self.nets.actor_grad_mask
                         self.report_actor_step(gradient, before)
@@ -92,7 +94,7 @@ class PPO(OnPolicyBase):
         return {"loss_pi": loss_pi, "loss_v": loss_v, "loss_c": loss_c, "clip_frac": clip_frac,
                 "entropy": self.actor.entropy().item(), "kl": kl, "update_iters_done": passes}
 
-    def _rule_step(self, mb, extra, rule, extra_loss, penalty) -> tuple[torch.Tensor, bool]:
+    def _rule_step(self, mb, extra, rule, extra_loss, penalty_grad) -> tuple[torch.Tensor, bool]:
         """``_replaced_step`` with the mechanism's loss in closed form (``surrogate_gradient``):
         the three networks in one batched pass, the actor's gradient by hand."""
         critics = critic_samples(mb, extra)
@@ -101,22 +103,22 @@ class PPO(OnPolicyBase):
                                           torch.stack([critics["ret_r"], critics["ret_c"]]))
         if extra_loss is not None:
             extra_loss.backward()
-        if penalty is not None:
-            self.nets.actor_grads.add_(penalty)
+        if penalty_grad is not None:
+            self.nets.actor_grads.add_(penalty_grad)
         ok = self.gradients_finite(losses if extra_loss is None else losses.sum() + extra_loss.detach())
         if ok:
             self.nets.step()
         return losses, ok
 
-    def _replaced_step(self, mb, extra, loss_pi, extra_loss, penalty) -> tuple[torch.Tensor, bool]:
+    def _replaced_step(self, mb, extra, loss_pi, extra_loss, penalty_grad) -> tuple[torch.Tensor, bool]:
         """One step on a mechanism's actor loss plus the critics' regression (on replayed
         targets too, as ``ppo_loss``), by autograd; (loss_pi, loss_v, loss_c, 0) and whether it was taken."""
         loss_v, loss_c = self.critic_losses(critic_samples(mb, extra))
         total = loss_pi + loss_v + loss_c + (0.0 if extra_loss is None else extra_loss)
         self.nets.zero_grad()
         total.backward()
-        if penalty is not None:
-            self.nets.actor_grads.add_(penalty)
+        if penalty_grad is not None:
+            self.nets.actor_grads.add_(penalty_grad)
         ok = self.gradients_finite(total)
         if ok:
             self.nets.step()
