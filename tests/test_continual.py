@@ -460,12 +460,20 @@ def test_every_mechanism_gives_its_penalty_gradient_from_the_class_that_defines_
     must not inherit a parent's shortcut for the gradient (it would add the parent's term)."""
     from safecrl.algos.hooks import Mechanism
 
+    def gradient_follows_penalty(cls) -> bool:
+        penalty_from, gradient_from = (next(k for k in cls.__mro__ if hook in vars(k))
+                                       for hook in ("actor_penalty", "actor_penalty_gradient"))
+        return gradient_from is Mechanism or issubclass(gradient_from, penalty_from)
+
+    class OwnPenalty(EWC):  # the mistake the check is for: a penalty of its own, EWC's shortcut
+        def actor_penalty(self, theta):
+            return super().actor_penalty(2 * theta)
+
+    assert not gradient_follows_penalty(OwnPenalty)
     classes = [c for c in _mechanism_classes() if c.__module__.startswith("safecrl.")]
     assert EWC in classes and CostFisherEWC in classes
     for cls in classes:
-        penalty_from, gradient_from = (next(k for k in cls.__mro__ if hook in vars(k))
-                                       for hook in ("actor_penalty", "actor_penalty_gradient"))
-        assert gradient_from is Mechanism or issubclass(gradient_from, penalty_from), cls
+        assert gradient_follows_penalty(cls), cls
 
 
 @pytest.mark.parametrize("make", [lambda g: EWC(lam=2.0, penalty_gradient=g),
