@@ -179,6 +179,47 @@ def test_the_rational_tanh_trains_like_atens_to_float_tolerance():
         PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compiled_tanh="mkl")
 
 
+@pytest.mark.parametrize("obs,hidden,rows", [
+    (53, [128, 128], 64),  # Continual World CF-EWC's networks
+    (53, [32, 32], 128),   # Continual World PPO's
+    (17, [64, 64], 37),    # a partial minibatch; sizes no multiple of the transposes' 16-blocks
+    (5, [8], 1),           # one row
+])
+def test_the_brgemm_products_train_like_atens_to_float_tolerance(obs, hidden, rows):
+    def learner(matmul):
+        return PPO.from_config(obs, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True,
+                               hidden_sizes=hidden, critic_lr=1e-3, compiled_matmul=matmul)
+
+    brgemm, aten = learner("brgemm"), learner("aten")
+    assert (brgemm.nets._matmul_code, aten.nets._matmul_code) == (1, 0)
+    g = torch.Generator().manual_seed(0)
+    for i in range(10):
+        mb = {"obs": torch.randn(rows, obs, generator=g), "act": torch.randn(rows, ACT, generator=g),
+              "adv": torch.randn(rows, generator=g), "ret_r": torch.randn(rows, generator=g),
+              "ret_c": torch.randn(rows, generator=g)}
+        with torch.no_grad():
+            mb["logp"] = aten.actor.log_prob(mb["obs"], mb["act"]) + 0.3 * torch.randn(rows, generator=g)
+        extra = {k: v[: rows // 2 + 1] + 0.5 for k, v in mb.items()}  # a mechanism's extra rows
+        if i % 3 == 2:  # a trust-region base's critics-only step
+            out_b, ok_b = brgemm.nets.critic_step(mb)
+            out_a, ok_a = aten.nets.critic_step(mb)
+        else:
+            out_b, ok_b = brgemm.nets.train_step(mb, 0.2, 0.0, extra if i % 3 else None, None)
+            out_a, ok_a = aten.nets.train_step(mb, 0.2, 0.0, extra if i % 3 else None, None)
+        assert ok_b and ok_a
+        torch.testing.assert_close(out_b, out_a, rtol=1e-4, atol=1e-5)
+    for name in ("params", "exp_avg", "exp_avg_sq"):
+        torch.testing.assert_close(getattr(brgemm.nets, name), getattr(aten.nets, name), rtol=1e-4, atol=2e-6)
+    assert brgemm.nets.steps == aten.nets.steps
+    if hidden == [128, 128]:
+        assert not torch.equal(brgemm.nets.params, aten.nets.params)  # another rounding, not the same bits
+
+
+def test_bad_compiled_matmul_values_are_refused():
+    with pytest.raises(ValueError, match="algo.compiled_matmul='mkl': allowed: brgemm, aten"):
+        PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compiled_matmul="mkl")
+
+
 def test_without_a_compiler_the_eager_step_runs_after_one_warning_line(tmp_path):
     code = ("import logging; logging.basicConfig(); import numpy as np; "
             "from safecrl.algos.ppo import PPO; "

@@ -79,7 +79,7 @@ class OnPolicyBase:
                                  lrs=(opt.actor_lr, opt.critic_lr), critic_weight_decay=2 * opt.critic_l2,
                                  max_grad_norm=opt.max_grad_norm, activation=activation, grad_clip=opt.grad_clip,
                                  critic_l2_placement=opt.critic_l2_placement, compile=opt.compile,
-                                 compiled_tanh=opt.compiled_tanh)
+                                 compiled_tanh=opt.compiled_tanh, compiled_matmul=opt.compiled_matmul)
         self.normalizer = RunningNormalizer(obs_dim, rollout.obs_clip) if rollout.obs_normalize else None
         # OmniSafe's (2023) RewardNormalize / CostNormalize: each step's value standardised by the
         # running mean and std of all steps so far, clipped to +-5; the critics and advantages

@@ -21,7 +21,9 @@ operation, not per multiply-add, so the minibatch step is written to use few ope
   allows and a C++ compiler is there, else the eager path. At these sizes eager pays ~60 dispatched torch operations per
   step; the compiled step pays a few BLAS calls and plain loops. Its tanh (``compiled_tanh``) is
   a rational function within 6 float ulps of tanh, several times cheaper than ATen's (MKL's), which
-  had been a third of the step; ``aten`` keeps MKL's rounding.
+  had been a third of the step; ``aten`` keeps MKL's rounding. Its matrix products
+  (``compiled_matmul``) are oneDNN's brgemm micro-kernels, each net's product on its own, 2-5x
+  MKL's ``sgemm`` at these sizes; ``aten`` keeps ATen's batched products (MKL's rounding).
 
 * ``rule_gradients`` takes any actor loss given in closed form of the actor's outputs (a
   mechanism's own surrogate: FOCOPS, CUP's projection) through the same batched pass; the
@@ -55,6 +57,11 @@ CRITIC_L2_PLACEMENTS = ("after_clip", "in_loss")
 # MKL's on these CPUs) or ATen's (MKL's vector tanh: the rounding of runs before 2026-12-24, and
 # of the eager path)
 COMPILED_TANHS = ("rational", "aten")
+# the compiled minibatch and critic steps' matrix products: oneDNN's brgemm micro-kernels (1.3-1.6x
+# faster steps than MKL's sgemm at these sizes, another summation order in some shapes) or ATen's
+# baddbmm/bmm (MKL's: the rounding of runs before 2026-12-25). Rollout inference (one row) keeps
+# ATen's either way: there the weights' transposes would cost more than the products.
+COMPILED_MATMULS = ("brgemm", "aten")
 
 
 def _linears(module: nn.Module) -> list[nn.Linear]:
@@ -75,7 +82,8 @@ class FlatNetworks:
                  lrs: tuple[float, float], critic_weight_decay: float, max_grad_norm: float,
                  activation: str, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
                  grad_clip: str = "per_network", critic_l2_placement: str = "after_clip",
-                 compile: bool | str = False, compiled_tanh: str = "rational"):
+                 compile: bool | str = False, compiled_tanh: str = "rational",
+                 compiled_matmul: str = "brgemm"):
         if grad_clip not in GRAD_CLIPS:
             raise ValueError(f"algo.grad_clip={grad_clip!r}: allowed: {', '.join(GRAD_CLIPS)}")
         if critic_l2_placement not in CRITIC_L2_PLACEMENTS:
@@ -83,12 +91,15 @@ class FlatNetworks:
                              f"{', '.join(CRITIC_L2_PLACEMENTS)}")
         if compiled_tanh not in COMPILED_TANHS:
             raise ValueError(f"algo.compiled_tanh={compiled_tanh!r}: allowed: {', '.join(COMPILED_TANHS)}")
+        if compiled_matmul not in COMPILED_MATMULS:
+            raise ValueError(f"algo.compiled_matmul={compiled_matmul!r}: allowed: {', '.join(COMPILED_MATMULS)}")
         self.grad_clip = grad_clip
         self.l2_in_loss = critic_l2_placement == "in_loss"
         self.act_dim = actor.log_std.numel()
         self.activation = activation
         # the compiled step's activation code (fused_step.cpp's Activation)
         self._activation_code = 0 if activation != "tanh" else (2 if compiled_tanh == "rational" else 1)
+        self._matmul_code = 1 if compiled_matmul == "brgemm" else 0  # fused_step.cpp's Matmul
         layers = [_linears(net) for net in (actor, reward_critic, cost_critic)]
         # layer shapes of the actor; the critics match except their 1-row output layer
         shapes = [(lin.out_features, lin.in_features) for lin in layers[0]]
@@ -327,7 +338,7 @@ class FlatNetworks:
             self._no_penalty if penalty_grad is None else penalty_grad.contiguous(),
             self._no_penalty if self.actor_grad_mask is None else self.actor_grad_mask,
             clip, entropy_coef, self.max_grad_norm, self.grad_clip == "joint", self.l2_in_loss, self.lr,
-            self._weight_decay, *self.betas, self.eps, self.steps, critics_only)
+            self._weight_decay, *self.betas, self.eps, self.steps, critics_only, self._matmul_code)
         ok = result[4] == 1.0
         if ok:
             self.steps = [s + int(row >= 1 or not critics_only) for row, s in enumerate(self.steps)]

@@ -3,11 +3,13 @@
 // The same computation as the eager path (ppo_gradients, then FlatNetworks.step): the actor and
 // both critics as one batched MLP over one flat parameter buffer, the hand-written backward of
 // PPO's clipped surrogate and the critics' squared errors, a closed-form actor penalty, a mask of
-// frozen actor entries, the finite check, per-network (or joint) gradient clipping and Adam. Written against ATen for the
-// matrix products and as plain loops for everything elementwise, so a step costs a handful of
-// BLAS calls instead of ~60 dispatched torch operations. Shapes are runtime arguments: one build
-// serves every network size and minibatch, the last partial one included.
+// frozen actor entries, the finite check, per-network (or joint) gradient clipping and Adam.
+// Written against ATen for the matrix products (or oneDNN's micro-kernels: Matmul below) and as
+// plain loops for everything elementwise, so a step costs a handful of BLAS calls instead of ~60
+// dispatched torch operations. Shapes are runtime arguments: one build serves every network size
+// and minibatch, the last partial one included.
 #include <torch/extension.h>
+#include <ATen/native/CPUBlas.h>
 
 #include <algorithm>
 #include <cmath>
@@ -72,6 +74,63 @@ static void activate_(at::Tensor& h, int64_t activation) {
   }
 }
 
+// The minibatch step's matrix products: ATen's baddbmm/bmm (MKL's sgemm, the rounding of runs
+// before 2026-12-25), or oneDNN's brgemm micro-kernels, generated for each shape at its first use
+// and 2-5x faster than MKL's sgemm at these sizes (64-128 rows, 4-128 wide), each net's product
+// on its own. The same products, another summation order in some shapes. Rollout inference (one
+// row) keeps ATen's: there the weights' transposes would cost more than the products.
+enum Matmul : int64_t { MATMUL_ATEN = 0, MATMUL_BRGEMM = 1 };
+
+// C (M x N, row stride ldc) = A (M x K) B (K x N), or C += A B; all row-major. On a CPU below
+// AVX2 torch runs its own gemm inside brgemm; a torch without brgemm gets ATen's mm here.
+static inline void matmul(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda,
+                          const float* B, int64_t ldb, float* C, int64_t ldc, bool add_C) {
+#if defined(CPUBLAS_BRGEMM_F32F32F32)
+  at::native::cpublas::brgemm(M, N, K, lda, ldb, ldc, add_C, A, B, C, false);
+#else
+  const auto f32 = at::TensorOptions().dtype(at::kFloat);
+  const at::Tensor a = at::from_blob(const_cast<float*>(A), {M, K}, {lda, 1}, f32);
+  const at::Tensor b = at::from_blob(const_cast<float*>(B), {K, N}, {ldb, 1}, f32);
+  at::Tensor c = at::from_blob(C, {M, N}, {ldc, 1}, f32);
+  if (add_C) {
+    c.addmm_(a, b);
+  } else {
+    at::mm_out(c, a, b);
+  }
+#endif
+}
+
+// dst (cols x rows) = src (rows x cols, row stride ld)^T: brgemm takes its operands untransposed.
+// In 16 x 16 blocks: a 128 x 128 transpose row by row strides 512 bytes and takes 20x as long.
+static void transpose_into(const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
+  constexpr int64_t block = 16;
+  for (int64_t r0 = 0; r0 < rows; r0 += block)
+    for (int64_t c0 = 0; c0 < cols; c0 += block) {
+      const int64_t r1 = std::min(rows, r0 + block), c1 = std::min(cols, c0 + block);
+      for (int64_t c = c0; c < c1; ++c)
+        for (int64_t r = r0; r < r1; ++r) dst[c * rows + r] = src[r * ld + c];
+    }
+}
+
+// One batched layer's forward with the micro-kernels: out (nets, rows, O) = in W^T + b, each net
+// its own product; in_stride 0 when every net reads the same input (the observations).
+static at::Tensor layer_forward_brgemm(const at::Tensor& in, int64_t in_stride, const at::Tensor& W,
+                                       const at::Tensor& bias, std::vector<float>& scratch) {
+  const int64_t nets = W.size(0), O = W.size(1), I = W.size(2), rows = in.size(1);
+  at::Tensor out = at::empty({nets, rows, O}, in.options());
+  scratch.resize(I * O);
+  const float* x = in.data_ptr<float>();
+  for (int64_t b = 0; b < nets; ++b) {
+    const float* w = W.data_ptr<float>() + b * W.stride(0);  // (O, I), row stride I
+    const float* bb = bias.data_ptr<float>() + b * bias.stride(0);
+    float* o = out.data_ptr<float>() + b * rows * O;
+    transpose_into(w, O, I, W.stride(1), scratch.data());
+    for (int64_t r = 0; r < rows; ++r) std::copy(bb, bb + O, o + r * O);
+    matmul(rows, O, I, x + b * in_stride, I, scratch.data(), O, o, O, true);
+  }
+  return out;
+}
+
 // Returns {loss_pi, loss_v, loss_c, clip_fraction, ok}; when ok is 0 nothing was changed.
 // With critics_only, the actor is left alone (neither computed nor its gradient written; its
 // rows of act/logp/adv are not read): the critics' regression step of a trust-region base
@@ -86,8 +145,12 @@ std::vector<double> ppo_step(
     at::Tensor logp, at::Tensor adv, at::Tensor ret_r, at::Tensor ret_c, int64_t n_own,
     at::Tensor penalty, at::Tensor actor_mask, double clip, double entropy_coef,
     double max_grad_norm, bool joint_clip, bool l2_in_loss, std::vector<double> lr, std::vector<double> weight_decay,
-    double beta1, double beta2, double eps, std::vector<int64_t> steps, bool critics_only) {
+    double beta1, double beta2, double eps, std::vector<int64_t> steps, bool critics_only,
+    int64_t matmul_kind) {
   at::NoGradGuard no_grad;
+  const bool brgemm = matmul_kind == MATMUL_BRGEMM;
+  TORCH_CHECK(!brgemm || obs.is_contiguous(), "ppo_step: the observations must be contiguous");
+  std::vector<float> scratch;
   const int64_t n_layers = static_cast<int64_t>(weights.size());
   const int64_t rows = obs.size(0);      // own samples and the mechanisms' extra ones
   const int64_t critic_rows = ret_r.size(0);  // own samples, or also the extra ones' targets
@@ -103,8 +166,10 @@ std::vector<double> ppo_step(
   std::vector<at::Tensor> hidden;
   hidden.push_back(obs.unsqueeze(0).expand({nets, rows, obs.size(1)}));
   for (int64_t l = 0; l < n_layers; ++l) {
-    at::Tensor pre = at::baddbmm(computed(biases[l]), hidden.back(),
-                                 computed(weights[l]).transpose(1, 2));
+    at::Tensor pre = brgemm
+        ? layer_forward_brgemm(hidden.back(), hidden.back().stride(0),
+                               computed(weights[l]), computed(biases[l]), scratch)
+        : at::baddbmm(computed(biases[l]), hidden.back(), computed(weights[l]).transpose(1, 2));
     if (l + 1 < n_layers) {
       activate_(pre, activation);
     }
@@ -165,12 +230,35 @@ std::vector<double> ppo_step(
   // backward through the layers into the flat gradient
   at::Tensor go = grad_out;
   for (int64_t l = n_layers - 1; l >= 0; --l) {
-    computed(weight_grads[l]).copy_(at::bmm(go.transpose(1, 2), hidden[l]));
+    const at::Tensor W = computed(weights[l]);
+    const int64_t O = W.size(1), I = W.size(2);
+    if (brgemm) {  // each net's dW (O, I) = go^T h, written straight into the flat gradient
+      at::Tensor wg = computed(weight_grads[l]);
+      const float* h = hidden[l].data_ptr<float>();
+      const int64_t h_stride = hidden[l].stride(0);  // 0 for the shared observations
+      scratch.resize(O * rows);
+      for (int64_t b = 0; b < nets; ++b) {
+        transpose_into(go.data_ptr<float>() + b * rows * O, rows, O, O, scratch.data());
+        matmul(O, I, rows, scratch.data(), rows, h + b * h_stride, I,
+               wg.data_ptr<float>() + b * wg.stride(0), wg.stride(1), false);
+      }
+    } else {
+      computed(weight_grads[l]).copy_(at::bmm(go.transpose(1, 2), hidden[l]));
+    }
     at::Tensor bias_grad = computed(bias_grads[l]);
     at::sum_out(bias_grad, go, {1}, true);
     if (l > 0) {
-      go = at::bmm(go, computed(weights[l]));
-      const float* h = hidden[l].data_ptr<float>();  // contiguous: made by baddbmm
+      if (brgemm) {  // each net's input gradient (rows, I) = go W
+        at::Tensor g_in = at::empty({nets, rows, I}, go.options());
+        for (int64_t b = 0; b < nets; ++b)
+          matmul(rows, I, O, go.data_ptr<float>() + b * rows * O, O,
+                 W.data_ptr<float>() + b * W.stride(0), W.stride(1),
+                 g_in.data_ptr<float>() + b * rows * I, I, false);
+        go = g_in;
+      } else {
+        go = at::bmm(go, W);
+      }
+      const float* h = hidden[l].data_ptr<float>();  // contiguous: made by the forward
       float* gp = go.data_ptr<float>();
       const int64_t count = go.numel();
       if (activation != RELU) {  // tanh' = 1 - tanh^2, of either tanh

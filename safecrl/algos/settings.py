@@ -46,7 +46,7 @@ class Networks:
 class Optimization:
     """The one Adam over the three networks: learning rates and their schedule, the critics' L2
     term and where it enters, the gradient clip; ``compile``: the compiled minibatch step, and
-    ``compiled_tanh`` its tanh (fused.py)."""
+    ``compiled_tanh`` its tanh and ``compiled_matmul`` its matrix products (fused.py)."""
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
     lr_schedule: str = "constant"
@@ -57,6 +57,7 @@ class Optimization:
     grad_clip: str = "per_network"
     compile: bool | str = False
     compiled_tanh: str = "rational"
+    compiled_matmul: str = "brgemm"
 
 
 @dataclass(frozen=True)
