@@ -215,6 +215,25 @@ def test_the_brgemm_products_train_like_atens_to_float_tolerance(obs, hidden, ro
         assert not torch.equal(brgemm.nets.params, aten.nets.params)  # another rounding, not the same bits
 
 
+@pytest.mark.parametrize("kw,rows", [({"hidden_sizes": [128, 128]}, 20000),
+                                     ({"hidden_sizes": [32, 32], "compiled_tanh": "aten"}, 300),
+                                     ({"hidden_sizes": [16, 8, 8], "activation": "relu"}, 77)])
+def test_the_kl_checks_compiled_actor_means_are_the_modules_to_float_tolerance(kw, rows):
+    compiled, eager = pair(**kw)
+    with torch.no_grad():  # an actor that has moved: outputs of order one, not the init's near-zero
+        for p in compiled.actor.parameters():
+            p.add_(0.3 * torch.randn(p.shape, generator=torch.Generator().manual_seed(p.numel())))
+    obs = torch.randn(rows, OBS, generator=torch.Generator().manual_seed(1))
+    means = compiled.nets.actor_means(obs)
+    with torch.no_grad():
+        reference = compiled.actor.mean(obs)
+    assert means.shape == (rows, ACT) and reference.abs().mean() > 0.1
+    torch.testing.assert_close(means, reference, rtol=1e-5, atol=1e-5)
+    assert eager.nets.actor_means(obs) is None  # the eager learner's KL check reads the module
+    aten = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compile=True, compiled_matmul="aten")
+    assert aten.nets.actor_means(obs) is None  # ... and so does the previous rounding's
+
+
 def test_bad_compiled_matmul_values_are_refused():
     with pytest.raises(ValueError, match="algo.compiled_matmul='mkl': allowed: brgemm, aten"):
         PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compiled_matmul="mkl")

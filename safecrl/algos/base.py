@@ -474,7 +474,9 @@ class OnPolicyBase:
         """Mean KL(old policy || current policy) over the epoch's batch."""
         with torch.no_grad():
             old = torch.distributions.Normal(batch["act_mean"], batch["log_std"].exp(), validate_args=False)
-            new = self.actor.distribution(batch["obs"])
+            mean = self.nets.actor_means(batch["obs"])
+            new = self.actor.distribution(batch["obs"]) if mean is None else \
+                torch.distributions.Normal(mean, self.actor.log_std.exp(), validate_args=False)
             return torch.distributions.kl_divergence(old, new).sum(-1).mean().item()
 
     # --- task boundaries, forwarded to the mechanisms -------------------------------------

@@ -23,7 +23,8 @@ operation, not per multiply-add, so the minibatch step is written to use few ope
   a rational function within 6 float ulps of tanh, several times cheaper than ATen's (MKL's), which
   had been a third of the step; ``aten`` keeps MKL's rounding. Its matrix products
   (``compiled_matmul``) are oneDNN's brgemm micro-kernels, each net's product on its own, 2-5x
-  MKL's ``sgemm`` at these sizes; ``aten`` keeps ATen's batched products (MKL's rounding).
+  MKL's ``sgemm`` at these sizes, and so are PPO's KL check's (``actor_means``); ``aten`` keeps
+  ATen's batched products and the actor module there (MKL's rounding).
 
 * ``rule_gradients`` takes any actor loss given in closed form of the actor's outputs (a
   mechanism's own surrogate: FOCOPS, CUP's projection) through the same batched pass; the
@@ -57,10 +58,12 @@ CRITIC_L2_PLACEMENTS = ("after_clip", "in_loss")
 # MKL's on these CPUs) or ATen's (MKL's vector tanh: the rounding of runs before 2026-12-24, and
 # of the eager path)
 COMPILED_TANHS = ("rational", "aten")
-# the compiled minibatch and critic steps' matrix products: oneDNN's brgemm micro-kernels (1.3-1.6x
-# faster steps than MKL's sgemm at these sizes, another summation order in some shapes) or ATen's
-# baddbmm/bmm (MKL's: the rounding of runs before 2026-12-25). Rollout inference (one row) keeps
-# ATen's either way: there the weights' transposes would cost more than the products.
+# the compiled minibatch and critic steps' matrix products, and the KL check's actor forward:
+# oneDNN's brgemm micro-kernels (1.3-1.6x faster steps than MKL's sgemm at these sizes, another
+# summation order in some shapes; the KL check's forward compiled, with the compiled tanh) or
+# ATen's (MKL's products, the actor module in the KL check: the rounding of runs before
+# 2026-12-25). Rollout inference (one row) keeps ATen's either way: there the weights' transposes
+# would cost more than the products.
 COMPILED_MATMULS = ("brgemm", "aten")
 
 
@@ -359,6 +362,16 @@ class FlatNetworks:
         mean = out[0]
         logp = -0.5 * noise.pow(2).sum(-1) - self.log_std.sum() - 0.5 * LOG_2PI * self.act_dim
         return torch.cat([mean + self.log_std.exp() * noise, mean, logp[:, None], out[1:, :, 0].T], 1)
+
+    @torch.no_grad()
+    def actor_means(self, obs: torch.Tensor) -> torch.Tensor | None:
+        """The actor's means for a large batch of normalised observations (PPO's KL check over
+        the epoch's batch) through the compiled forward (oneDNN's micro-kernels and the compiled
+        tanh, several times faster than the module); None where the module computes them: no
+        compiled step, or ``compiled_matmul=aten`` (the rounding of runs before 2026-12-25)."""
+        if self.kernel is None or self._matmul_code == 0:
+            return None
+        return self.kernel.actor_means(self._views[0], self._views[1], obs, self._activation_code)
 
     @torch.no_grad()
     def values(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -360,6 +360,48 @@ at::Tensor forward(std::vector<at::Tensor> weights, std::vector<at::Tensor> bias
   return h;
 }
 
+// The actor's means (rows, A) for a large batch of observations (PPO's KL check over the epoch's
+// batch), through the micro-kernels: each layer's weights transposed once, then the rows in
+// blocks of 128 (one generated kernel per layer serves every block but the last).
+at::Tensor actor_means(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases, at::Tensor obs,
+                       int64_t activation) {
+  at::NoGradGuard no_grad;
+  obs = obs.contiguous();
+  const int64_t n_layers = static_cast<int64_t>(weights.size()), rows = obs.size(0);
+  std::vector<std::vector<float>> transposed(n_layers);
+  int64_t widest = obs.size(1);
+  for (int64_t l = 0; l < n_layers; ++l) {
+    const at::Tensor& W = weights[l];  // (3, O, I): row 0 is the actor's
+    transposed[l].resize(W.size(1) * W.size(2));
+    transpose_into(W.data_ptr<float>(), W.size(1), W.size(2), W.stride(1), transposed[l].data());
+    widest = std::max(widest, W.size(1));
+  }
+  const int64_t A = weights.back().size(1);
+  at::Tensor means = at::empty({rows, A}, obs.options());
+  constexpr int64_t block = 128;
+  at::Tensor buffers = at::empty({2, block, widest}, obs.options());
+  for (int64_t r0 = 0; r0 < rows; r0 += block) {
+    const int64_t n = std::min(block, rows - r0);
+    const float* x = obs.data_ptr<float>() + r0 * obs.size(1);
+    int64_t in_width = obs.size(1);
+    for (int64_t l = 0; l < n_layers; ++l) {
+      const int64_t O = weights[l].size(1);
+      const bool last = l + 1 == n_layers;
+      float* y = last ? means.data_ptr<float>() + r0 * A : buffers[l % 2].data_ptr<float>();
+      const float* b = biases[l].data_ptr<float>();  // row 0: the actor's
+      for (int64_t r = 0; r < n; ++r) std::copy(b, b + O, y + r * O);
+      matmul(n, O, in_width, x, in_width, transposed[l].data(), O, y, O, true);
+      if (!last) {
+        at::Tensor h = buffers[l % 2].view(-1).narrow(0, 0, n * O);
+        activate_(h, activation);
+      }
+      x = y;
+      in_width = O;
+    }
+  }
+  return means;
+}
+
 // One rollout step's policy work, in one (rows, 2A + 3) tensor (one tensor to hand back to
 // Python instead of five): columns [0, A) the actions mean + std * noise, [A, 2A) the mean, 2A
 // the log-probability (z is the noise itself), 2A + 1 and 2A + 2 both critics' values. The
@@ -402,4 +444,5 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("ppo_step", &ppo_step, "safecrl's fused PPO minibatch step (see fused.py)");
   m.def("forward", &forward, "the three networks' outputs for a batch of observations");
   m.def("policy_step", &policy_step, "a rollout step's actions, log-probs and values");
+  m.def("actor_means", &actor_means, "the actor's means for a large batch (the micro-kernels)");
 }
