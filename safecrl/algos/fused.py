@@ -61,9 +61,9 @@ COMPILED_TANHS = ("rational", "aten")
 # the compiled minibatch and critic steps' matrix products, and the KL check's actor forward:
 # oneDNN's brgemm micro-kernels (1.3-1.6x faster steps than MKL's sgemm at these sizes, another
 # summation order in some shapes; the KL check's forward compiled, with the compiled tanh) or
-# ATen's (MKL's products, the actor module in the KL check: the rounding of runs before
-# 2026-12-25). Rollout inference (one row) keeps ATen's either way: there the weights' transposes
-# would cost more than the products.
+# ATen's (MKL's products, the actor module in the KL check: the rounding of runs made before
+# commit 699b228, 2026-12-24). Rollout inference (one row) keeps ATen's either way: there the
+# weights' transposes would cost more than the products.
 COMPILED_MATMULS = ("brgemm", "aten")
 
 
@@ -368,7 +368,8 @@ class FlatNetworks:
         """The actor's means for a large batch of normalised observations (PPO's KL check over
         the epoch's batch) through the compiled forward (oneDNN's micro-kernels and the compiled
         tanh, several times faster than the module); None where the module computes them: no
-        compiled step, or ``compiled_matmul=aten`` (the rounding of runs before 2026-12-25)."""
+        compiled step, or ``compiled_matmul=aten`` (the rounding of runs made before commit
+        699b228, 2026-12-24)."""
         if self.kernel is None or self._matmul_code == 0:
             return None
         return self.kernel.actor_means(self._views[0], self._views[1], obs, self._activation_code)

@@ -75,10 +75,11 @@ static void activate_(at::Tensor& h, int64_t activation) {
 }
 
 // The minibatch step's matrix products: ATen's baddbmm/bmm (MKL's sgemm, the rounding of runs
-// before 2026-12-25), or oneDNN's brgemm micro-kernels, generated for each shape at its first use
-// and 2-5x faster than MKL's sgemm at these sizes (64-128 rows, 4-128 wide), each net's product
-// on its own. The same products, another summation order in some shapes. Rollout inference (one
-// row) keeps ATen's: there the weights' transposes would cost more than the products.
+// made before commit 699b228, 2026-12-24), or oneDNN's brgemm micro-kernels, generated for each
+// shape at its first use and 2-5x faster than MKL's sgemm at these sizes (64-128 rows, 4-128
+// wide), each net's product on its own. The same products, another summation order in some
+// shapes. Rollout inference (one row) keeps ATen's: there the weights' transposes would cost
+// more than the products.
 enum Matmul : int64_t { MATMUL_ATEN = 0, MATMUL_BRGEMM = 1 };
 
 // C (M x N, row stride ldc) = A (M x K) B (K x N), or C += A B; all row-major. On a CPU below
