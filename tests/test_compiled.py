@@ -156,11 +156,17 @@ def test_the_rational_tanh_is_tanh_to_a_few_float_ulps():
     assert torch.isnan(special[0]) and special[1:].tolist() == [1.0, -1.0, 0.0]
 
 
-def test_the_rational_tanh_gives_the_same_bits_in_the_vector_loop_and_the_scalar_tail():
+def test_the_rational_tanh_gives_the_same_bits_in_each_of_its_loops():
+    # the activation runs over the three networks' rows at once (3 x rows values): 4003 rows go
+    # through the 16-lane loop (AVX-512, where the CPU has it) but for the last few; four rows
+    # (12 values) through the 4-lane SSE loop; one row (3 values) through the scalar tail
     x = torch.randn(4003, generator=torch.Generator().manual_seed(0)) * 4
-    whole = _activate(x, 2)  # the last three elements go through the scalar tail
-    shifted = _activate(x[3999:].clone(), 2)  # the same three first: the vector loop
-    assert torch.equal(whole[3999:], shifted)
+    x[:6] = torch.tensor([0.0, -0.0, 9.5, -12.0, 1e-30, 8.999])  # clamps, signed zero, a tiny value
+    whole = _activate(x, 2)
+    four_lanes = torch.cat([_activate(x[i:i + 4].clone(), 2) for i in range(0, 64, 4)])
+    scalar = torch.cat([_activate(x[i:i + 1].clone(), 2) for i in range(64)])
+    assert torch.equal(whole[:64], four_lanes) and torch.equal(whole[:64], scalar)
+    assert torch.equal(whole[3999:], _activate(x[3999:].clone(), 2))
 
 
 def test_the_rational_tanh_trains_like_atens_to_float_tolerance():

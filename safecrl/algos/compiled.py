@@ -19,7 +19,9 @@ log = logging.getLogger("safecrl")
 
 COMPILE_MODES = ("auto", True, False)
 _SOURCE = Path(__file__).with_name("fused_step.cpp")
-_CFLAGS = ["-O3", "-fno-math-errno"]  # errno-free sqrt: the Adam loop vectorises, the same bits
+# errno-free sqrt: the Adam loop vectorises, the same bits; no fused multiply-adds where a loop is
+# built for a wider unit (the tanh's AVX-512 lanes must round as its SSE lanes do)
+_CFLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]
 _extension = None  # the built extension; False once building failed in this process
 
 

@@ -18,11 +18,12 @@
 #include <immintrin.h>
 #endif
 
-// The hidden layers' activation (in place, on the contiguous output of baddbmm): relu; tanh by
-// ATen (MKL's vector tanh); or tanh as a 13/6-degree rational function of x (Eigen's fast tanh
-// coefficients: within 6 float ulps of tanh, 0.7 on average, clamped to [-1, 1]), four lanes at a
-// time with SSE, several times cheaper than MKL's tanh on the CPUs measured (it was a third of a
-// minibatch step: docs/performance.md). NaN passes through (the finite check then sees it).
+// The hidden layers' activation (in place, on a contiguous layer output): relu; tanh by ATen
+// (MKL's vector tanh); or tanh as a 13/6-degree rational function of x (Eigen's fast tanh
+// coefficients: within 6 float ulps of tanh, 0.7 on average, clamped to [-1, 1]), sixteen lanes
+// at a time with AVX-512 or four with SSE, several times cheaper than MKL's tanh on the CPUs
+// measured (it was a third of a minibatch step: docs/performance.md). NaN passes through (the
+// finite check then sees it).
 enum Activation : int64_t { RELU = 0, TANH = 1, TANH_RATIONAL = 2 };
 
 // The rational tanh's numerator p (odd, divided by x) and denominator q (even), in x^2.
@@ -48,8 +49,33 @@ static inline float tanh_rational(float x) {
   return std::min(std::max(r, -1.0f), 1.0f);  // the rational overshoots 1 by an ulp near 9
 }
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#define TANH_AVX512 1
+// Sixteen lanes at a time where the CPU has AVX-512 (checked at run time, so one build serves
+// every x86 CPU): each lane the same operations in the same order as the SSE loop and the scalar
+// tail (no fused multiply-adds: the build has -ffp-contract=off), so the same bits. Returns how
+// many elements it did.
+__attribute__((target("avx512f"))) static int64_t tanh_rational_avx512_(float* x, int64_t n) {
+  const __m512 lo = _mm512_set1_ps(-9.0f), hi = _mm512_set1_ps(9.0f);
+  const __m512 minus_one = _mm512_set1_ps(-1.0f), one = _mm512_set1_ps(1.0f);
+  int64_t k = 0;
+  for (; k + 16 <= n; k += 16) {
+    const __m512 v = _mm512_min_ps(hi, _mm512_max_ps(lo, _mm512_loadu_ps(x + k)));
+    const __m512 v2 = _mm512_mul_ps(v, v);
+    const __m512 r = _mm512_div_ps(_mm512_mul_ps(v, TANH_P(v2, _mm512_mul_ps, _mm512_add_ps, _mm512_set1_ps)),
+                                   TANH_Q(v2, _mm512_mul_ps, _mm512_add_ps, _mm512_set1_ps));
+    _mm512_storeu_ps(x + k, _mm512_min_ps(one, _mm512_max_ps(minus_one, r)));
+  }
+  return k;
+}
+#endif
+
 static void tanh_rational_(float* x, int64_t n) {
   int64_t k = 0;
+#if defined(TANH_AVX512)
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  if (avx512) k = tanh_rational_avx512_(x, n);
+#endif
 #if defined(__SSE2__)
   const __m128 lo = _mm_set1_ps(-9.0f), hi = _mm_set1_ps(9.0f);
   const __m128 minus_one = _mm_set1_ps(-1.0f), one = _mm_set1_ps(1.0f);
