@@ -39,8 +39,8 @@ static inline float mul_s(float a, float b) { return a * b; }
 static inline float add_s(float a, float b) { return a + b; }
 static inline float set_s(float a) { return a; }
 
-// One element; the vector loop below computes each lane with the same operations in the same
-// order (no fused multiply-adds), so both give the same bits. The clamps keep NaN (std::max and
+// One element; the vector loops below compute each lane with the same operations in the same
+// order (no fused multiply-adds), so all give the same bits. The clamps keep NaN (std::max and
 // std::min return their first argument when it is unordered, as maxps/minps their second).
 static inline float tanh_rational(float x) {
   const float v = std::min(std::max(x, -9.0f), 9.0f);
@@ -49,23 +49,30 @@ static inline float tanh_rational(float x) {
   return std::min(std::max(r, -1.0f), 1.0f);  // the rational overshoots 1 by an ulp near 9
 }
 
+// The rational tanh in place over x[k, n), WIDTH lanes at a time with one instruction set's
+// intrinsics (V its vector type, P its prefix: _mm or _mm512), each lane the same operations in
+// the same order as tanh_rational, so every width gives the same bits (no fused multiply-adds:
+// the build has -ffp-contract=off). Leaves k at the first element it did not do.
+#define TANH_RATIONAL_LANES(x, k, n, WIDTH, V, P)                                              \
+  do {                                                                                         \
+    const V lo = P##_set1_ps(-9.0f), hi = P##_set1_ps(9.0f);                                   \
+    const V minus_one = P##_set1_ps(-1.0f), one = P##_set1_ps(1.0f);                           \
+    for (; k + WIDTH <= n; k += WIDTH) {                                                       \
+      const V v = P##_min_ps(hi, P##_max_ps(lo, P##_loadu_ps(x + k)));                         \
+      const V v2 = P##_mul_ps(v, v);                                                           \
+      const V r = P##_div_ps(P##_mul_ps(v, TANH_P(v2, P##_mul_ps, P##_add_ps, P##_set1_ps)),   \
+                             TANH_Q(v2, P##_mul_ps, P##_add_ps, P##_set1_ps));                 \
+      P##_storeu_ps(x + k, P##_min_ps(one, P##_max_ps(minus_one, r)));                         \
+    }                                                                                          \
+  } while (0)
+
 #if defined(__x86_64__) && defined(__GNUC__)
 #define TANH_AVX512 1
 // Sixteen lanes at a time where the CPU has AVX-512 (checked at run time, so one build serves
-// every x86 CPU): each lane the same operations in the same order as the SSE loop and the scalar
-// tail (no fused multiply-adds: the build has -ffp-contract=off), so the same bits. Returns how
-// many elements it did.
+// every x86 CPU). Returns how many elements it did.
 __attribute__((target("avx512f"))) static int64_t tanh_rational_avx512_(float* x, int64_t n) {
-  const __m512 lo = _mm512_set1_ps(-9.0f), hi = _mm512_set1_ps(9.0f);
-  const __m512 minus_one = _mm512_set1_ps(-1.0f), one = _mm512_set1_ps(1.0f);
   int64_t k = 0;
-  for (; k + 16 <= n; k += 16) {
-    const __m512 v = _mm512_min_ps(hi, _mm512_max_ps(lo, _mm512_loadu_ps(x + k)));
-    const __m512 v2 = _mm512_mul_ps(v, v);
-    const __m512 r = _mm512_div_ps(_mm512_mul_ps(v, TANH_P(v2, _mm512_mul_ps, _mm512_add_ps, _mm512_set1_ps)),
-                                   TANH_Q(v2, _mm512_mul_ps, _mm512_add_ps, _mm512_set1_ps));
-    _mm512_storeu_ps(x + k, _mm512_min_ps(one, _mm512_max_ps(minus_one, r)));
-  }
+  TANH_RATIONAL_LANES(x, k, n, 16, __m512, _mm512);
   return k;
 }
 #endif
@@ -77,15 +84,7 @@ static void tanh_rational_(float* x, int64_t n) {
   if (avx512) k = tanh_rational_avx512_(x, n);
 #endif
 #if defined(__SSE2__)
-  const __m128 lo = _mm_set1_ps(-9.0f), hi = _mm_set1_ps(9.0f);
-  const __m128 minus_one = _mm_set1_ps(-1.0f), one = _mm_set1_ps(1.0f);
-  for (; k + 4 <= n; k += 4) {
-    const __m128 v = _mm_min_ps(hi, _mm_max_ps(lo, _mm_loadu_ps(x + k)));
-    const __m128 v2 = _mm_mul_ps(v, v);
-    const __m128 r = _mm_div_ps(_mm_mul_ps(v, TANH_P(v2, _mm_mul_ps, _mm_add_ps, _mm_set1_ps)),
-                                TANH_Q(v2, _mm_mul_ps, _mm_add_ps, _mm_set1_ps));
-    _mm_storeu_ps(x + k, _mm_min_ps(one, _mm_max_ps(minus_one, r)));
-  }
+  TANH_RATIONAL_LANES(x, k, n, 4, __m128, _mm);
 #endif
   for (; k < n; ++k) x[k] = tanh_rational(x[k]);
 }
