@@ -138,21 +138,24 @@ static void transpose_into(const float* src, int64_t rows, int64_t cols, int64_t
     }
 }
 
+// y (n x O) = x (n x I) Wt (I x O) + bias, all row-major: one net's layer with the micro-kernels
+static void affine_rows(const float* x, int64_t n, int64_t I, const float* Wt, int64_t O,
+                        const float* bias, float* y) {
+  for (int64_t r = 0; r < n; ++r) std::copy(bias, bias + O, y + r * O);
+  matmul(n, O, I, x, I, Wt, O, y, O, true);
+}
+
 // One batched layer's forward with the micro-kernels: out (nets, rows, O) = in W^T + b, each net
-// its own product; in_stride 0 when every net reads the same input (the observations).
-static at::Tensor layer_forward_brgemm(const at::Tensor& in, int64_t in_stride, const at::Tensor& W,
+// its own product (in's batch stride is 0 when every net reads the same observations).
+static at::Tensor layer_forward_brgemm(const at::Tensor& in, const at::Tensor& W,
                                        const at::Tensor& bias, std::vector<float>& scratch) {
   const int64_t nets = W.size(0), O = W.size(1), I = W.size(2), rows = in.size(1);
   at::Tensor out = at::empty({nets, rows, O}, in.options());
   scratch.resize(I * O);
-  const float* x = in.data_ptr<float>();
   for (int64_t b = 0; b < nets; ++b) {
-    const float* w = W.data_ptr<float>() + b * W.stride(0);  // (O, I), row stride I
-    const float* bb = bias.data_ptr<float>() + b * bias.stride(0);
-    float* o = out.data_ptr<float>() + b * rows * O;
-    transpose_into(w, O, I, W.stride(1), scratch.data());
-    for (int64_t r = 0; r < rows; ++r) std::copy(bb, bb + O, o + r * O);
-    matmul(rows, O, I, x + b * in_stride, I, scratch.data(), O, o, O, true);
+    transpose_into(W.data_ptr<float>() + b * W.stride(0), O, I, W.stride(1), scratch.data());
+    affine_rows(in.data_ptr<float>() + b * in.stride(0), rows, I, scratch.data(), O,
+                bias.data_ptr<float>() + b * bias.stride(0), out.data_ptr<float>() + b * rows * O);
   }
   return out;
 }
@@ -193,8 +196,7 @@ std::vector<double> ppo_step(
   hidden.push_back(obs.unsqueeze(0).expand({nets, rows, obs.size(1)}));
   for (int64_t l = 0; l < n_layers; ++l) {
     at::Tensor pre = brgemm
-        ? layer_forward_brgemm(hidden.back(), hidden.back().stride(0),
-                               computed(weights[l]), computed(biases[l]), scratch)
+        ? layer_forward_brgemm(hidden.back(), computed(weights[l]), computed(biases[l]), scratch)
         : at::baddbmm(computed(biases[l]), hidden.back(), computed(weights[l]).transpose(1, 2));
     if (l + 1 < n_layers) {
       activate_(pre, activation);
@@ -414,9 +416,8 @@ at::Tensor actor_means(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
       const int64_t O = weights[l].size(1);
       const bool last = l + 1 == n_layers;
       float* y = last ? means.data_ptr<float>() + r0 * A : buffers[l % 2].data_ptr<float>();
-      const float* b = biases[l].data_ptr<float>();  // row 0: the actor's
-      for (int64_t r = 0; r < n; ++r) std::copy(b, b + O, y + r * O);
-      matmul(n, O, in_width, x, in_width, transposed[l].data(), O, y, O, true);
+      // biases[l] row 0: the actor's
+      affine_rows(x, n, in_width, transposed[l].data(), O, biases[l].data_ptr<float>(), y);
       if (!last) {
         at::Tensor h = buffers[l % 2].view(-1).narrow(0, 0, n * O);
         activate_(h, activation);
