@@ -239,41 +239,65 @@ class OnPolicyBase:
         buf = RolloutBuffer(rows, n_envs, self.obs_dim, self.act_dim)
         buf.log_std = self.actor.log_std.detach().clone()
         episodes = []
-        for t in range(rows):
-            n = min(n_envs, n_steps - t * n_envs)
-            obs_n = self.normalize(vec_env.obs[:n], update=learning)
-            if n < n_envs:  # idle envs: their value here bootstraps their last step
-                obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
-            act, mean, logp, v_r, v_c = self._policy_step(obs_n)
-            buf.raw_obs[t, :n] = vec_env.obs[:n]  # copied before the step overwrites it
-            rew, cost, term, trunc, final_obs, finished = vec_env.step(self.env_action(act[:n]))
-            buf.obs[t], buf.act[t], buf.act_mean[t], buf.logp[t] = obs_n, act, mean, logp
-            buf.value_r[t], buf.value_c[t] = v_r, v_c
-            buf.reward[t, :n], buf.cost[t, :n] = rew, cost
-            buf.terminated[t, :n], buf.done[t, :n] = term, term | trunc
-            buf.valid[t, :n] = True
-            if final_obs:
-                idx = list(final_obs)
-                last = np.stack([final_obs[i] for i in idx])
-                # the paper's code fed the time-out's final observation to the critics as the env
-                # gave it (Gymnasium's final_observation bypasses NormalizeObservation)
-                last = self.normalize(last) if self.timeout_bootstrap == "normalized" else last.astype(np.float32)
-                b_r, b_c = self._values(last)
-                buf.bootstrap_r[t, idx], buf.bootstrap_c[t, idx] = b_r, b_c
-            step_offset = t * n_envs
-            if not (np.isfinite(rew).all() and np.isfinite(cost).all() and np.isfinite(vec_env.obs).all()):
-                raise NumericalFault(f"non-finite observation, reward or cost from the env at step "
-                                     f"{self.global_step + step_offset + n:,} (task {vec_env.task})")
-            for record in finished:
-                episodes.append((step_offset + record.env_index + 1, record))
-                if learning:
-                    self.recent_episodes.append((record.ret, record.cost, record.length))
-                    if self.episode_stats == "epoch_running_mean":
-                        self.epoch_window_means.append(np.mean(self.recent_episodes, axis=0).tolist())
+        self._collect_rows(vec_env, n_steps, buf, rows, learning, episodes)
         buf.value_r[rows], buf.value_c[rows] = self._values(self.normalize(vec_env.obs))
         if learning:
             self.global_step += n_steps
         return buf, episodes
+
+    def _collect_rows(self, vec_env, n_steps: int, buf: RolloutBuffer, rows: int, learning: bool,
+                      episodes: list) -> None:
+        n_envs = vec_env.num_envs
+        # one env copy (the paper's protocol) with the compiled step: normalisation, policy step and
+        # the buffer's row in one call per step (the same values as the calls below)
+        env_obs = vec_env.obs
+        stepper = self.nets.one_copy_rollout(env_obs, buf, self.normalizer, learning)
+        try:
+            for t in range(rows):
+                n = min(n_envs, n_steps - t * n_envs)
+                if stepper is not None and vec_env.obs is env_obs:
+                    stepper.step(t)
+                    act = buf.act[t]
+                else:
+                    stepper = self._end_one_copy_rollout(stepper)  # the env's array replaced: these calls on
+                    obs_n = self.normalize(vec_env.obs[:n], update=learning)
+                    if n < n_envs:  # idle envs: their value here bootstraps their last step
+                        obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
+                    act, mean, logp, v_r, v_c = self._policy_step(obs_n)
+                    buf.raw_obs[t, :n] = vec_env.obs[:n]  # copied before the step overwrites it
+                    buf.obs[t], buf.act[t], buf.act_mean[t], buf.logp[t] = obs_n, act, mean, logp
+                    buf.value_r[t], buf.value_c[t] = v_r, v_c
+                rew, cost, term, trunc, final_obs, finished = vec_env.step(self.env_action(act[:n]))
+                buf.reward[t, :n], buf.cost[t, :n] = rew, cost
+                buf.terminated[t, :n], buf.done[t, :n] = term, term | trunc
+                buf.valid[t, :n] = True
+                if final_obs:
+                    idx = list(final_obs)
+                    last = np.stack([final_obs[i] for i in idx])
+                    # the paper's code fed the time-out's final observation to the critics as the env
+                    # gave it (Gymnasium's final_observation bypasses NormalizeObservation)
+                    last = self.normalize(last) if self.timeout_bootstrap == "normalized" else last.astype(np.float32)
+                    b_r, b_c = self._values(last)
+                    buf.bootstrap_r[t, idx], buf.bootstrap_c[t, idx] = b_r, b_c
+                step_offset = t * n_envs
+                if not (np.isfinite(rew).all() and np.isfinite(cost).all() and np.isfinite(vec_env.obs).all()):
+                    raise NumericalFault(f"non-finite observation, reward or cost from the env at step "
+                                         f"{self.global_step + step_offset + n:,} (task {vec_env.task})")
+                for record in finished:
+                    episodes.append((step_offset + record.env_index + 1, record))
+                    if learning:
+                        self.recent_episodes.append((record.ret, record.cost, record.length))
+                        if self.episode_stats == "epoch_running_mean":
+                            self.epoch_window_means.append(np.mean(self.recent_episodes, axis=0).tolist())
+        finally:
+            self._end_one_copy_rollout(stepper)
+
+    def _end_one_copy_rollout(self, stepper) -> None:
+        """The compiled rollout step's normaliser count written back (its statistics it updated in
+        place); None, the stepper no longer in use."""
+        if stepper is not None and self.normalizer is not None:
+            self.normalizer.count = stepper.count
+        return None
 
     def policy_samples(self, n_steps: int) -> dict[str, torch.Tensor]:
         """``n_steps`` fresh (normalised obs, action, cost) samples of the current policy on
