@@ -253,26 +253,33 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
         """Gymnasium Ant-v5's step, the same arithmetic in the same order (a test holds it to
         Gymnasium's own, value for value), without its per-step waste: the torso's row looked
         up once instead of by name twice a step, the health check done once instead of twice,
-        and the contact cost's clip and sum skipped where its weight is 0 (the paper's code)."""
+        the contact cost's clip and sum skipped where its weight is 0 (the paper's code), and
+        NumPy's calls without their Python wrappers (the same kernels: ``np.add.reduce`` is what
+        ``np.sum`` calls, ``q.dot(q)`` what ``np.linalg.norm`` computes for a vector)."""
         data = self.data
         body = self._torso_row
-        xy_position_before = data.xpos[body, :2].copy()
-        self.do_simulation(action, self.frame_skip)
-        xy_position_after = data.xpos[body, :2].copy()
-        xy_velocity = (xy_position_after - xy_position_before) / self.dt
-        x_velocity, y_velocity = xy_velocity
+        xpos = data.xpos
+        x_before, y_before = xpos[body, 0], xpos[body, 1]
+        if action.shape != (self.model.nu,):  # do_simulation's check, without its copy
+            raise ValueError(f"Action dimension mismatch. Expected {(self.model.nu,)}, found {action.shape}")
+        self._step_mujoco_simulation(action, self.frame_skip)
+        dt = self.dt
+        x_velocity, y_velocity = (xpos[body, 0] - x_before) / dt, (xpos[body, 1] - y_before) / dt
+        qpos, qvel = data.qpos, data.qvel
         observation = self._get_obs()
-        is_healthy = self.is_healthy
+        z_low, z_high = self._healthy_z_range
+        # AntEnv.is_healthy's finite check over qpos and qvel, their concatenation's
+        is_healthy = bool(np.isfinite(np.concatenate((qpos, qvel))).all()) and z_low <= qpos[2] <= z_high
         forward_reward = x_velocity * self._forward_reward_weight
         if self.healthy_reward_at_fall and self._terminate_when_unhealthy:
             healthy_reward = self._healthy_reward
         else:
             healthy_reward = is_healthy * self._healthy_reward
-        ctrl_cost = self.control_cost(action)
+        ctrl_cost = self._ctrl_cost_weight * np.add.reduce(action * action)
         contact_cost = self.contact_cost if self._contact_cost_weight != 0 else np.float64(0.0)
         reward = (forward_reward + healthy_reward) - (ctrl_cost + contact_cost)
-        info = {"x_position": data.qpos[0], "y_position": data.qpos[1],
-                "distance_from_origin": np.linalg.norm(data.qpos[0:2], ord=2),
+        xy = qpos[0:2]
+        info = {"x_position": qpos[0], "y_position": qpos[1], "distance_from_origin": np.sqrt(xy.dot(xy)),
                 "x_velocity": x_velocity, "y_velocity": y_velocity,
                 "reward_forward": forward_reward, "reward_ctrl": -ctrl_cost,
                 "reward_contact": -contact_cost, "reward_survive": healthy_reward}
