@@ -16,7 +16,8 @@ set's own); further overrides come after them. Every phase of the run is timed e
   training env copies;
 * env code: the rest of an env step: Gymnasium's or Meta-World's step code, safecrl's env classes
   and wrappers, the vector env's bookkeeping;
-* policy inference, observation normalisation, the rollout loop and its buffers;
+* policy inference (with the compiled rollout step, its observation normalisation too: one call),
+  observation normalisation (else), the rollout loop and its buffers;
 * advantages and the batch, the update (optimisation), the mechanisms' hooks (penalties,
   multipliers, Fisher estimates), evaluation, logging, checkpoints, task switches.
 
@@ -89,6 +90,26 @@ class PhaseClock:
         setattr(owner, attribute, timed)
 
 
+class TimedStepper:
+    """The compiled rollout step (``FlatNetworks.rollout_stepper``) with its steps timed as policy
+    inference: its normalisation is inside the same call, so that phase holds both."""
+
+    def __init__(self, stepper, clock: PhaseClock):
+        self._stepper, self._clock = stepper, clock
+
+    @classmethod
+    def around(cls, stepper, clock: PhaseClock):
+        return None if stepper is None else cls(stepper, clock)
+
+    def step(self, t: int, n: int) -> None:
+        with self._clock.phase("policy inference"):
+            self._stepper.step(t, n)
+
+    @property
+    def count(self) -> float:
+        return self._stepper.count
+
+
 def study_overrides(spec: str) -> list[str]:
     """``FILE:SET`` -> the overrides that study gives the set's runs (before the algo and seed)."""
     from omegaconf import OmegaConf
@@ -158,6 +179,9 @@ def measure(overrides: list[str], steps: int) -> dict:
         clock.wrap(learner, "_policy_step", "policy inference")
         clock.wrap(learner, "_values", "policy inference")
         clock.wrap(learner, "normalize", "observation normalisation")
+        if hasattr(learner.nets, "rollout_stepper"):  # an older commit (side-by-side runs) has none
+            make_stepper = learner.nets.rollout_stepper
+            learner.nets.rollout_stepper = lambda *args: TimedStepper.around(make_stepper(*args), clock)
         clock.wrap(learner, "update", "advantages and batch")
         clock.wrap(learner, "_optimize", "update")
         clock.wrap(learner, "on_task_start", "task switches")

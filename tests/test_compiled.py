@@ -291,17 +291,20 @@ def test_the_build_is_keyed_by_what_makes_two_builds_differ_and_loads_without_wr
     assert {p: p.stat().st_mtime_ns for p in folder.rglob("*")} == before  # no lock file, nothing touched
 
 
-@pytest.mark.parametrize("kw,learning", [
-    ({}, True),                                   # the normaliser updated, clipped at 5
-    ({"obs_clip": None}, True),                   # not clipped
-    ({"obs_clip": 0.5}, True),                    # the clip binds often
-    ({"obs_normalize": False}, True),             # the observation only cast
-    ({}, False),                                  # a look without learning: statistics untouched
+@pytest.mark.parametrize("kw,learning,copies", [
+    ({}, True, 1),                                   # the paper's protocol: the normaliser updated, clipped at 5
+    ({"obs_clip": None}, True, 1),                   # not clipped
+    ({"obs_clip": 0.5}, True, 1),                    # the clip binds often
+    ({"obs_normalize": False}, True, 1),             # the observation only cast
+    ({}, False, 1),                                  # a look without learning: statistics untouched
+    ({}, True, 7),                                   # several copies, a last row of 6 stepping
+    ({"obs_clip": 0.5}, True, 3),
+    ({}, False, 7),
 ])
-def test_one_copys_compiled_rollout_step_writes_the_calls_values_bit_for_bit(kw, learning, monkeypatch):
-    """The paper's protocol (one env copy): the compiled rollout step against the calls it replaces
-    (normalise, policy step, buffer writes) on a real MuJoCo env across episode ends, every buffer
-    array and the normaliser's statistics identical to the bit, the same torch draws."""
+def test_the_compiled_rollout_step_writes_the_calls_values_bit_for_bit(kw, learning, copies, monkeypatch):
+    """The compiled rollout step against the calls it replaces (normalise, policy step, buffer
+    writes) on a real MuJoCo env across episode ends: every buffer array and the normaliser's
+    statistics identical to the bit, as many torch draws."""
     import gymnasium as gym
 
     from safecrl.algos.fused import FlatNetworks
@@ -310,7 +313,7 @@ def test_one_copys_compiled_rollout_step_writes_the_calls_values_bit_for_bit(kw,
     def learner():
         agent = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True,
                                 hidden_sizes=[32, 32], **kw)
-        vec = TaskVectorEnv(lambda task: gym.make("Hopper-v5", max_episode_steps=60), num_envs=1, seed=4)
+        vec = TaskVectorEnv(lambda task: gym.make("Hopper-v5", max_episode_steps=60), num_envs=copies, seed=4)
         vec.set_task("hop")
         agent.collect(vec, 150)  # statistics away from their start
         return agent, vec
@@ -320,27 +323,31 @@ def test_one_copys_compiled_rollout_step_writes_the_calls_values_bit_for_bit(kw,
     torch.manual_seed(11)
     buf_fast, episodes_fast = fast.collect(fast_env, 300, learning=learning)
     rng_fast = torch.get_rng_state()
-    used = fast.nets.one_copy_rollout(fast_env.obs, buf_fast, None, False)
-    assert used is not None  # the compiled stepper applied to this run
-    monkeypatch.setattr(FlatNetworks, "one_copy_rollout", lambda *args: None)
+    assert fast.nets.rollout_stepper(fast_env.obs, buf_fast, None, False) is not None  # it applied here
+    monkeypatch.setattr(FlatNetworks, "rollout_stepper", lambda *args: None)
     torch.manual_seed(11)
     buf_slow, episodes_slow = slow.collect(slow_env, 300, learning=learning)
+    assert torch.equal(rng_fast, torch.get_rng_state())
     assert len(episodes_fast) == len(episodes_slow) >= 4
-    for name in ("obs", "raw_obs", "act", "act_mean", "logp", "value_r", "value_c", "reward", "done"):
+    assert [e for _, e in episodes_fast] == [e for _, e in episodes_slow]
+    for name in ("obs", "raw_obs", "act", "act_mean", "logp", "value_r", "value_c", "reward", "done", "valid"):
         assert np.array_equal(getattr(buf_fast, name), getattr(buf_slow, name)), name
     if fast.normalizer is not None:
         for name in ("mean", "var", "count"):
             assert np.array_equal(getattr(fast.normalizer, name), getattr(slow.normalizer, name)), name
         assert fast.normalizer.count == 150 + (300 if learning else 0)
-    assert torch.equal(rng_fast, torch.get_rng_state())  # as many draws from torch's generator
 
 
-def test_the_compiled_rollout_step_applies_to_one_float64_copy_only():
-    agent = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True)
+def test_the_compiled_rollout_step_applies_where_it_computes_the_same():
     from safecrl.algos.buffer import RolloutBuffer
+
+    agent = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True)
+    stepper = agent.nets.rollout_stepper
     one, two = RolloutBuffer(4, 1, OBS, ACT), RolloutBuffer(4, 2, OBS, ACT)
-    assert agent.nets.one_copy_rollout(np.zeros((1, OBS)), one, agent.normalizer, True) is not None
-    assert agent.nets.one_copy_rollout(np.zeros((2, OBS)), two, agent.normalizer, True) is None
-    assert agent.nets.one_copy_rollout(np.zeros((1, OBS), np.float32), one, agent.normalizer, True) is None
+    assert stepper(np.zeros((1, OBS)), one, agent.normalizer, True) is not None
+    assert stepper(np.zeros((2, OBS)), two, agent.normalizer, True) is not None
+    assert stepper(np.zeros((2, OBS)), one, agent.normalizer, True) is None  # not the buffer's copies
+    assert stepper(np.zeros((1, OBS), np.float32), one, agent.normalizer, True) is None
+    assert stepper(np.zeros((2, 1)), RolloutBuffer(4, 2, 1, ACT), agent.normalizer, True) is None  # NumPy's pairwise sum
     eager = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=False)
-    assert eager.nets.one_copy_rollout(np.zeros((1, OBS)), one, eager.normalizer, True) is None
+    assert eager.nets.rollout_stepper(np.zeros((1, OBS)), one, eager.normalizer, True) is None

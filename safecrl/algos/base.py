@@ -248,18 +248,18 @@ class OnPolicyBase:
     def _collect_rows(self, vec_env, n_steps: int, buf: RolloutBuffer, rows: int, learning: bool,
                       episodes: list) -> None:
         n_envs = vec_env.num_envs
-        # one env copy (the paper's protocol) with the compiled step: normalisation, policy step and
-        # the buffer's row in one call per step (the same values as the calls below)
+        # with the compiled step: normalisation, policy step and the buffer's row in one call per
+        # step (the same values as the calls below)
         env_obs = vec_env.obs
-        stepper = self.nets.one_copy_rollout(env_obs, buf, self.normalizer, learning)
+        stepper = self.nets.rollout_stepper(env_obs, buf, self.normalizer, learning)
         try:
             for t in range(rows):
                 n = min(n_envs, n_steps - t * n_envs)
                 if stepper is not None and vec_env.obs is env_obs:
-                    stepper.step(t)
+                    stepper.step(t, n)
                     act = buf.act[t]
                 else:
-                    stepper = self._end_one_copy_rollout(stepper)  # the env's array replaced: these calls on
+                    stepper = self._end_rollout_stepper(stepper)  # the env's array replaced: these calls on
                     obs_n = self.normalize(vec_env.obs[:n], update=learning)
                     if n < n_envs:  # idle envs: their value here bootstraps their last step
                         obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
@@ -290,9 +290,9 @@ class OnPolicyBase:
                         if self.episode_stats == "epoch_running_mean":
                             self.epoch_window_means.append(np.mean(self.recent_episodes, axis=0).tolist())
         finally:
-            self._end_one_copy_rollout(stepper)
+            self._end_rollout_stepper(stepper)
 
-    def _end_one_copy_rollout(self, stepper) -> None:
+    def _end_rollout_stepper(self, stepper) -> None:
         """The compiled rollout step's normaliser count written back (its statistics it updated in
         place); None, the stepper no longer in use."""
         if stepper is not None and self.normalizer is not None:

@@ -363,25 +363,26 @@ class FlatNetworks:
         logp = -0.5 * noise.pow(2).sum(-1) - self.log_std.sum() - 0.5 * LOG_2PI * self.act_dim
         return torch.cat([mean + self.log_std.exp() * noise, mean, logp[:, None], out[1:, :, 0].T], 1)
 
-    def one_copy_rollout(self, env_obs, buf, normalizer, learning: bool):
-        """The compiled rollout step of one env copy (``fused_step.cpp``'s ``OneCopyRollout``): each
-        ``step(t)`` normalises ``env_obs`` (the vector env's (1, D) float64 observation, read in
-        place) as ``normalizer`` does (updating its statistics first when ``learning``), runs
-        ``policy_step`` on it and writes ``buf``'s row t (observations raw and normalised, action,
-        mean, log-prob, both values): the same values as those calls, one call per step. The
-        normaliser's mean and variance are updated in place (fresh copies first, so no other
-        holder of them sees a change); its count is the stepper's ``count`` until the caller
-        writes it back. None where it does not apply: no compiled step, several env copies, an
-        observation not float64."""
-        if self.kernel is None or env_obs.shape[0] != 1 or buf.num_envs != 1 or env_obs.dtype.name != "float64" \
-                or not env_obs.flags.c_contiguous:
+    def rollout_stepper(self, env_obs, buf, normalizer, learning: bool):
+        """The compiled rollout step (``fused_step.cpp``'s ``RolloutStepper``): each ``step(t, n)``
+        normalises ``env_obs`` (the vector env's (N, D) float64 observations, read in place) as
+        ``normalizer`` does (its statistics first updated with the first n rows when
+        ``learning``), runs ``policy_step`` on all N rows and writes ``buf``'s row t (observations
+        raw and normalised, actions, means, log-probs, both values): the same values as those
+        calls, one call per step. The normaliser's mean and variance are updated in place (fresh
+        copies first, so no other holder of them sees a change); its count is the stepper's
+        ``count`` until the caller writes it back. None where it does not apply: no compiled
+        step, observations not float64, or one entry per row with several copies (NumPy sums
+        such a column pairwise)."""
+        if self.kernel is None or env_obs.dtype.name != "float64" or not env_obs.flags.c_contiguous \
+                or env_obs.shape[0] != buf.num_envs or (env_obs.shape[1] < 2 and buf.num_envs > 1):
             return None
         on = normalizer is not None
         if on:
             normalizer.mean, normalizer.var = normalizer.mean.copy(), normalizer.var.copy()
         empty = torch.zeros(0, dtype=torch.float64)
         clip = math.nan if not on or normalizer.clip is None else float(normalizer.clip)
-        return self.kernel.OneCopyRollout(
+        return self.kernel.RolloutStepper(
             self._views[0], self._views[1], self.log_std, self._activation_code, torch.from_numpy(env_obs), on,
             torch.from_numpy(normalizer.mean) if on else empty, torch.from_numpy(normalizer.var) if on else empty,
             float(normalizer.count) if on else 0.0, float(normalizer.eps) if on else 0.0, clip, bool(learning),

@@ -467,65 +467,100 @@ at::Tensor policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
   return packed;
 }
 
-// One env copy's rollout steps (the paper's protocol), one call each instead of a dozen NumPy and
-// torch calls: the env's observation (float64) into the buffer as given and normalised as
-// RunningNormalizer does it (its running statistics first updated when learning: the same double
-// operations in the same order, no contractions), then policy_step's work on that row, its
-// columns written into the buffer's rows. The normaliser's mean and variance are updated in place;
-// its count is kept here for the caller to read back.
-struct OneCopyRollout {
+// A rollout step of the vector env's copies, one call instead of a dozen NumPy and torch calls:
+// the env's observations (float64) into the buffer as given and normalised as RunningNormalizer
+// does it (its running statistics first updated with the stepping copies' rows when learning:
+// the same double operations in the same order, no contractions; NumPy's sums down the rows
+// are sequential from 0.0 where a row has two or more entries), then policy_step's work on all
+// rows, its columns written into the buffer's row t. The normaliser's mean and variance are
+// updated in place; its count is kept here for the caller to read back.
+struct RolloutStepper {
   std::vector<at::Tensor> weights, biases;
   at::Tensor log_std;
   int64_t activation;
-  at::Tensor env_obs;         // (1, D) float64: the vector env's current observation
-  bool normalize;             // false: the observation only cast to float
+  at::Tensor env_obs;         // (N, D) float64: the vector env's current observations
+  bool normalize;             // false: the observations only cast to float
   at::Tensor mean, var;       // (D,) float64, the normaliser's (used when normalize)
   double count, eps, clip;    // clip NaN: not clipped
   bool learning;              // update the normaliser's statistics before normalising
   at::Tensor obs, raw_obs, act, act_mean, logp, value_r, value_c;  // the buffer's arrays
-  at::Tensor row;             // (1, D) float32: the normalised observation, the forward's input
+  at::Tensor rows;            // (N, D) float32: the normalised observations, the forward's input
 
-  void step(int64_t t) {
-    const int64_t D = env_obs.size(1), A = log_std.size(0);
+  // RunningNormalizer.update with the first n rows
+  void update(const double* x, int64_t n, int64_t D) {
+    double* m = mean.data_ptr<double>();
+    double* v = var.data_ptr<double>();
+    const double total = count + static_cast<double>(n);
+    if (n == 1) {
+      for (int64_t i = 0; i < D; ++i) {
+        const double delta = x[i] - m[i];
+        m[i] = m[i] + delta / total;
+        v[i] = (v[i] * count + delta * delta * count / total) / total;
+      }
+    } else {
+      const double rows_n = static_cast<double>(n);
+      for (int64_t i = 0; i < D; ++i) {
+        double sum = 0.0;  // batch.mean(0)
+        for (int64_t r = 0; r < n; ++r) {
+          sum = sum + x[r * D + i];
+        }
+        const double b_mean = sum / rows_n;
+        double squares = 0.0;  // batch.var(0)
+        for (int64_t r = 0; r < n; ++r) {
+          const double dev = x[r * D + i] - b_mean;
+          squares = squares + dev * dev;
+        }
+        const double b_var = squares / rows_n;
+        const double delta = b_mean - m[i];
+        m[i] = m[i] + delta * rows_n / total;
+        v[i] = (v[i] * count + b_var * rows_n + delta * delta * count * rows_n / total) / total;
+      }
+    }
+    count = total;
+  }
+
+  void step(int64_t t, int64_t n) {
+    const int64_t N = env_obs.size(0), D = env_obs.size(1), A = log_std.size(0);
     const double* x = env_obs.data_ptr<double>();
-    float* in = row.data_ptr<float>();
-    float* raw = raw_obs.data_ptr<float>() + t * D;
-    for (int64_t i = 0; i < D; ++i) {
+    float* in = rows.data_ptr<float>();
+    float* raw = raw_obs.data_ptr<float>() + t * N * D;
+    for (int64_t i = 0; i < n * D; ++i) {  // the stepping copies' rows as the env gave them
       raw[i] = static_cast<float>(x[i]);
     }
     if (normalize) {
-      double* m = mean.data_ptr<double>();
-      double* v = var.data_ptr<double>();
-      if (learning) {  // RunningNormalizer.update, one row
-        const double total = count + 1.0;
-        for (int64_t i = 0; i < D; ++i) {
-          const double delta = x[i] - m[i];
-          m[i] = m[i] + delta / total;
-          v[i] = (v[i] * count + delta * delta * count / total) / total;
-        }
-        count = total;
+      if (learning) {
+        update(x, n, D);
       }
-      for (int64_t i = 0; i < D; ++i) {  // RunningNormalizer.__call__ (np.clip keeps a NaN)
-        double y = (x[i] - m[i]) / std::sqrt(v[i] + eps);
-        if (!std::isnan(clip)) {
-          y = y < -clip ? -clip : y;
-          y = y > clip ? clip : y;
+      const double* m = mean.data_ptr<double>();
+      const double* v = var.data_ptr<double>();
+      for (int64_t r = 0; r < N; ++r) {
+        for (int64_t i = 0; i < D; ++i) {  // RunningNormalizer.__call__ (np.clip keeps a NaN)
+          double y = (x[r * D + i] - m[i]) / std::sqrt(v[i] + eps);
+          if (!std::isnan(clip)) {
+            y = y < -clip ? -clip : y;
+            y = y > clip ? clip : y;
+          }
+          in[r * D + i] = static_cast<float>(y);
         }
-        in[i] = static_cast<float>(y);
       }
     } else {
-      for (int64_t i = 0; i < D; ++i) {
+      for (int64_t i = 0; i < N * D; ++i) {
         in[i] = static_cast<float>(x[i]);
       }
     }
-    std::copy(in, in + D, obs.data_ptr<float>() + t * D);
-    const at::Tensor packed = policy_step(weights, biases, log_std, row, activation);
+    std::copy(in, in + N * D, obs.data_ptr<float>() + t * N * D);
+    const at::Tensor packed = policy_step(weights, biases, log_std, rows, activation);
     const float* p = packed.data_ptr<float>();
-    std::copy(p, p + A, act.data_ptr<float>() + t * A);
-    std::copy(p + A, p + 2 * A, act_mean.data_ptr<float>() + t * A);
-    logp.data_ptr<float>()[t] = p[2 * A];
-    value_r.data_ptr<float>()[t] = p[2 * A + 1];
-    value_c.data_ptr<float>()[t] = p[2 * A + 2];
+    const int64_t width = 2 * A + 3;
+    for (int64_t r = 0; r < N; ++r) {
+      const float* row = p + r * width;
+      const int64_t at = t * N + r;
+      std::copy(row, row + A, act.data_ptr<float>() + at * A);
+      std::copy(row + A, row + 2 * A, act_mean.data_ptr<float>() + at * A);
+      logp.data_ptr<float>()[at] = row[2 * A];
+      value_r.data_ptr<float>()[at] = row[2 * A + 1];
+      value_c.data_ptr<float>()[at] = row[2 * A + 2];
+    }
   }
 };
 
@@ -534,16 +569,16 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("forward", &forward, "the three networks' outputs for a batch of observations");
   m.def("policy_step", &policy_step, "a rollout step's actions, log-probs and values");
   m.def("actor_means", &actor_means, "the actor's means for a large batch (the micro-kernels)");
-  py::class_<OneCopyRollout>(m, "OneCopyRollout")
+  py::class_<RolloutStepper>(m, "RolloutStepper")
       .def(py::init([](std::vector<at::Tensor> weights, std::vector<at::Tensor> biases, at::Tensor log_std,
                        int64_t activation, at::Tensor env_obs, bool normalize, at::Tensor mean, at::Tensor var,
                        double count, double eps, double clip, bool learning, at::Tensor obs,
                        at::Tensor raw_obs, at::Tensor act, at::Tensor act_mean, at::Tensor logp,
                        at::Tensor value_r, at::Tensor value_c) {
-        return OneCopyRollout{weights, biases, log_std, activation, env_obs, normalize, mean, var, count,
+        return RolloutStepper{weights, biases, log_std, activation, env_obs, normalize, mean, var, count,
                               eps, clip, learning, obs, raw_obs, act, act_mean, logp, value_r, value_c,
-                              at::empty({1, env_obs.size(1)}, obs.options())};
+                              at::empty({env_obs.size(0), env_obs.size(1)}, obs.options())};
       }))
-      .def("step", &OneCopyRollout::step, "one rollout step of one env copy into the buffer's row t")
-      .def_readonly("count", &OneCopyRollout::count);
+      .def("step", &RolloutStepper::step, "row t of the rollout: the first n copies step")
+      .def_readonly("count", &RolloutStepper::count);
 }
