@@ -347,6 +347,7 @@ def test_the_compiled_rollout_step_applies_where_it_computes_the_same():
     assert stepper(np.zeros((1, OBS)), one, agent.normalizer, True) is not None
     assert stepper(np.zeros((2, OBS)), two, agent.normalizer, True) is not None
     assert stepper(np.zeros((2, OBS)), one, agent.normalizer, True) is None  # not the buffer's copies
+    assert stepper(np.zeros((1, OBS + 1)), one, agent.normalizer, True) is None  # nor its observations' size
     assert stepper(np.zeros((1, OBS), np.float32), one, agent.normalizer, True) is None
     assert stepper(np.zeros((2, 1)), RolloutBuffer(4, 2, 1, ACT), agent.normalizer, True) is None  # NumPy's pairwise sum
     eager = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=False)

@@ -372,10 +372,10 @@ class FlatNetworks:
         calls, one call per step. The normaliser's mean and variance are updated in place (fresh
         copies first, so no other holder of them sees a change); its count is the stepper's
         ``count`` until the caller writes it back. None where it does not apply: no compiled
-        step, observations not float64, or one entry per row with several copies (NumPy sums
-        such a column pairwise)."""
+        step, observations not float64 or not the buffer's shape (the calls then raise their own
+        error), or one entry per row with several copies (NumPy sums such a column pairwise)."""
         if self.kernel is None or env_obs.dtype.name != "float64" or not env_obs.flags.c_contiguous \
-                or env_obs.shape[0] != buf.num_envs or (env_obs.shape[1] < 2 and buf.num_envs > 1):
+                or env_obs.shape != buf.obs.shape[1:] or (env_obs.shape[1] < 2 and buf.num_envs > 1):
             return None
         on = normalizer is not None
         if on:
