@@ -352,3 +352,36 @@ def test_the_compiled_rollout_step_applies_where_it_computes_the_same():
     assert stepper(np.zeros((2, 1)), RolloutBuffer(4, 2, 1, ACT), agent.normalizer, True) is None  # NumPy's pairwise sum
     eager = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=False)
     assert eager.nets.rollout_stepper(np.zeros((1, OBS)), one, eager.normalizer, True) is None
+
+
+def test_a_vector_env_that_replaces_its_observation_array_gets_the_calls_from_then_on(monkeypatch):
+    """The stepper reads the env's observation array in place; an env that rebinds it mid-rollout
+    gets the Python calls from that step on, with the normaliser's count carried over: the same
+    buffer and statistics as the calls throughout."""
+    import gymnasium as gym
+
+    from safecrl.algos.fused import FlatNetworks
+    from safecrl.envs.vector import TaskVectorEnv
+
+    class Rebinding(TaskVectorEnv):
+        def step(self, actions):
+            out = super().step(actions)
+            self.steps = getattr(self, "steps", 0) + 1
+            if self.steps == 40:
+                self.obs = self.obs.copy()
+            return out
+
+    def run():
+        agent = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True, hidden_sizes=[16])
+        vec = Rebinding(lambda task: gym.make("Hopper-v5", max_episode_steps=60), num_envs=1, seed=4)
+        vec.set_task("hop")
+        torch.manual_seed(2)
+        return agent, agent.collect(vec, 100)[0]
+
+    fast, buf_fast = run()
+    monkeypatch.setattr(FlatNetworks, "rollout_stepper", lambda *args: None)
+    slow, buf_slow = run()
+    for name in ("obs", "act", "logp", "value_r"):
+        assert np.array_equal(getattr(buf_fast, name), getattr(buf_slow, name)), name
+    assert fast.normalizer.count == slow.normalizer.count == 100
+    assert np.array_equal(fast.normalizer.var, slow.normalizer.var)

@@ -259,7 +259,8 @@ class OnPolicyBase:
                     stepper.step(t, n)
                     act = buf.act[t]
                 else:
-                    stepper = self._end_rollout_stepper(stepper)  # the env's array replaced: these calls on
+                    # no compiled step, or the env replaced its observation array: the calls from here on
+                    stepper = self._end_rollout_stepper(stepper)
                     obs_n = self.normalize(vec_env.obs[:n], update=learning)
                     if n < n_envs:  # idle envs: their value here bootstraps their last step
                         obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])
@@ -293,8 +294,8 @@ class OnPolicyBase:
             self._end_rollout_stepper(stepper)
 
     def _end_rollout_stepper(self, stepper) -> None:
-        """The compiled rollout step's normaliser count written back (its statistics it updated in
-        place); None, the stepper no longer in use."""
+        """Write the compiled rollout step's normaliser count back (the mean and variance it
+        updated in place are the normaliser's own); returns None, the stepper's replacement."""
         if stepper is not None and self.normalizer is not None:
             self.normalizer.count = stepper.count
         return None
