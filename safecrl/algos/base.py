@@ -255,12 +255,12 @@ class OnPolicyBase:
         try:
             for t in range(rows):
                 n = min(n_envs, n_steps - t * n_envs)
-                if stepper is not None and vec_env.obs is env_obs:
+                if stepper is not None and vec_env.obs is not env_obs:  # the env replaced its array:
+                    stepper = self._end_rollout_stepper(stepper)      # the calls from here on
+                if stepper is not None:
                     stepper.step(t, n)
                     act = buf.act[t]
                 else:
-                    # no compiled step, or the env replaced its observation array: the calls from here on
-                    stepper = self._end_rollout_stepper(stepper)
                     obs_n = self.normalize(vec_env.obs[:n], update=learning)
                     if n < n_envs:  # idle envs: their value here bootstraps their last step
                         obs_n = np.concatenate([obs_n, self.normalize(vec_env.obs[n:])])

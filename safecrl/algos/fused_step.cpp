@@ -484,7 +484,9 @@ struct RolloutStepper {
   double count, eps, clip;    // clip NaN: not clipped
   bool learning;              // update the normaliser's statistics before normalising
   at::Tensor obs, raw_obs, act, act_mean, logp, value_r, value_c;  // the buffer's arrays
-  at::Tensor rows;            // (N, D) float32: the normalised observations, the forward's input
+  at::Tensor rows;            // (N, D) float32: the forward's input, its own aligned allocation as
+                              // the calls' fresh array was (not a view into the buffer's rows)
+  std::vector<double> scale;  // (D,) sqrt(var + eps), once per step as NumPy computes it
 
   // RunningNormalizer.update with the first n rows
   void update(const double* x, int64_t n, int64_t D) {
@@ -533,9 +535,13 @@ struct RolloutStepper {
       }
       const double* m = mean.data_ptr<double>();
       const double* v = var.data_ptr<double>();
+      scale.resize(D);
+      for (int64_t i = 0; i < D; ++i) {
+        scale[i] = std::sqrt(v[i] + eps);
+      }
       for (int64_t r = 0; r < N; ++r) {
         for (int64_t i = 0; i < D; ++i) {  // RunningNormalizer.__call__ (np.clip keeps a NaN)
-          double y = (x[r * D + i] - m[i]) / std::sqrt(v[i] + eps);
+          double y = (x[r * D + i] - m[i]) / scale[i];
           if (!std::isnan(clip)) {
             y = y < -clip ? -clip : y;
             y = y > clip ? clip : y;
@@ -552,14 +558,16 @@ struct RolloutStepper {
     const at::Tensor packed = policy_step(weights, biases, log_std, rows, activation);
     const float* p = packed.data_ptr<float>();
     const int64_t width = 2 * A + 3;
+    float *a_out = act.data_ptr<float>() + t * N * A, *mean_out = act_mean.data_ptr<float>() + t * N * A;
+    float *logp_out = logp.data_ptr<float>() + t * N, *vr_out = value_r.data_ptr<float>() + t * N;
+    float* vc_out = value_c.data_ptr<float>() + t * N;
     for (int64_t r = 0; r < N; ++r) {
       const float* row = p + r * width;
-      const int64_t at = t * N + r;
-      std::copy(row, row + A, act.data_ptr<float>() + at * A);
-      std::copy(row + A, row + 2 * A, act_mean.data_ptr<float>() + at * A);
-      logp.data_ptr<float>()[at] = row[2 * A];
-      value_r.data_ptr<float>()[at] = row[2 * A + 1];
-      value_c.data_ptr<float>()[at] = row[2 * A + 2];
+      std::copy(row, row + A, a_out + r * A);
+      std::copy(row + A, row + 2 * A, mean_out + r * A);
+      logp_out[r] = row[2 * A];
+      vr_out[r] = row[2 * A + 1];
+      vc_out[r] = row[2 * A + 2];
     }
   }
 };
@@ -577,7 +585,7 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
                        at::Tensor value_r, at::Tensor value_c) {
         return RolloutStepper{weights, biases, log_std, activation, env_obs, normalize, mean, var, count,
                               eps, clip, learning, obs, raw_obs, act, act_mean, logp, value_r, value_c,
-                              at::empty({env_obs.size(0), env_obs.size(1)}, obs.options())};
+                              at::empty({env_obs.size(0), env_obs.size(1)}, obs.options()), {}};
       }))
       .def("step", &RolloutStepper::step, "row t of the rollout: the first n copies step")
       .def_readonly("count", &RolloutStepper::count);
