@@ -240,6 +240,60 @@ def test_the_kl_checks_compiled_actor_means_are_the_modules_to_float_tolerance(k
     assert aten.nets.actor_means(obs) is None  # ... and so does the previous rounding's
 
 
+def _moved(learner):
+    with torch.no_grad():  # a learner that has moved: outputs of order one, not the init's near-zero
+        for p in learner.nets.params.split(learner.nets.segment):
+            p.add_(0.3 * torch.randn(p.shape, generator=torch.Generator().manual_seed(p.numel())))
+    return learner
+
+
+@pytest.mark.parametrize("obs,hidden,rows,activation", [
+    (27, [32, 32], 1, "tanh"),     # Damaged Ant's networks, one copy
+    (17, [64, 64], 1, "tanh"),     # HalfCheetah's
+    (53, [32, 32], 8, "tanh"),     # Continual World PPO's, 8 copies
+    (53, [128, 128], 7, "tanh"),   # CF-EWC's; rows no multiple of the loops' four
+    (9, [20, 5], 3, "relu"),       # widths no multiple of any vector's
+])
+def test_rollout_inferences_plain_loops_are_atens_products_to_float_tolerance(obs, hidden, rows, activation):
+    def learner(matmul):
+        return _moved(PPO.from_config(obs, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True,
+                                      hidden_sizes=hidden, activation=activation, compiled_matmul=matmul))
+
+    loops, aten = learner("brgemm"), learner("aten")
+    x = torch.randn(rows, obs, generator=torch.Generator().manual_seed(2))
+    torch.manual_seed(9)
+    fast = loops.nets.policy_step(x)
+    torch.manual_seed(9)
+    reference = aten.nets.policy_step(x)  # ATen's batched products (MKL's rounding)
+    assert reference[:, ACT:2 * ACT].abs().mean() > 0.1
+    torch.testing.assert_close(fast, reference, rtol=1e-5, atol=1e-5)
+    # the same draws, the same log-probabilities: only the products' rounding differs
+    torch.testing.assert_close(fast[:, 2 * ACT], reference[:, 2 * ACT], rtol=0, atol=0)
+
+
+def test_rollout_inferences_plain_loops_sum_each_output_in_input_order():
+    """The loops' rounding, bit for bit: each output starts at its bias and adds x[i] * W[o, i]
+    in input order (float32 multiplies and adds, one rounding each), whatever the vector width
+    that computes it; widths 20 and 5 exercise the 16-, 4- and 1-lane loops."""
+    learner = _moved(PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True,
+                                     hidden_sizes=[20, 5], activation="relu"))
+    x = torch.randn(6, OBS, generator=torch.Generator().manual_seed(4))
+    out = learner.nets.policy_step(x)
+    expected = []
+    for net in range(3):  # actor, reward critic, cost critic
+        h = x.numpy()
+        for layer, (W, b) in enumerate(learner.nets.layers):
+            w, bias = W[net].numpy(), b[net, 0].numpy()
+            y = np.repeat(bias[None], len(h), 0)
+            for i in range(w.shape[1]):
+                y = (y + h[:, i:i + 1] * w[:, i]).astype(np.float32)
+            h = np.maximum(y, 0) if layer + 1 < len(learner.nets.layers) else y
+        expected.append(h)
+    np.testing.assert_array_equal(out[:, ACT:2 * ACT].numpy(), expected[0])
+    np.testing.assert_array_equal(out[:, 2 * ACT + 1].numpy(), expected[1][:, 0])
+    np.testing.assert_array_equal(out[:, 2 * ACT + 2].numpy(), expected[2][:, 0])
+
+
 def test_bad_compiled_matmul_values_are_refused():
     with pytest.raises(ValueError, match="algo.compiled_matmul='mkl': allowed: brgemm, aten"):
         PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compiled_matmul="mkl")

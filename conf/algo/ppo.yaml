@@ -37,4 +37,4 @@ algo:
   timeout_bootstrap: ${conventions.algo.timeout_bootstrap}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
   compile: auto           # the compiled minibatch step (C++, built once per machine) where available | true | false
   compiled_tanh: rational # its tanh: rational (within 6 float ulps, several times cheaper) | aten (MKL's; runs before 2026-12-24)
-  compiled_matmul: brgemm # the minibatch step's and the KL check's matrix products: brgemm (oneDNN's micro-kernels: 1.3-3x faster than MKL's) | aten (MKL's; runs made before 699b228, 2026-12-24)
+  compiled_matmul: brgemm # the matrix products of the minibatch step and the KL check, and of rollout inference: brgemm (oneDNN's micro-kernels, 1.3-3x faster than MKL's; rollout inference as plain loops) | aten (MKL's everywhere: runs made before 699b228, 2026-12-24)

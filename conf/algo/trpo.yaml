@@ -39,4 +39,4 @@ algo:
   timeout_bootstrap: ${conventions.algo.timeout_bootstrap}   # the critics' input at a time-out: normalized | raw_obs (the paper's code)
   compile: auto           # compiled rollout inference and critic steps (C++, built once per machine) where available | true | false
   compiled_tanh: rational # their tanh: rational (within 6 float ulps, several times cheaper) | aten (MKL's; runs before 2026-12-24)
-  compiled_matmul: brgemm # the critic steps' matrix products: brgemm (oneDNN's micro-kernels: those steps 1.3-1.6x faster than with MKL's) | aten (MKL's; runs made before 699b228, 2026-12-24)
+  compiled_matmul: brgemm # the critic steps' matrix products: brgemm (oneDNN's micro-kernels: those steps 1.3-1.6x faster than with MKL's; rollout inference as plain loops) | aten (MKL's everywhere: runs made before 699b228, 2026-12-24)

@@ -23,8 +23,10 @@ operation, not per multiply-add, so the minibatch step is written to use few ope
   a rational function within 6 float ulps of tanh, several times cheaper than ATen's (MKL's), which
   had been a third of the step; ``aten`` keeps MKL's rounding. Its matrix products
   (``compiled_matmul``) are oneDNN's brgemm micro-kernels, each net's product on its own, 2-5x
-  MKL's ``sgemm`` at these sizes, and so are PPO's KL check's (``actor_means``); ``aten`` keeps
-  ATen's batched products and the actor module there (MKL's rounding).
+  MKL's ``sgemm`` at these sizes, and so are PPO's KL check's (``actor_means``); rollout
+  inference (a few rows per step) then runs as plain loops, each output's sum in input order
+  (several times cheaper than ATen's calls there). ``aten`` keeps ATen's batched products, the
+  actor module in the KL check and ATen's products in rollout inference (MKL's rounding).
 
 * ``rule_gradients`` takes any actor loss given in closed form of the actor's outputs (a
   mechanism's own surrogate: FOCOPS, CUP's projection) through the same batched pass; the
@@ -62,8 +64,9 @@ COMPILED_TANHS = ("rational", "aten")
 # oneDNN's brgemm micro-kernels (1.3-1.6x faster steps than MKL's sgemm at these sizes, another
 # summation order in some shapes; the KL check's forward compiled, with the compiled tanh) or
 # ATen's (MKL's products, the actor module in the KL check: the rounding of runs made before
-# commit 699b228, 2026-12-24). Rollout inference (one row) keeps ATen's either way: there the
-# weights' transposes would cost more than the products.
+# commit 699b228, 2026-12-24). Under brgemm rollout inference (a few rows a step) runs as plain
+# loops over weights transposed once per collect, each output's sum in input order (ATen's calls
+# cost several times the arithmetic there); under aten through ATen's products.
 COMPILED_MATMULS = ("brgemm", "aten")
 
 
@@ -356,7 +359,7 @@ class FlatNetworks:
         the closed-form log-prob."""
         if self.kernel is not None:
             return self.kernel.policy_step(self._views[0], self._views[1], self.log_std, obs,
-                                           self._activation_code)
+                                           self._activation_code, self._matmul_code)
         noise = torch.randn(obs.shape[0], self.act_dim)
         out = self._forward(obs, slice(0, 3))[-1]
         mean = out[0]
@@ -383,7 +386,8 @@ class FlatNetworks:
         empty = torch.zeros(0, dtype=torch.float64)
         clip = math.nan if not on or normalizer.clip is None else float(normalizer.clip)
         return self.kernel.RolloutStepper(
-            self._views[0], self._views[1], self.log_std, self._activation_code, torch.from_numpy(env_obs), on,
+            self._views[0], self._views[1], self.log_std, self._activation_code, self._matmul_code,
+            torch.from_numpy(env_obs), on,
             torch.from_numpy(normalizer.mean) if on else empty, torch.from_numpy(normalizer.var) if on else empty,
             float(normalizer.count) if on else 0.0, float(normalizer.eps) if on else 0.0, clip, bool(learning),
             *(torch.from_numpy(a) for a in (buf.obs, buf.raw_obs, buf.act, buf.act_mean, buf.logp,

@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <vector>
 #if defined(__SSE2__)
 #include <immintrin.h>
@@ -99,12 +100,22 @@ static void activate_(at::Tensor& h, int64_t activation) {
   }
 }
 
+static void activate_ptr_(float* x, int64_t n, int64_t activation) {
+  if (activation == TANH_RATIONAL) {
+    tanh_rational_(x, n);
+  } else {
+    at::Tensor h = at::from_blob(x, {n}, at::TensorOptions().dtype(at::kFloat));
+    activate_(h, activation);
+  }
+}
+
 // The minibatch step's matrix products: ATen's baddbmm/bmm (MKL's sgemm, the rounding of runs
 // made before commit 699b228, 2026-12-24), or oneDNN's brgemm micro-kernels, generated for each
 // shape at its first use and 2-5x faster than MKL's sgemm at these sizes (64-128 rows, 4-128
 // wide), each net's product on its own. The same products, another summation order in some
-// shapes. Rollout inference (one row) keeps ATen's: there the weights' transposes would cost
-// more than the products.
+// shapes. Under MATMUL_BRGEMM rollout inference (a few rows) runs as plain loops (PlainForward
+// below); under MATMUL_ATEN through ATen's baddbmm, as runs made before commit 699b228 and those
+// of the rollout step's plain loops' commit (2026-12-25) did.
 enum Matmul : int64_t { MATMUL_ATEN = 0, MATMUL_BRGEMM = 1 };
 
 // C (M x N, row stride ldc) = A (M x K) B (K x N), or C += A B; all row-major. On a CPU below
@@ -429,19 +440,140 @@ at::Tensor actor_means(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
   return means;
 }
 
+// y (rows x O) += x (rows x I) Wt (I x O) over the output columns [o, O) a multiple of WIDTH
+// wide, WIDTH outputs in one vector: each lane adds x[i] * w in input order (a multiply, then an
+// add: the scalar loop's operations), four rows at a time for four independent chains. Leaves
+// o at the first column it did not do.
+#define AFFINE_ROW_STEP(P, acc, r)                                                            \
+  acc = P##_add_ps(acc, P##_mul_ps(P##_set1_ps(x[(r) * I + i]), w))
+#define AFFINE_LANES(x, rows, I, wt, O, y, o, WIDTH, V, P)                                    \
+  for (; o + WIDTH <= O; o += WIDTH) {                                                        \
+    int64_t r = 0;                                                                            \
+    for (; r + 4 <= rows; r += 4) {                                                           \
+      V a0 = P##_loadu_ps(y + r * O + o), a1 = P##_loadu_ps(y + (r + 1) * O + o);             \
+      V a2 = P##_loadu_ps(y + (r + 2) * O + o), a3 = P##_loadu_ps(y + (r + 3) * O + o);       \
+      for (int64_t i = 0; i < I; ++i) {                                                       \
+        const V w = P##_loadu_ps(wt + i * O + o);                                             \
+        AFFINE_ROW_STEP(P, a0, r); AFFINE_ROW_STEP(P, a1, r + 1);                             \
+        AFFINE_ROW_STEP(P, a2, r + 2); AFFINE_ROW_STEP(P, a3, r + 3);                         \
+      }                                                                                       \
+      P##_storeu_ps(y + r * O + o, a0); P##_storeu_ps(y + (r + 1) * O + o, a1);               \
+      P##_storeu_ps(y + (r + 2) * O + o, a2); P##_storeu_ps(y + (r + 3) * O + o, a3);         \
+    }                                                                                         \
+    for (; r < rows; ++r) {                                                                   \
+      V a0 = P##_loadu_ps(y + r * O + o);                                                     \
+      for (int64_t i = 0; i < I; ++i) {                                                       \
+        const V w = P##_loadu_ps(wt + i * O + o);                                             \
+        AFFINE_ROW_STEP(P, a0, r);                                                            \
+      }                                                                                       \
+      P##_storeu_ps(y + r * O + o, a0);                                                       \
+    }                                                                                         \
+  }
+
+#if defined(TANH_AVX512)
+__attribute__((target("avx512f"))) static int64_t affine_avx512_(const float* x, int64_t rows, int64_t I,
+                                                                 const float* wt, int64_t O, float* y) {
+  int64_t o = 0;
+  AFFINE_LANES(x, rows, I, wt, O, y, o, 16, __m512, _mm512);
+  return o;
+}
+#endif
+
+// The three networks' forward for a few rows (rollout inference) as plain loops: each layer's
+// weights transposed once to (in, out), then for every row the output starts at the bias and adds
+// x[i] * Wt[i, :] for i in input order, so each output's sum runs in input order in its own lane
+// and every vector width gives the same bits (no contractions: the build has -ffp-contract=off).
+// At these sizes (a few rows, 8-128 wide) ATen's six calls cost several times the arithmetic.
+// Built once per collect by the rollout stepper (the weights do not change within one).
+struct PlainForward {
+  std::vector<std::vector<float>> weights_t, biases;  // per layer: (3, in, out) and (3, out)
+  std::vector<int64_t> in, out;
+
+  PlainForward(const std::vector<at::Tensor>& weights, const std::vector<at::Tensor>& bias_views) {
+    for (size_t l = 0; l < weights.size(); ++l) {
+      const at::Tensor& W = weights[l];  // (3, O, I) views into the flat parameters
+      const int64_t O = W.size(1), I = W.size(2);
+      std::vector<float> wt(3 * I * O), b(3 * O);
+      for (int64_t net = 0; net < 3; ++net) {
+        transpose_into(W.data_ptr<float>() + net * W.stride(0), O, I, W.stride(1), wt.data() + net * I * O);
+        const float* src = bias_views[l].data_ptr<float>() + net * bias_views[l].stride(0);
+        std::copy(src, src + O, b.data() + net * O);
+      }
+      weights_t.push_back(std::move(wt));
+      biases.push_back(std::move(b));
+      in.push_back(I);
+      out.push_back(O);
+    }
+  }
+
+  // y (rows x O) = bias + x (rows x I) Wt (I x O), each sum in input order
+  static void affine(const float* x, int64_t rows, int64_t I, const float* wt, int64_t O,
+                     const float* bias, float* y) {
+    for (int64_t r = 0; r < rows; ++r) std::copy(bias, bias + O, y + r * O);
+    int64_t o = 0;
+#if defined(TANH_AVX512)
+    static const bool avx512 = __builtin_cpu_supports("avx512f");
+    if (avx512) o = affine_avx512_(x, rows, I, wt, O, y);
+#endif
+#if defined(__SSE2__)
+    AFFINE_LANES(x, rows, I, wt, O, y, o, 4, __m128, _mm);
+#endif
+    for (; o < O; ++o)
+      for (int64_t r = 0; r < rows; ++r) {
+        float acc = y[r * O + o];
+        for (int64_t i = 0; i < I; ++i) acc = acc + x[r * I + i] * wt[i * O + o];
+        y[r * O + o] = acc;
+      }
+  }
+
+  // The outputs (3, rows, A) as forward() lays them out (actor means in row 0, each critic's
+  // value in column 0 of its rows), in this object's own scratch (no tensor per step: at one
+  // row ATen's narrow, select and empty cost more than the arithmetic).
+  const float* run(const float* obs, int64_t rows, int64_t activation) {
+    const int64_t layers = static_cast<int64_t>(in.size());
+    const float* x = obs;  // every net reads the same rows
+    int64_t x_net_stride = 0;
+    for (int64_t l = 0; l < layers; ++l) {
+      const int64_t I = in[l], O = out[l];
+      std::vector<float>& y_buffer = l + 1 == layers ? result : hidden[l % 2];
+      y_buffer.resize(3 * rows * O);
+      float* y = y_buffer.data();
+      for (int64_t net = 0; net < 3; ++net)
+        affine(x + net * x_net_stride, rows, I, weights_t[l].data() + net * I * O, O,
+               biases[l].data() + net * O, y + net * rows * O);
+      if (l + 1 < layers) activate_ptr_(y, 3 * rows * O, activation);
+      x = y;
+      x_net_stride = rows * O;
+    }
+    return result.data();
+  }
+
+ private:
+  std::vector<float> hidden[2], result;
+};
+
 // One rollout step's policy work, in one (rows, 2A + 3) tensor (one tensor to hand back to
 // Python instead of five): columns [0, A) the actions mean + std * noise, [A, 2A) the mean, 2A
 // the log-probability (z is the noise itself), 2A + 1 and 2A + 2 both critics' values. The
 // noise is drawn here from torch's default generator, the same draws as torch.randn(rows, A).
-at::Tensor policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
-                       at::Tensor log_std, at::Tensor obs, int64_t activation) {
-  at::Tensor out = forward(weights, biases, obs, activation).contiguous();  // (3, rows, A)
+// Under MATMUL_BRGEMM the forward is PlainForward's (plain, a stepper's own, or one built here).
+static at::Tensor policy_step_with(const std::vector<at::Tensor>& weights, const std::vector<at::Tensor>& biases,
+                                   const at::Tensor& log_std, const at::Tensor& obs, int64_t activation,
+                                   PlainForward* plain) {
+  at::NoGradGuard no_grad;
   const int64_t rows = obs.size(0), A = log_std.size(0), width = 2 * A + 3;
+  at::Tensor out;  // (3, rows, A)
+  const float* mu = nullptr;
+  if (plain) {
+    mu = plain->run(obs.data_ptr<float>(), rows, activation);
+  } else {
+    out = forward(weights, biases, obs, activation).contiguous();
+    mu = out.data_ptr<float>();
+  }
   at::Tensor noise = at::randn({rows, A}, obs.options());
   at::Tensor packed = at::empty({rows, width}, obs.options());
   const float* ls = log_std.data_ptr<float>();
   const float* nz = noise.data_ptr<float>();
-  const float* mu = out.data_ptr<float>();
   const float* v_r = mu + rows * A;
   const float* v_c = v_r + rows * A;
   float* p = packed.data_ptr<float>();
@@ -467,6 +599,15 @@ at::Tensor policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
   return packed;
 }
 
+at::Tensor policy_step(std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
+                       at::Tensor log_std, at::Tensor obs, int64_t activation, int64_t matmul) {
+  if (matmul == MATMUL_BRGEMM) {
+    PlainForward plain(weights, biases);
+    return policy_step_with(weights, biases, log_std, obs.contiguous(), activation, &plain);
+  }
+  return policy_step_with(weights, biases, log_std, obs, activation, nullptr);
+}
+
 // A rollout step of the vector env's copies, one call instead of a dozen NumPy and torch calls:
 // the env's observations (float64) into the buffer as given and normalised as RunningNormalizer
 // does it (its running statistics first updated with the stepping copies' rows when learning:
@@ -487,6 +628,7 @@ struct RolloutStepper {
   at::Tensor rows;            // (N, D) float32: the forward's input, its own aligned allocation as
                               // the calls' fresh array was (not a view into the buffer's rows)
   std::vector<double> scale;  // (D,) sqrt(var + eps), once per step as NumPy computes it
+  std::shared_ptr<PlainForward> plain;  // rollout inference's loops (MATMUL_BRGEMM), else null
 
   // RunningNormalizer.update with the first n rows
   void update(const double* x, int64_t n, int64_t D) {
@@ -555,7 +697,7 @@ struct RolloutStepper {
       }
     }
     std::copy(in, in + N * D, obs.data_ptr<float>() + t * N * D);
-    const at::Tensor packed = policy_step(weights, biases, log_std, rows, activation);
+    const at::Tensor packed = policy_step_with(weights, biases, log_std, rows, activation, plain.get());
     const float* p = packed.data_ptr<float>();
     const int64_t width = 2 * A + 3;
     float *a_out = act.data_ptr<float>() + t * N * A, *mean_out = act_mean.data_ptr<float>() + t * N * A;
@@ -579,13 +721,15 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("actor_means", &actor_means, "the actor's means for a large batch (the micro-kernels)");
   py::class_<RolloutStepper>(m, "RolloutStepper")
       .def(py::init([](std::vector<at::Tensor> weights, std::vector<at::Tensor> biases, at::Tensor log_std,
-                       int64_t activation, at::Tensor env_obs, bool normalize, at::Tensor mean, at::Tensor var,
-                       double count, double eps, double clip, bool learning, at::Tensor obs,
+                       int64_t activation, int64_t matmul, at::Tensor env_obs, bool normalize, at::Tensor mean,
+                       at::Tensor var, double count, double eps, double clip, bool learning, at::Tensor obs,
                        at::Tensor raw_obs, at::Tensor act, at::Tensor act_mean, at::Tensor logp,
                        at::Tensor value_r, at::Tensor value_c) {
+        std::shared_ptr<PlainForward> plain;
+        if (matmul == MATMUL_BRGEMM) plain = std::make_shared<PlainForward>(weights, biases);
         return RolloutStepper{weights, biases, log_std, activation, env_obs, normalize, mean, var, count,
                               eps, clip, learning, obs, raw_obs, act, act_mean, logp, value_r, value_c,
-                              at::empty({env_obs.size(0), env_obs.size(1)}, obs.options()), {}};
+                              at::empty({env_obs.size(0), env_obs.size(1)}, obs.options()), {}, plain};
       }))
       .def("step", &RolloutStepper::step, "row t of the rollout: the first n copies step")
       .def_readonly("count", &RolloutStepper::count);
