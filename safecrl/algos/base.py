@@ -21,6 +21,7 @@ from safecrl.algos.hooks import IncompatibleMechanism, Mechanism, NumericalFault
 from safecrl.algos.networks import Critic, GaussianActor, RunningNormalizer, normalize_per_step
 from safecrl.algos.settings import (EpisodeStats, Networks, Optimization, Returns, Rollout, Schedule, setting_keys,
                                     split_keys)
+from safecrl.finite import all_finite
 
 
 
@@ -281,7 +282,7 @@ class OnPolicyBase:
                     b_r, b_c = self._values(last)
                     buf.bootstrap_r[t, idx], buf.bootstrap_c[t, idx] = b_r, b_c
                 step_offset = t * n_envs
-                if not (np.isfinite(rew).all() and np.isfinite(cost).all() and np.isfinite(vec_env.obs).all()):
+                if not (all_finite(rew) and all_finite(cost) and all_finite(vec_env.obs)):
                     raise NumericalFault(f"non-finite observation, reward or cost from the env at step "
                                          f"{self.global_step + step_offset + n:,} (task {vec_env.task})")
                 for record in finished:

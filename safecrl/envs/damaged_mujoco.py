@@ -28,6 +28,8 @@ from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
+from safecrl.finite import all_finite
+
 DAMAGE_MODES = ("remove", "shrink")
 SHRINK_SCALE = 1e-4  # the paper's code: the damaged limb's geoms (and masses) times 1e-4
 _JOINT_QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}
@@ -268,8 +270,8 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
         qpos, qvel = data.qpos, data.qvel
         observation = self._get_obs()
         z_low, z_high = self._healthy_z_range
-        # AntEnv.is_healthy's finite check over qpos and qvel, their concatenation's
-        is_healthy = bool(np.isfinite(np.concatenate((qpos, qvel))).all()) and z_low <= qpos[2] <= z_high
+        # AntEnv.is_healthy's finite check over qpos and qvel (of their concatenation: the same verdict)
+        is_healthy = all_finite(qpos) and all_finite(qvel) and z_low <= qpos[2] <= z_high
         forward_reward = x_velocity * self._forward_reward_weight
         if self.healthy_reward_at_fall and self._terminate_when_unhealthy:
             healthy_reward = self._healthy_reward

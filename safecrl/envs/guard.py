@@ -9,9 +9,13 @@ final one (never a non-finite or teleported state).
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import mujoco
 import numpy as np
+
+from safecrl.finite import all_finite
 
 _INSTABILITY = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
                 int(mujoco.mjtWarning.mjWARN_BADQVEL)]
@@ -43,7 +47,7 @@ class SimulationGuard(gym.Wrapper):
 
     def check(self, warnings_before: int, obs, reward, terminated, truncated, info):
         """The guard's verdict on one step's result, given MuJoCo's warning count before it."""
-        finite = bool(np.isfinite(obs).all()) and np.isfinite(reward)
+        finite = all_finite(np.asarray(obs)) and math.isfinite(reward)
         if self._warnings() > warnings_before or not finite:
             # MuJoCo has reset the state (or it diverged): the last sound observation stands in
             # as the final one, so a truncated episode is bootstrapped from a real state
