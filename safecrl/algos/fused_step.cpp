@@ -114,8 +114,7 @@ static void activate_ptr_(float* x, int64_t n, int64_t activation) {
 // shape at its first use and 2-5x faster than MKL's sgemm at these sizes (64-128 rows, 4-128
 // wide), each net's product on its own. The same products, another summation order in some
 // shapes. Under MATMUL_BRGEMM rollout inference (a few rows) runs as plain loops (PlainForward
-// below); under MATMUL_ATEN through ATen's baddbmm, as runs made before commit 699b228 and those
-// of the rollout step's plain loops' commit (2026-12-25) did.
+// below); under MATMUL_ATEN through ATen's baddbmm, as it did under both before 2026-12-25.
 enum Matmul : int64_t { MATMUL_ATEN = 0, MATMUL_BRGEMM = 1 };
 
 // C (M x N, row stride ldc) = A (M x K) B (K x N), or C += A B; all row-major. On a CPU below
