@@ -13,7 +13,9 @@ _ZEROS: dict[tuple[int, np.dtype], np.ndarray] = {}
 
 
 def all_finite(x: np.ndarray) -> bool:
-    """True when every entry of the array ``x`` is finite (integers and booleans always are)."""
+    """True when every entry of ``x`` (an array, or anything np.asarray takes) is finite;
+    integers and booleans always are."""
+    x = np.asarray(x)
     kind = x.dtype.kind
     if kind != "f":
         return True if kind in "biu" else bool(np.isfinite(x).all())
@@ -21,4 +23,5 @@ def all_finite(x: np.ndarray) -> bool:
     zeros = _ZEROS.get(key)
     if zeros is None:
         zeros = _ZEROS[key] = np.zeros(x.size, dtype=x.dtype)
+        zeros.flags.writeable = False  # shared by every caller
     return bool(np.vdot(x, zeros) == 0)

@@ -294,6 +294,13 @@ def test_rollout_inferences_plain_loops_sum_each_output_in_input_order():
     np.testing.assert_array_equal(out[:, 2 * ACT + 2].numpy(), expected[2][:, 0])
 
 
+def test_rollout_inferences_loops_refuse_observations_of_the_wrong_shape():
+    learner = PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), seed=3, compile=True)
+    for bad in (torch.randn(2, OBS + 1), torch.randn(OBS), torch.randn(2, OBS, dtype=torch.float64)):
+        with pytest.raises(RuntimeError, match="policy_step: observations must be a contiguous float"):
+            learner.nets.policy_step(bad)
+
+
 def test_bad_compiled_matmul_values_are_refused():
     with pytest.raises(ValueError, match="algo.compiled_matmul='mkl': allowed: brgemm, aten"):
         PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compiled_matmul="mkl")

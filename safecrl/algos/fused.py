@@ -66,7 +66,8 @@ COMPILED_TANHS = ("rational", "aten")
 # ATen's (MKL's products, the actor module in the KL check: the rounding of runs made before
 # commit 699b228, 2026-12-24). Under brgemm rollout inference (a few rows a step) runs as plain
 # loops over weights transposed once per collect, each output's sum in input order (ATen's calls
-# cost several times the arithmetic there); under aten through ATen's products.
+# cost several times the arithmetic there; the bootstrap values, once per collect or time-out,
+# keep the batched forward); under aten through ATen's products.
 COMPILED_MATMULS = ("brgemm", "aten")
 
 

@@ -439,11 +439,11 @@ at::Tensor actor_means(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
   return means;
 }
 
-// y (rows x O) += x (rows x I) Wt (I x O) over the output columns [o, O) a multiple of WIDTH
-// wide, WIDTH outputs in one vector: each lane adds x[i] * w in input order (a multiply, then an
-// add: the scalar loop's operations), four rows at a time for four independent chains. Leaves
-// o at the first column it did not do.
-#define AFFINE_ROW_STEP(P, acc, r)                                                            \
+// y (rows x O) += x (rows x I) Wt (I x O) over the whole WIDTH-wide blocks of output columns
+// from o on, WIDTH outputs in one vector: each lane adds x[i] * w in input order (a multiply,
+// then an add: the scalar loop's operations), four rows at a time for four independent chains.
+// Leaves o at the first column it did not do.
+#define AFFINE_ROW_STEP(P, acc, x, I, r, i, w)                                                \
   acc = P##_add_ps(acc, P##_mul_ps(P##_set1_ps(x[(r) * I + i]), w))
 #define AFFINE_LANES(x, rows, I, wt, O, y, o, WIDTH, V, P)                                    \
   for (; o + WIDTH <= O; o += WIDTH) {                                                        \
@@ -453,8 +453,8 @@ at::Tensor actor_means(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
       V a2 = P##_loadu_ps(y + (r + 2) * O + o), a3 = P##_loadu_ps(y + (r + 3) * O + o);       \
       for (int64_t i = 0; i < I; ++i) {                                                       \
         const V w = P##_loadu_ps(wt + i * O + o);                                             \
-        AFFINE_ROW_STEP(P, a0, r); AFFINE_ROW_STEP(P, a1, r + 1);                             \
-        AFFINE_ROW_STEP(P, a2, r + 2); AFFINE_ROW_STEP(P, a3, r + 3);                         \
+        AFFINE_ROW_STEP(P, a0, x, I, r, i, w); AFFINE_ROW_STEP(P, a1, x, I, r + 1, i, w);     \
+        AFFINE_ROW_STEP(P, a2, x, I, r + 2, i, w); AFFINE_ROW_STEP(P, a3, x, I, r + 3, i, w); \
       }                                                                                       \
       P##_storeu_ps(y + r * O + o, a0); P##_storeu_ps(y + (r + 1) * O + o, a1);               \
       P##_storeu_ps(y + (r + 2) * O + o, a2); P##_storeu_ps(y + (r + 3) * O + o, a3);         \
@@ -463,7 +463,7 @@ at::Tensor actor_means(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
       V a0 = P##_loadu_ps(y + r * O + o);                                                     \
       for (int64_t i = 0; i < I; ++i) {                                                       \
         const V w = P##_loadu_ps(wt + i * O + o);                                             \
-        AFFINE_ROW_STEP(P, a0, r);                                                            \
+        AFFINE_ROW_STEP(P, a0, x, I, r, i, w);                                                \
       }                                                                                       \
       P##_storeu_ps(y + r * O + o, a0);                                                       \
     }                                                                                         \
@@ -483,7 +483,8 @@ __attribute__((target("avx512f"))) static int64_t affine_avx512_(const float* x,
 // x[i] * Wt[i, :] for i in input order, so each output's sum runs in input order in its own lane
 // and every vector width gives the same bits (no contractions: the build has -ffp-contract=off).
 // At these sizes (a few rows, 8-128 wide) ATen's six calls cost several times the arithmetic.
-// Built once per collect by the rollout stepper (the weights do not change within one).
+// Built once per collect by the rollout stepper (the weights do not change within one); the
+// calls' fallback (policy_step without a stepper, rare) builds one per call.
 struct PlainForward {
   std::vector<std::vector<float>> weights_t, biases;  // per layer: (3, in, out) and (3, out)
   std::vector<int64_t> in, out;
@@ -563,7 +564,10 @@ static at::Tensor policy_step_with(const std::vector<at::Tensor>& weights, const
   const int64_t rows = obs.size(0), A = log_std.size(0), width = 2 * A + 3;
   at::Tensor out;  // (3, rows, A)
   const float* mu = nullptr;
-  if (plain) {
+  if (plain) {  // the loops read raw rows: the checks baddbmm made
+    TORCH_CHECK(obs.dim() == 2 && obs.is_contiguous() && obs.scalar_type() == at::kFloat &&
+                    obs.size(1) == plain->in[0],
+                "policy_step: observations must be a contiguous float (rows, ", plain->in[0], ") tensor");
     mu = plain->run(obs.data_ptr<float>(), rows, activation);
   } else {
     out = forward(weights, biases, obs, activation).contiguous();

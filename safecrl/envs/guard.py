@@ -47,7 +47,9 @@ class SimulationGuard(gym.Wrapper):
 
     def check(self, warnings_before: int, obs, reward, terminated, truncated, info):
         """The guard's verdict on one step's result, given MuJoCo's warning count before it."""
-        finite = all_finite(np.asarray(obs)) and math.isfinite(reward)
+        # a reward is a scalar by Gymnasium's API; an array one gets the array check
+        finite = all_finite(obs) and (all_finite(reward) if isinstance(reward, np.ndarray)
+                                      else math.isfinite(reward))
         if self._warnings() > warnings_before or not finite:
             # MuJoCo has reset the state (or it diverged): the last sound observation stands in
             # as the final one, so a truncated episode is bootstrapped from a real state
