@@ -22,9 +22,9 @@
 // The hidden layers' activation (in place, on a contiguous layer output): relu; tanh by ATen
 // (MKL's vector tanh); or tanh as a 13/6-degree rational function of x (Eigen's fast tanh
 // coefficients: within 6 float ulps of tanh, 0.7 on average, clamped to [-1, 1]), sixteen lanes
-// at a time with AVX-512 or four with SSE, several times cheaper than MKL's tanh on the CPUs
-// measured (it was a third of a minibatch step: docs/performance.md). NaN passes through (the
-// finite check then sees it).
+// at a time with AVX-512, eight with AVX2 or four with SSE, several times cheaper than MKL's tanh
+// on the CPUs measured (it was a third of a minibatch step: docs/performance.md). NaN passes
+// through (the finite check then sees it).
 enum Activation : int64_t { RELU = 0, TANH = 1, TANH_RATIONAL = 2 };
 
 // The rational tanh's numerator p (odd, divided by x) and denominator q (even), in x^2.
@@ -68,21 +68,26 @@ static inline float tanh_rational(float x) {
   } while (0)
 
 #if defined(__x86_64__) && defined(__GNUC__)
-#define TANH_AVX512 1
-// Sixteen lanes at a time where the CPU has AVX-512 (checked at run time, so one build serves
-// every x86 CPU). Returns how many elements it did.
-__attribute__((target("avx512f"))) static int64_t tanh_rational_avx512_(float* x, int64_t n) {
-  int64_t k = 0;
+#define X86_VECTOR_LANES 1
+// Sixteen lanes at a time where the CPU has AVX-512, eight where it has AVX2 (checked at run
+// time, so one build serves every x86 CPU). Each goes on from k and returns where it stopped.
+__attribute__((target("avx512f"))) static int64_t tanh_rational_avx512_(float* x, int64_t k, int64_t n) {
   TANH_RATIONAL_LANES(x, k, n, 16, __m512, _mm512);
   return k;
 }
+__attribute__((target("avx2"))) static int64_t tanh_rational_avx2_(float* x, int64_t k, int64_t n) {
+  TANH_RATIONAL_LANES(x, k, n, 8, __m256, _mm256);
+  return k;
+}
+static const bool cpu_has_avx512 = __builtin_cpu_supports("avx512f");
+static const bool cpu_has_avx2 = __builtin_cpu_supports("avx2");
 #endif
 
 static void tanh_rational_(float* x, int64_t n) {
   int64_t k = 0;
-#if defined(TANH_AVX512)
-  static const bool avx512 = __builtin_cpu_supports("avx512f");
-  if (avx512) k = tanh_rational_avx512_(x, n);
+#if defined(X86_VECTOR_LANES)
+  if (cpu_has_avx512) k = tanh_rational_avx512_(x, k, n);
+  if (cpu_has_avx2) k = tanh_rational_avx2_(x, k, n);
 #endif
 #if defined(__SSE2__)
   TANH_RATIONAL_LANES(x, k, n, 4, __m128, _mm);
@@ -469,11 +474,15 @@ at::Tensor actor_means(std::vector<at::Tensor> weights, std::vector<at::Tensor> 
     }                                                                                         \
   }
 
-#if defined(TANH_AVX512)
+#if defined(X86_VECTOR_LANES)
 __attribute__((target("avx512f"))) static int64_t affine_avx512_(const float* x, int64_t rows, int64_t I,
-                                                                 const float* wt, int64_t O, float* y) {
-  int64_t o = 0;
+                                                                 const float* wt, int64_t O, float* y, int64_t o) {
   AFFINE_LANES(x, rows, I, wt, O, y, o, 16, __m512, _mm512);
+  return o;
+}
+__attribute__((target("avx2"))) static int64_t affine_avx2_(const float* x, int64_t rows, int64_t I,
+                                                            const float* wt, int64_t O, float* y, int64_t o) {
+  AFFINE_LANES(x, rows, I, wt, O, y, o, 8, __m256, _mm256);
   return o;
 }
 #endif
@@ -511,9 +520,9 @@ struct PlainForward {
                      const float* bias, float* y) {
     for (int64_t r = 0; r < rows; ++r) std::copy(bias, bias + O, y + r * O);
     int64_t o = 0;
-#if defined(TANH_AVX512)
-    static const bool avx512 = __builtin_cpu_supports("avx512f");
-    if (avx512) o = affine_avx512_(x, rows, I, wt, O, y);
+#if defined(X86_VECTOR_LANES)
+    if (cpu_has_avx512) o = affine_avx512_(x, rows, I, wt, O, y, o);
+    if (cpu_has_avx2) o = affine_avx2_(x, rows, I, wt, O, y, o);
 #endif
 #if defined(__SSE2__)
     AFFINE_LANES(x, rows, I, wt, O, y, o, 4, __m128, _mm);
