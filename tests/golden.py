@@ -104,13 +104,26 @@ def main(argv: list[str]) -> None:
     if subprocess.run(["git", "status", "--porcelain", "--", "safecrl", "conf"], capture_output=True, text=True,
                       cwd=ROOT).stdout.strip():  # made from the change that is about to be committed with them
         commit += " + the uncommitted change to safecrl/ or conf/ committed with these files"
+    manifest_file = GOLDEN_DIR / "manifest.json"
+    old = json.loads(manifest_file.read_text()) if manifest_file.exists() else {}
+    unchanged = set(names) == set(cases()) and old.get("cases") == cases()
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             run_case(name, Path(tmp) / name)
-            write_golden(name, canonical(Path(tmp) / name))
+            files = canonical(Path(tmp) / name)
+            unchanged = unchanged and (GOLDEN_DIR / name).is_dir() and read_golden(name) == files
+            write_golden(name, files)
             print(f"golden {name}: written", flush=True)
-    manifest = {"made_at_commit": commit, "platform": platform_signature(), "cases": cases()}
-    (GOLDEN_DIR / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    # every case's bytes as before: the files hold on this platform too (and the commit that made
+    # them stays theirs); else they are this platform's and this commit's alone
+    here = platform_signature()
+    if unchanged:
+        platforms = old["platforms"] + ([here] if here not in old["platforms"] else [])
+        manifest = {**old, "platforms": platforms}
+        print(f"golden: every case as before; verified on {len(platforms)} platform(s)")
+    else:
+        manifest = {"made_at_commit": commit, "platforms": [here], "cases": cases()}
+    manifest_file.write_text(json.dumps(manifest, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,9 @@ conventions, across a task switch, byte for byte as the commit that made them co
 A speed-up or a refactor that changes any bit of any episode, evaluation, update or metric fails
 here. A change meant to alter the numbers regenerates them (`make golden`) and says why in its
 commit message. On a platform other than the one that made them (another CPU's vector units,
-other package versions) floating-point results differ from the first steps on, so the cases skip
-there with that reason (regenerate at a trusted commit on that machine to use them).
+other package versions) floating-point results can differ from the first steps on, so the cases
+skip on a platform the manifest does not list (regenerating at a trusted commit there lists it when
+every byte comes out the same, else makes the files that platform's).
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ def test_the_golden_cases_cover_every_benchmark_and_both_conventions():
 @pytest.mark.parametrize("name", [n if n in FAST_CASES else pytest.param(n, marks=pytest.mark.slow)
                                   for n in golden.cases()])
 def test_a_golden_run_is_reproduced_byte_for_byte(name, tmp_path):
-    if golden.platform_signature() != MANIFEST["platform"]:
-        pytest.skip(f"golden files made on another platform ({MANIFEST['platform']}); "
+    if golden.platform_signature() not in MANIFEST["platforms"]:
+        pytest.skip(f"golden files verified only on other platforms ({MANIFEST['platforms']}); "
                     "regenerate with `make golden` at a trusted commit to use them here")
     golden.run_case(name, tmp_path / name)
     got, want = golden.canonical(tmp_path / name), golden.read_golden(name)
