@@ -4,6 +4,7 @@ parameters and Adam state (float tolerance); the same rollout outputs; eager wit
 line where it cannot be built."""
 
 import copy
+import math
 import os
 import subprocess
 import sys
@@ -302,6 +303,46 @@ def test_rollout_inferences_loops_refuse_observations_of_the_wrong_shape():
     for bad in (torch.randn(2, OBS + 1), torch.randn(OBS), torch.randn(2, OBS, dtype=torch.float64)):
         with pytest.raises(RuntimeError, match="policy_step: observations must be a contiguous float"):
             learner.nets.policy_step(bad)
+
+
+def _sum_of_squares_in_lanes(g: np.ndarray, lanes: int = 16) -> float:
+    """The compiled step's gradient-norm sum: entry j into partial sum j mod 16 in index order
+    (float64), then the partial sums added pairwise: 0 += 8, 1 += 9, ..., then 0 += 4, ..."""
+    acc = [0.0] * lanes
+    for j, x in enumerate(g.astype(np.float64)):
+        acc[j % lanes] += x * x
+    width = lanes // 2
+    while width:
+        for k in range(width):
+            acc[k] += acc[k + width]
+        width //= 2
+    return acc[0]
+
+
+@pytest.mark.parametrize("n", [1, 5, 16, 17, 100, 4099])
+def test_the_gradient_norms_sum_of_squares_runs_in_sixteen_lanes_bit_for_bit(n):
+    kernel = compiled_step_kernel("auto")
+    g = (torch.randn(n, generator=torch.Generator().manual_seed(n)) * torch.logspace(-6, 3, n)).float()
+    got = kernel.sum_of_squares(g)
+    assert got == _sum_of_squares_in_lanes(g.numpy())  # whatever vector width computed it
+    x = g.double().numpy()
+    assert got == pytest.approx(math.fsum(x * x), rel=1e-14)
+    if n > 16:  # a sequential sum (the order before 2026-12-25) rounds otherwise at these n
+        sequential = 0.0
+        for v in x:
+            sequential += v * v
+        assert sequential != got
+
+
+def test_the_gradient_norms_sum_of_squares_sees_every_non_finite_entry():
+    kernel = compiled_step_kernel("auto")
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        for where in (0, 7, 16, 38):
+            g = torch.ones(39)
+            g[where] = bad
+            assert not math.isfinite(kernel.sum_of_squares(g))
+    with pytest.raises(RuntimeError, match="sum_of_squares: a contiguous float tensor"):
+        kernel.sum_of_squares(torch.ones(8, dtype=torch.float64))
 
 
 def test_bad_compiled_matmul_values_are_refused():

@@ -114,6 +114,42 @@ static void activate_ptr_(float* x, int64_t n, int64_t activation) {
   }
 }
 
+// The sum of g[j]^2 over [0, n) in double, in SQUARE_LANES partial sums (entry j goes to sum
+// j mod SQUARE_LANES, each in index order), then added pairwise in a fixed tree: the same bits
+// at every vector width (a float's square is exact in double, so only the sums round), and a
+// fraction of one sequential sum's time, whose every add waits for the last.
+constexpr int64_t SQUARE_LANES = 16;
+// always inlined, so each caller's instruction set compiles it (the lanes stay the same)
+static inline __attribute__((always_inline)) double sum_of_squares_in_lanes(const float* g, int64_t n) {
+  double acc[SQUARE_LANES] = {};
+  int64_t j = 0;
+  for (; j + SQUARE_LANES <= n; j += SQUARE_LANES)
+    for (int64_t k = 0; k < SQUARE_LANES; ++k) acc[k] += static_cast<double>(g[j + k]) * g[j + k];
+  for (int64_t k = 0; j + k < n; ++k) acc[k] += static_cast<double>(g[j + k]) * g[j + k];
+  for (int64_t width = SQUARE_LANES / 2; width > 0; width /= 2)
+    for (int64_t k = 0; k < width; ++k) acc[k] += acc[k + width];
+  return acc[0];
+}
+
+#if defined(X86_VECTOR_LANES)
+__attribute__((target("avx2"))) static double sum_of_squares_avx2_(const float* g, int64_t n) {
+  return sum_of_squares_in_lanes(g, n);
+}
+#endif
+
+static double sum_of_squares(const float* g, int64_t n) {
+#if defined(X86_VECTOR_LANES)
+  if (cpu_has_avx2) return sum_of_squares_avx2_(g, n);
+#endif
+  return sum_of_squares_in_lanes(g, n);
+}
+
+// For the tests: sum_of_squares over a contiguous float tensor.
+double sum_of_squares_of(at::Tensor g) {
+  TORCH_CHECK(g.is_contiguous() && g.scalar_type() == at::kFloat, "sum_of_squares: a contiguous float tensor");
+  return sum_of_squares(g.data_ptr<float>(), g.numel());
+}
+
 // The minibatch step's matrix products: ATen's baddbmm/bmm (MKL's sgemm, the rounding of runs
 // made before commit 699b228, 2026-12-24), or oneDNN's brgemm micro-kernels, generated for each
 // shape at its first use and 2-5x faster than MKL's sgemm at these sizes (64-128 rows, 4-128
@@ -345,9 +381,7 @@ std::vector<double> ppo_step(
   double norms[3] = {0.0, 0.0, 0.0};
   bool finite = std::isfinite(loss_pi) && std::isfinite(loss_v) && std::isfinite(loss_c);
   for (int64_t row = first; row < 3; ++row) {
-    double total = 0.0;
-    const float* g = grad + row * S;
-    for (int64_t j = 0; j < S; ++j) total += static_cast<double>(g[j]) * g[j];
+    const double total = sum_of_squares(grad + row * S, S);
     finite = finite && std::isfinite(total);
     norms[row] = total;
   }
@@ -727,6 +761,7 @@ struct RolloutStepper {
 };
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
+  m.def("sum_of_squares", &sum_of_squares_of, "the gradient norm's sum of squares (its lanes' order)");
   m.def("ppo_step", &ppo_step, "safecrl's fused PPO minibatch step (see fused.py)");
   m.def("forward", &forward, "the three networks' outputs for a batch of observations");
   m.def("policy_step", &policy_step, "a rollout step's actions, log-probs and values");
