@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <utility>
 #include <vector>
 #if defined(__SSE2__)
 #include <immintrin.h>
@@ -177,16 +178,62 @@ static inline void matmul(int64_t M, int64_t N, int64_t K, const float* A, int64
 #endif
 }
 
-// dst (cols x rows) = src (rows x cols, row stride ld)^T: brgemm takes its operands untransposed.
-// In 16 x 16 blocks: a 128 x 128 transpose row by row strides 512 bytes and takes 20x as long.
-static void transpose_into(const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
+// dst[c * ldd + r] = src[r * ld + c] over rows [r_begin, r_end) and columns [c_begin, c_end), in
+// 16 x 16 blocks: a 128 x 128 transpose row by row strides 512 bytes and takes 20x as long.
+static void transpose_part(const float* src, int64_t ld, float* dst, int64_t ldd, int64_t r_begin,
+                           int64_t r_end, int64_t c_begin, int64_t c_end) {
   constexpr int64_t block = 16;
-  for (int64_t r0 = 0; r0 < rows; r0 += block)
-    for (int64_t c0 = 0; c0 < cols; c0 += block) {
-      const int64_t r1 = std::min(rows, r0 + block), c1 = std::min(cols, c0 + block);
+  for (int64_t r0 = r_begin; r0 < r_end; r0 += block)
+    for (int64_t c0 = c_begin; c0 < c_end; c0 += block) {
+      const int64_t r1 = std::min(r_end, r0 + block), c1 = std::min(c_end, c0 + block);
       for (int64_t c = c0; c < c1; ++c)
-        for (int64_t r = r0; r < r1; ++r) dst[c * rows + r] = src[r * ld + c];
+        for (int64_t r = r0; r < r1; ++r) dst[c * ldd + r] = src[r * ld + c];
     }
+}
+
+#if defined(X86_VECTOR_LANES)
+// The whole 8 x 8 blocks of the transpose with AVX2's shuffles (a 128 x 128 transpose in about a
+// fifth of the loops' time); returns the rows and columns done (multiples of 8).
+__attribute__((target("avx2"))) static std::pair<int64_t, int64_t> transpose_8x8_blocks_avx2_(
+    const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
+  const int64_t rows8 = rows / 8 * 8, cols8 = cols / 8 * 8;
+  for (int64_t r0 = 0; r0 < rows8; r0 += 8)
+    for (int64_t c0 = 0; c0 < cols8; c0 += 8) {
+      const float* s = src + r0 * ld + c0;
+      __m256 r[8], t[8], u[8];
+      for (int k = 0; k < 8; ++k) r[k] = _mm256_loadu_ps(s + k * ld);
+      for (int k = 0; k < 8; k += 2) {
+        t[k] = _mm256_unpacklo_ps(r[k], r[k + 1]);      // a0 b0 a1 b1 | a4 b4 a5 b5
+        t[k + 1] = _mm256_unpackhi_ps(r[k], r[k + 1]);  // a2 b2 a3 b3 | a6 b6 a7 b7
+      }
+      for (int k = 0; k < 8; k += 4) {
+        u[k] = _mm256_shuffle_ps(t[k], t[k + 2], _MM_SHUFFLE(1, 0, 1, 0));      // column 0 | 4
+        u[k + 1] = _mm256_shuffle_ps(t[k], t[k + 2], _MM_SHUFFLE(3, 2, 3, 2));  // column 1 | 5
+        u[k + 2] = _mm256_shuffle_ps(t[k + 1], t[k + 3], _MM_SHUFFLE(1, 0, 1, 0));  // 2 | 6
+        u[k + 3] = _mm256_shuffle_ps(t[k + 1], t[k + 3], _MM_SHUFFLE(3, 2, 3, 2));  // 3 | 7
+      }
+      float* d = dst + c0 * rows + r0;
+      for (int k = 0; k < 4; ++k) {
+        _mm256_storeu_ps(d + k * rows, _mm256_permute2f128_ps(u[k], u[k + 4], 0x20));
+        _mm256_storeu_ps(d + (k + 4) * rows, _mm256_permute2f128_ps(u[k], u[k + 4], 0x31));
+      }
+    }
+  return {rows8, cols8};
+}
+#endif
+
+// dst (cols x rows, row-major) = src (rows x cols, row stride ld)^T: brgemm takes its operands
+// untransposed. Data moved, nothing computed: every path gives the same bytes.
+static void transpose_into(const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
+#if defined(X86_VECTOR_LANES)
+  if (cpu_has_avx2) {
+    const auto [rows8, cols8] = transpose_8x8_blocks_avx2_(src, rows, cols, ld, dst);
+    transpose_part(src, ld, dst, rows, 0, rows8, cols8, cols);  // the columns past the blocks
+    transpose_part(src, ld, dst, rows, rows8, rows, 0, cols);   // the rows past them, every column
+    return;
+  }
+#endif
+  transpose_part(src, ld, dst, rows, 0, rows, 0, cols);
 }
 
 // y (n x O) = x (n x I) Wt (I x O) + bias, all row-major: one net's layer with the micro-kernels
