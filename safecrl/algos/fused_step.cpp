@@ -192,8 +192,8 @@ static void transpose_part(const float* src, int64_t ld, float* dst, int64_t ldd
 }
 
 #if defined(X86_VECTOR_LANES)
-// The whole 8 x 8 blocks of the transpose with AVX2's shuffles (a 128 x 128 transpose in about a
-// fifth of the loops' time); returns the rows and columns done (multiples of 8).
+// The whole 8 x 8 blocks of the transpose with AVX2's shuffles (a 128-wide minibatch step's
+// transposes in about half the loops' time); returns the rows and columns done (multiples of 8).
 __attribute__((target("avx2"))) static std::pair<int64_t, int64_t> transpose_8x8_blocks_avx2_(
     const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
   const int64_t rows8 = rows / 8 * 8, cols8 = cols / 8 * 8;
