@@ -158,16 +158,18 @@ def test_the_rational_tanh_is_tanh_to_a_few_float_ulps():
 
 
 def test_the_rational_tanh_gives_the_same_bits_in_each_of_its_loops():
-    # 4003 values go through the widest loop the CPU has (16 lanes with AVX-512, 8 with AVX2)
-    # but for the last few; chunks of eight through the 8-lane loop (AVX2), of four through the
-    # 4-lane SSE loop, of one through the scalar tail
+    # the activation runs over the three networks' rows at once (3 x rows values) and _activate
+    # returns the first network's: 4003 rows (12,009 values) go through the widest loop the CPU
+    # has (16 lanes with AVX-512, 8 with AVX2) but for the last few; three rows (9 values: the
+    # first network's 3 among the first 8) through the 8-lane loop on either CPU; two rows (6
+    # values: the first 4) through the 4-lane SSE loop; one row (3 values) through the scalar tail
     x = torch.randn(4003, generator=torch.Generator().manual_seed(0)) * 4
     x[:6] = torch.tensor([0.0, -0.0, 9.5, -12.0, 1e-30, 8.999])  # clamps, signed zero, a tiny value
     whole = _activate(x, 2)
-    eight_lanes = torch.cat([_activate(x[i:i + 8].clone(), 2) for i in range(0, 64, 8)])
-    four_lanes = torch.cat([_activate(x[i:i + 4].clone(), 2) for i in range(0, 64, 4)])
+    eight_lanes = torch.cat([_activate(x[i:i + 3].clone(), 2) for i in range(0, 63, 3)])
+    four_lanes = torch.cat([_activate(x[i:i + 2].clone(), 2) for i in range(0, 64, 2)])
     scalar = torch.cat([_activate(x[i:i + 1].clone(), 2) for i in range(64)])
-    assert torch.equal(whole[:64], eight_lanes) and torch.equal(whole[:64], four_lanes)
+    assert torch.equal(whole[:63], eight_lanes) and torch.equal(whole[:64], four_lanes)
     assert torch.equal(whole[:64], scalar)
     assert torch.equal(whole[3999:], _activate(x[3999:].clone(), 2))
 
@@ -255,7 +257,7 @@ def _moved(learner):
     (17, [64, 64], 1, "tanh"),     # HalfCheetah's
     (53, [32, 32], 8, "tanh"),     # Continual World PPO's, 8 copies
     (53, [128, 128], 7, "tanh"),   # CF-EWC's; rows no multiple of the loops' four
-    (9, [28, 5], 3, "relu"),       # widths no multiple of any vector's
+    (9, [28, 5], 3, "relu"),       # widths no multiple of 8 or 16 (the 16-, 8-, 4- and 1-lane loops)
 ])
 def test_rollout_inferences_plain_loops_are_atens_products_to_float_tolerance(obs, hidden, rows, activation):
     def learner(matmul):
