@@ -106,24 +106,34 @@ def main(argv: list[str]) -> None:
         commit += " + the uncommitted change to safecrl/ or conf/ committed with these files"
     manifest_file = GOLDEN_DIR / "manifest.json"
     old = json.loads(manifest_file.read_text()) if manifest_file.exists() else {}
-    unchanged = set(names) == set(cases()) and old.get("cases") == cases()
+    old_platforms = platforms_of(old)
+    differ = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             run_case(name, Path(tmp) / name)
             files = canonical(Path(tmp) / name)
-            unchanged = unchanged and (GOLDEN_DIR / name).is_dir() and read_golden(name) == files
+            if not (GOLDEN_DIR / name).is_dir() or read_golden(name) != files:
+                differ.append(name)
             write_golden(name, files)
-            print(f"golden {name}: written", flush=True)
-    # every case's bytes as before: the files hold on this platform too (and the commit that made
-    # them stays theirs); else they are this platform's and this commit's alone
+            print(f"golden {name}: written{'' if name in differ else ' (the same bytes as before)'}", flush=True)
     here = platform_signature()
-    if unchanged:
-        platforms = old["platforms"] + ([here] if here not in old["platforms"] else [])
-        manifest = {**old, "platforms": platforms}
-        print(f"golden: every case as before; verified on {len(platforms)} platform(s)")
+    if not differ and old.get("cases") == cases():
+        # every byte as before: the files stay their commit's; all cases verified here lists this platform
+        whole = set(names) == set(cases())
+        platforms = old_platforms + ([here] if whole and here not in old_platforms else [])
+        manifest = {**{k: v for k, v in old.items() if k != "platform"}, "platforms": platforms}
+        print(f"golden: every case as before; verified on {len(platforms)} platform(s)"
+              + ("" if whole else " (a subset ran: the platforms are as they were)"))
     else:
         manifest = {"made_at_commit": commit, "platforms": [here], "cases": cases()}
+        print(f"golden: {len(differ)} case(s) differ from the files before ({', '.join(differ)}): the files "
+              f"are now this commit's and this platform's alone (git diff shows what changed)")
     manifest_file.write_text(json.dumps(manifest, indent=2) + "\n")
+
+
+def platforms_of(manifest: dict) -> list[dict]:
+    """The platforms a manifest lists (one made before the list had one, ``platform``)."""
+    return manifest.get("platforms") or ([manifest["platform"]] if "platform" in manifest else [])
 
 
 if __name__ == "__main__":

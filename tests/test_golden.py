@@ -42,10 +42,42 @@ def test_the_golden_cases_cover_every_benchmark_and_both_conventions():
 @pytest.mark.parametrize("name", [n if n in FAST_CASES else pytest.param(n, marks=pytest.mark.slow)
                                   for n in golden.cases()])
 def test_a_golden_run_is_reproduced_byte_for_byte(name, tmp_path):
-    if golden.platform_signature() not in MANIFEST["platforms"]:
-        pytest.skip(f"golden files verified only on other platforms ({MANIFEST['platforms']}); "
+    if golden.platform_signature() not in golden.platforms_of(MANIFEST):
+        pytest.skip(f"golden files verified only on other platforms ({golden.platforms_of(MANIFEST)}); "
                     "regenerate with `make golden` at a trusted commit to use them here")
     golden.run_case(name, tmp_path / name)
     got, want = golden.canonical(tmp_path / name), golden.read_golden(name)
     for file_name in want:
         assert got[file_name] == want[file_name], f"{name}: {file_name} differs from the golden run"
+
+
+def test_regenerating_lists_a_platform_only_where_every_byte_comes_out_the_same(tmp_path, monkeypatch):
+    # the manifest's bookkeeping alone: the cases' runs stand in (the real ones take minutes)
+    outputs, platform = {"a": b"1", "b": b"2"}, {"cpu": "A"}
+    monkeypatch.setattr(golden, "GOLDEN_DIR", tmp_path)
+    monkeypatch.setattr(golden, "cases", lambda: {"a": [], "b": []})
+    monkeypatch.setattr(golden, "run_case", lambda name, run_dir: None)
+    monkeypatch.setattr(golden, "canonical", lambda run_dir: {"metrics.json": outputs[run_dir.name]})
+    monkeypatch.setattr(golden, "platform_signature", lambda: dict(platform))
+
+    def manifest():
+        return json.loads((tmp_path / "manifest.json").read_text())
+
+    golden.main([])
+    made = manifest()["made_at_commit"]
+    assert manifest()["platforms"] == [{"cpu": "A"}]
+    platform["cpu"] = "B"
+    golden.main([])  # the same bytes on another platform: listed, the files still their commit's
+    assert manifest()["platforms"] == [{"cpu": "A"}, {"cpu": "B"}] and manifest()["made_at_commit"] == made
+    platform["cpu"] = "C"
+    golden.main(["a"])  # a subset verifies no platform, and drops none
+    assert manifest()["platforms"] == [{"cpu": "A"}, {"cpu": "B"}]
+    outputs["b"] = b"3"
+    golden.main([])  # a byte differs: the files are this platform's alone
+    assert manifest()["platforms"] == [{"cpu": "C"}] and golden.read_golden("b") == {"metrics.json": b"3"}
+    old = {k: v for k, v in manifest().items() if k != "platforms"}
+    (tmp_path / "manifest.json").write_text(json.dumps({**old, "platform": {"cpu": "C"}}))
+    assert golden.platforms_of(json.loads((tmp_path / "manifest.json").read_text())) == [{"cpu": "C"}]
+    platform["cpu"] = "D"
+    golden.main([])  # a manifest from before the list: read as its one platform
+    assert manifest()["platforms"] == [{"cpu": "C"}, {"cpu": "D"}] and "platform" not in manifest()
