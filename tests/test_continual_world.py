@@ -66,12 +66,21 @@ def test_mug_starts_upright_apart_from_everything_and_stays_up(task):
 
 @pytest.mark.parametrize("task", list(TASKS))
 def test_the_fast_frame_equals_meta_worlds_own_bit_for_bit(task):
+    from metaworld.sawyer_xyz_env import SawyerXYZEnv
+
     env, u = make(task)
     env.reset(seed=3)
     rng = np.random.default_rng(0)
     for step in range(300):  # random arm motion: the gripper opens and closes, objects move
         env.step(rng.uniform(-1.0, 1.0, 4))
         np.testing.assert_array_equal(u._get_curr_obs_combined_no_goal(), u.reference_frame())
+        previous = u._prev_obs.copy()  # the observation too: Meta-World's _get_obs on the same frames
+        mine = u._get_obs()
+        after, u._prev_obs = u._prev_obs, previous
+        theirs = SawyerXYZEnv._get_obs(u)
+        np.testing.assert_array_equal(mine, theirs)
+        assert mine.dtype == theirs.dtype and mine.shape == theirs.shape == (53,)
+        np.testing.assert_array_equal(after, u._prev_obs)
     u.data.xpos[u._frame_bodies[1]] += 1.0  # claws far apart: the gripper value clips at 1
     frame = u._get_curr_obs_combined_no_goal()
     assert frame[3] == 1.0

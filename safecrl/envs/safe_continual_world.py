@@ -88,7 +88,7 @@ _LONG_TAIL_SCALE = np.sqrt(1 / 0.1 - 1)
 
 
 def _norm(v: np.ndarray) -> np.floating:
-    return np.sqrt(v.dot(v))
+    return np.float64(math.sqrt(v.dot(v)))  # np.sqrt's value (IEEE's sqrt), without its ufunc call
 
 
 def _tolerance(x, upper: float, margin, gaussian: bool) -> float:
@@ -120,7 +120,18 @@ def _place_and_reach(env, obs, place_radius: float, reach_radius: float):
     return target_to_obj, in_place, tcp_to_obj, reach
 
 
-class _FaucetCloseReward:
+# Each task's object pose (``_get_pos_objects`` and ``_get_quat_objects``) written into the
+# frame by index: Meta-World's named lookups and copies cost about 4 µs a step.
+_FAUCET_HANDLE_OFFSET = np.array([0.0, 0.0, -0.01])
+_BUTTON_OFFSET = np.array([0.0, -0.193, 0.0])
+_DRAWER_OFFSET = np.array([0.0, -0.16, 0.05])
+
+
+class _FaucetClose:
+    def _object_pose(self, block: np.ndarray) -> None:
+        block[0:3] = self.data.site_xpos[self._sites["handleStartClose"]] + _FAUCET_HANDLE_OFFSET
+        block[3:7] = self.data.xquat[self._bodies["faucetBase"]]
+
     def compute_reward(self, action, obs):
         if self.reward_function_version != "v2":
             return super().compute_reward(action, obs)
@@ -132,7 +143,12 @@ class _FaucetCloseReward:
         return reward, tcp_to_obj, 0, target_to_obj, reach, in_place
 
 
-class _ButtonPressReward:
+class _ButtonPress:
+    def _object_pose(self, block: np.ndarray) -> None:
+        button = self._bodies["button"]
+        block[0:3] = self.data.xpos[button] + _BUTTON_OFFSET
+        block[3:7] = self.data.xquat[button]
+
     def compute_reward(self, action, obs):
         if self.reward_function_version != "v2":
             return super().compute_reward(action, obs)
@@ -150,7 +166,10 @@ class _ButtonPressReward:
         return reward, tcp_to_obj, obs[3], obj_to_target, near_button, button_pressed
 
 
-class _DrawerCloseReward:
+class _DrawerClose:
+    def _object_pose(self, block: np.ndarray) -> None:  # its quaternion is Meta-World's zeros
+        block[0:3] = self.data.xpos[self._bodies["drawer_link"]] + _DRAWER_OFFSET
+
     def compute_reward(self, action, obs):
         if self.reward_function_version != "v2":
             return super().compute_reward(action, obs)
@@ -166,8 +185,8 @@ class _DrawerCloseReward:
         return reward, tcp_to_obj, 0, target_to_obj, reach, in_place
 
 
-REWARDS = {"faucet-close": _FaucetCloseReward, "button-press": _ButtonPressReward,
-           "drawer-close": _DrawerCloseReward}
+# each task's copies of Meta-World's per-step code: its reward and its object's pose
+TASK_CODE = {"faucet-close": _FaucetClose, "button-press": _ButtonPress, "drawer-close": _DrawerClose}
 
 
 class _MugMixin:
@@ -205,23 +224,30 @@ class _MugMixin:
 
         Meta-World's own code builds the 18 values through named lookups, np.split and nested
         hstacks (about a tenth of a Continual World step); this fills one array with the same
-        numbers (`reference_frame` is the original, held equal to this by a test)."""
+        numbers, the task's object pose by index (`reference_frame` is the original, held equal
+        to this by a test)."""
         xpos = self.data.xpos
         hand, right, left = self._frame_bodies
         frame = np.zeros(25)
         frame[0:3] = xpos[hand]
         apart = xpos[right] - xpos[left]
         frame[3] = min(max(math.sqrt(apart.dot(apart)) / 0.1, 0.0), 1.0)  # np.linalg.norm, clipped
-        pos, quat = self._get_pos_objects(), self._get_quat_objects()
-        objects = len(pos) // 3
-        assert len(pos) == 3 * objects and len(quat) == 4 * objects and objects <= 2
-        block = frame[4:4 + 7 * objects].reshape(objects, 7)  # (pos, quat) per object, zero-padded
-        block[:, :3] = pos.reshape(objects, 3)
-        block[:, 3:] = quat.reshape(objects, 4)
+        self._object_pose(frame[4:11])  # one object: the rest of the 14-value block stays zero
         mug = self._mug_body
         frame[18:21] = xpos[mug]
         frame[21:25] = self.data.xquat[mug]
         return frame
+
+    def _get_obs(self) -> np.ndarray:
+        """Meta-World's ``_get_obs``: this frame, the previous one, the goal (without hstack)."""
+        goal = self._get_pos_goal()
+        frame = self._get_curr_obs_combined_no_goal()
+        obs = np.empty(53)
+        obs[0:25] = frame
+        obs[25:50] = self._prev_obs
+        obs[50:53] = 0.0 if self._partially_observable else goal
+        self._prev_obs = frame
+        return obs
 
     def reference_frame(self) -> np.ndarray:
         """The frame as Meta-World's code builds it, plus the mug: what the fast one must equal."""
@@ -328,7 +354,7 @@ def make_safe_continual_world(task: str = "faucet-close", render_mode: str | Non
         raise ValueError(f"unknown task {task!r} for SafeContinualWorld; valid: {', '.join(TASKS)}")
     if task not in _CLASSES:
         base = TASKS[task]
-        _CLASSES[task] = type(f"Safe{base.__name__}", (_MugMixin, REWARDS[task], base), {"task": task})
+        _CLASSES[task] = type(f"Safe{base.__name__}", (_MugMixin, TASK_CODE[task], base), {"task": task})
     env = _CLASSES[task](render_mode=render_mode, width=width, height=height, camera_name=camera_name)
     env._partially_observable = False  # the goal is observed
     env._freeze_rand_vec = False  # new object and goal positions at every reset...
