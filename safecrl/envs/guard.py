@@ -17,8 +17,9 @@ import numpy as np
 
 from safecrl.finite import all_finite
 
-_INSTABILITY = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
-                int(mujoco.mjtWarning.mjWARN_BADQVEL)]
+# MuJoCo's warnings of a diverging simulation: BADQPOS, BADQVEL, BADQACC, adjacent in mjtWarning
+_INSTABILITY = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1)
+assert _INSTABILITY.stop - _INSTABILITY.start == 3 and int(mujoco.mjtWarning.mjWARN_BADQVEL) == _INSTABILITY.start + 1
 
 
 class SimulationGuard(gym.Wrapper):
@@ -31,10 +32,9 @@ class SimulationGuard(gym.Wrapper):
         data = getattr(self._raw, "data", None)
         if data is None:
             return 0
-        if self._counts_of is not data:  # a NumPy view of mjData's counters: read in place
-            self._counts, self._counts_of = data.warning.number, data
-        counts = self._counts
-        return int(counts[_INSTABILITY[0]]) + int(counts[_INSTABILITY[1]]) + int(counts[_INSTABILITY[2]])
+        if self._counts_of is not data:  # a NumPy view of mjData's three counters: read in place
+            self._counts, self._counts_of = data.warning.number[_INSTABILITY], data
+        return sum(self._counts.tolist())  # Python ints: a NumPy scalar per counter costs more
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
