@@ -190,6 +190,23 @@ def test_the_rational_tanh_trains_like_atens_to_float_tolerance():
         PPO.from_config(OBS, ACT, -np.ones(ACT), np.ones(ACT), compiled_tanh="mkl")
 
 
+@pytest.mark.parametrize("path", [0, 1, 2], ids=["loops", "avx2-8x8", "avx512-16x16"])
+def test_every_transpose_path_gives_torchs_bytes(path):
+    kernel = compiled_step_kernel("auto")
+    g = torch.Generator().manual_seed(path)
+    try:
+        kernel.transpose_by(torch.ones(1, 1), path)
+    except RuntimeError as err:
+        pytest.skip(str(err).splitlines()[0])
+    # the minibatch step's shapes (256-row gradients, 128-wide weights), every edge past the 16-
+    # and 8-blocks, one row or column, and rows strided past their width (a view's columns)
+    for rows, cols in [(256, 128), (128, 27), (8, 256), (64, 64), (37, 53), (15, 17), (33, 8), (1, 5), (5, 1)]:
+        wide = torch.randn(rows, cols + 7, generator=g)
+        for src in (wide[:, :cols].contiguous(), wide[:, 3:3 + cols]):
+            out = kernel.transpose_by(src, path)
+            assert out.shape == (cols, rows) and torch.equal(out, src.T.contiguous()), (rows, cols)
+
+
 @pytest.mark.parametrize("obs,hidden,rows", [
     (53, [128, 128], 64),  # Continual World CF-EWC's networks
     (53, [32, 32], 128),   # Continual World PPO's

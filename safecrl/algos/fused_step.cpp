@@ -192,13 +192,14 @@ static void transpose_part(const float* src, int64_t ld, float* dst, int64_t ldd
 }
 
 #if defined(X86_VECTOR_LANES)
-// The whole 8 x 8 blocks of the transpose with AVX2's shuffles (a 128-wide minibatch step's
-// transposes in about half the loops' time); returns the rows and columns done (multiples of 8).
-__attribute__((target("avx2"))) static std::pair<int64_t, int64_t> transpose_8x8_blocks_avx2_(
-    const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
-  const int64_t rows8 = rows / 8 * 8, cols8 = cols / 8 * 8;
-  for (int64_t r0 = 0; r0 < rows8; r0 += 8)
-    for (int64_t c0 = 0; c0 < cols8; c0 += 8) {
+// The whole 8 x 8 blocks of [r_begin, r_end) x [c_begin, c_end) with AVX2's shuffles (a 128-wide
+// minibatch step's transposes in about half the loops' time), the edges past them by the loops.
+__attribute__((target("avx2"))) static void transpose_blocks_avx2_(
+    const float* src, int64_t ld, float* dst, int64_t ldd, int64_t r_begin, int64_t r_end,
+    int64_t c_begin, int64_t c_end) {
+  const int64_t r8 = r_begin + (r_end - r_begin) / 8 * 8, c8 = c_begin + (c_end - c_begin) / 8 * 8;
+  for (int64_t r0 = r_begin; r0 < r8; r0 += 8)
+    for (int64_t c0 = c_begin; c0 < c8; c0 += 8) {
       const float* s = src + r0 * ld + c0;
       __m256 r[8], t[8], u[8];
       for (int k = 0; k < 8; ++k) r[k] = _mm256_loadu_ps(s + k * ld);
@@ -212,13 +213,56 @@ __attribute__((target("avx2"))) static std::pair<int64_t, int64_t> transpose_8x8
         u[k + 2] = _mm256_shuffle_ps(t[k + 1], t[k + 3], _MM_SHUFFLE(1, 0, 1, 0));  // 2 | 6
         u[k + 3] = _mm256_shuffle_ps(t[k + 1], t[k + 3], _MM_SHUFFLE(3, 2, 3, 2));  // 3 | 7
       }
-      float* d = dst + c0 * rows + r0;
+      float* d = dst + c0 * ldd + r0;
       for (int k = 0; k < 4; ++k) {
-        _mm256_storeu_ps(d + k * rows, _mm256_permute2f128_ps(u[k], u[k + 4], 0x20));
-        _mm256_storeu_ps(d + (k + 4) * rows, _mm256_permute2f128_ps(u[k], u[k + 4], 0x31));
+        _mm256_storeu_ps(d + k * ldd, _mm256_permute2f128_ps(u[k], u[k + 4], 0x20));
+        _mm256_storeu_ps(d + (k + 4) * ldd, _mm256_permute2f128_ps(u[k], u[k + 4], 0x31));
       }
     }
-  return {rows8, cols8};
+  transpose_part(src, ld, dst, ldd, r_begin, r8, c8, c_end);  // the columns past the blocks
+  transpose_part(src, ld, dst, ldd, r8, r_end, c_begin, c_end);  // the rows past them, every column
+}
+
+// The whole 16 x 16 blocks with AVX-512's shuffles, the strips past them by the AVX2 blocks. Each
+// store is a whole cache line: a minibatch of 256 rows strides 1 KB between the destination's
+// rows, where the 8 x 8 blocks' half-line stores ran at a third of this speed (256 x 128: 26 ->
+// 8 µs alone on the AVX-512 EPYC).
+__attribute__((target("avx512f"))) static void transpose_blocks_avx512_(
+    const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
+  const int64_t rows16 = rows / 16 * 16, cols16 = cols / 16 * 16;
+  for (int64_t r0 = 0; r0 < rows16; r0 += 16)
+    for (int64_t c0 = 0; c0 < cols16; c0 += 16) {
+      const float* s = src + r0 * ld + c0;
+      __m512 r[16], t[16];
+      for (int k = 0; k < 16; ++k) r[k] = _mm512_loadu_ps(s + k * ld);
+      for (int k = 0; k < 16; k += 2) {  // per 128-bit lane: a0 b0 a1 b1 and a2 b2 a3 b3
+        t[k] = _mm512_unpacklo_ps(r[k], r[k + 1]);
+        t[k + 1] = _mm512_unpackhi_ps(r[k], r[k + 1]);
+      }
+      // r[4g + j], 128-bit lane L: column 4L + j of rows 4g .. 4g + 3
+      for (int k = 0; k < 16; k += 4) {
+        r[k] = _mm512_shuffle_ps(t[k], t[k + 2], 0x44);
+        r[k + 1] = _mm512_shuffle_ps(t[k], t[k + 2], 0xEE);
+        r[k + 2] = _mm512_shuffle_ps(t[k + 1], t[k + 3], 0x44);
+        r[k + 3] = _mm512_shuffle_ps(t[k + 1], t[k + 3], 0xEE);
+      }
+      // gather each column's four lanes (one per group of four rows) across the registers
+      for (int j = 0; j < 4; ++j) {
+        t[j] = _mm512_shuffle_f32x4(r[j], r[4 + j], 0x88);       // lanes 0, 2 of groups 0, 1
+        t[4 + j] = _mm512_shuffle_f32x4(r[j], r[4 + j], 0xDD);   // lanes 1, 3 of groups 0, 1
+        t[8 + j] = _mm512_shuffle_f32x4(r[8 + j], r[12 + j], 0x88);   // of groups 2, 3
+        t[12 + j] = _mm512_shuffle_f32x4(r[8 + j], r[12 + j], 0xDD);
+      }
+      float* d = dst + c0 * rows + r0;
+      for (int j = 0; j < 4; ++j) {
+        _mm512_storeu_ps(d + j * rows, _mm512_shuffle_f32x4(t[j], t[8 + j], 0x88));
+        _mm512_storeu_ps(d + (j + 8) * rows, _mm512_shuffle_f32x4(t[j], t[8 + j], 0xDD));
+        _mm512_storeu_ps(d + (j + 4) * rows, _mm512_shuffle_f32x4(t[4 + j], t[12 + j], 0x88));
+        _mm512_storeu_ps(d + (j + 12) * rows, _mm512_shuffle_f32x4(t[4 + j], t[12 + j], 0xDD));
+      }
+    }
+  transpose_blocks_avx2_(src, ld, dst, rows, 0, rows16, cols16, cols);  // AVX-512 implies AVX2
+  transpose_blocks_avx2_(src, ld, dst, rows, rows16, rows, 0, cols);
 }
 #endif
 
@@ -226,14 +270,36 @@ __attribute__((target("avx2"))) static std::pair<int64_t, int64_t> transpose_8x8
 // untransposed. Data moved, nothing computed: every path gives the same bytes.
 static void transpose_into(const float* src, int64_t rows, int64_t cols, int64_t ld, float* dst) {
 #if defined(X86_VECTOR_LANES)
-  if (cpu_has_avx2) {
-    const auto [rows8, cols8] = transpose_8x8_blocks_avx2_(src, rows, cols, ld, dst);
-    transpose_part(src, ld, dst, rows, 0, rows8, cols8, cols);  // the columns past the blocks
-    transpose_part(src, ld, dst, rows, rows8, rows, 0, cols);   // the rows past them, every column
-    return;
-  }
+  if (cpu_has_avx512) return transpose_blocks_avx512_(src, rows, cols, ld, dst);
+  if (cpu_has_avx2) return transpose_blocks_avx2_(src, ld, dst, rows, 0, rows, 0, cols);
 #endif
   transpose_part(src, ld, dst, rows, 0, rows, 0, cols);
+}
+
+// The transpose through one path, for the tests to hold each to torch's: 0 the loops, 1 AVX2's
+// 8 x 8 blocks, 2 AVX-512's 16 x 16 (refused where this CPU or build lacks it).
+static at::Tensor transpose_by(const at::Tensor& src, int64_t path) {
+  TORCH_CHECK(src.dim() == 2 && src.scalar_type() == at::kFloat && src.stride(1) == 1,
+              "transpose_by: a float matrix with contiguous rows");
+  const int64_t rows = src.size(0), cols = src.size(1), ld = src.stride(0);
+  at::Tensor dst = at::empty({cols, rows}, src.options());
+  const float* s = src.data_ptr<float>();
+  float* d = dst.data_ptr<float>();
+  if (path == 0) {
+    transpose_part(s, ld, d, rows, 0, rows, 0, cols);
+    return dst;
+  }
+#if defined(X86_VECTOR_LANES)
+  if (path == 1 && cpu_has_avx2) {
+    transpose_blocks_avx2_(s, ld, d, rows, 0, rows, 0, cols);
+    return dst;
+  }
+  if (path == 2 && cpu_has_avx512) {
+    transpose_blocks_avx512_(s, rows, cols, ld, d);
+    return dst;
+  }
+#endif
+  TORCH_CHECK(false, "transpose_by: path ", path, " is not available on this CPU");
 }
 
 // y (n x O) = x (n x I) Wt (I x O) + bias, all row-major: one net's layer with the micro-kernels
@@ -812,6 +878,7 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("ppo_step", &ppo_step, "safecrl's fused PPO minibatch step (see fused.py)");
   m.def("forward", &forward, "the three networks' outputs for a batch of observations");
   m.def("policy_step", &policy_step, "a rollout step's actions, log-probs and values");
+  m.def("transpose_by", &transpose_by, "the products' transpose through one path (for the tests)");
   m.def("actor_means", &actor_means, "the actor's means for a large batch (the micro-kernels)");
   py::class_<RolloutStepper>(m, "RolloutStepper")
       .def(py::init([](std::vector<at::Tensor> weights, std::vector<at::Tensor> biases, at::Tensor log_std,
