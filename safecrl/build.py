@@ -1,8 +1,10 @@
-"""``python -m safecrl.build``: build the compiled update step now, so no run waits on a compiler.
+"""``python -m safecrl.build``: build the compiled update step and the Ant step in C now, so no
+run waits on a compiler.
 
-Prints where the build lives (one folder per source, torch build and Python environment; see
-``safecrl.algos.compiled.extension_key``) and exits non-zero when it cannot be built (runs then use
-the eager step, slower but the same numbers).
+Prints where each build lives (one folder per source, torch or MuJoCo build and Python
+environment; see ``safecrl.algos.compiled.extension_key`` and ``safecrl.envs.native.library_key``)
+and exits non-zero when one cannot be built (runs then use the eager update step or the Python
+Ant step: slower, the same numbers).
 """
 
 from __future__ import annotations
@@ -19,15 +21,22 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     from safecrl.algos import compiled
+    from safecrl.envs import native
 
-    t0 = time.perf_counter()
-    try:
-        compiled.build_extension(verbose=args.verbose)
-    except Exception as err:  # noqa: BLE001
-        sys.exit(f"safecrl.build: the compiled update step cannot be built here ({err}); "
-                 "runs will use the eager step")
-    print(f"compiled update step ready in {time.perf_counter() - t0:.1f} s: {compiled.extension_dir()}")
-
+    builds = [("compiled update step", compiled.build_extension, compiled.extension_dir,
+               "runs will use the eager step"),
+              ("Ant step in C", native.build_library, native.library_path, "Ant runs will step in Python")]
+    failed = []
+    for name, build, where, fallback in builds:  # each tried, whatever the other did
+        t0 = time.perf_counter()
+        try:
+            build(verbose=args.verbose)
+        except Exception as err:  # noqa: BLE001
+            failed.append(f"the {name} cannot be built here ({err}); {fallback}")
+            continue
+        print(f"{name} ready in {time.perf_counter() - t0:.1f} s: {where()}")
+    if failed:
+        sys.exit("safecrl.build: " + "; ".join(failed))
 
 if __name__ == "__main__":
     main()

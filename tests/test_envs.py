@@ -1,3 +1,7 @@
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -5,6 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import safecrl  # noqa: F401
+from safecrl.envs import native
 
 HC = "safecrl/DamagedHalfCheetahVelocity-v0"
 ANT = "safecrl/DamagedAntVelocity-v0"
@@ -204,13 +209,18 @@ def test_an_env_snapshot_continues_bit_for_bit_in_a_fresh_env(env_id, kwargs):
     {"damage": "nominal", "include_cfrc_ext_in_observation": False, "contact_cost_weight": 0.0,
      "terminate_when_unhealthy": False},
 ])
-def test_the_ant_step_equals_gymnasiums_own_value_for_value(kwargs):
-    """DamagedAntVelocityEnv steps the robot with its own copy of Ant-v5's step (cached torso
-    row, one health check, no contact cost at weight 0): every observation, reward, flag and
-    info value equals what Gymnasium's AntEnv.step gives, through falls and resets."""
+@pytest.mark.parametrize("native_step", [True, False], ids=["in C", "in Python"])
+def test_the_ant_step_equals_gymnasiums_own_value_for_value(kwargs, native_step):
+    """DamagedAntVelocityEnv steps the robot with its own copy of Ant-v5's step (the simulator's
+    part in one call to ant_step.c, or its Python copy; cached torso row, one health check, no
+    contact cost at weight 0): every observation, reward, flag and info value equals what
+    Gymnasium's AntEnv.step gives, through falls and resets."""
     from gymnasium.envs.mujoco.ant_v5 import AntEnv
 
-    ours = gym.make("safecrl/DamagedAntVelocity-v0", **kwargs)
+    ours = gym.make("safecrl/DamagedAntVelocity-v0", native_step=native_step, **kwargs)
+    if native_step and native.ant_step_function() is None:
+        pytest.skip("the Ant step in C cannot be built here (no C compiler?)")
+    assert (ours.unwrapped._native_ant_step is not None) == native_step
     theirs = gym.make("safecrl/DamagedAntVelocity-v0", **kwargs)
     raw = theirs.unwrapped
     raw._robot_step = lambda action: AntEnv.step(raw, action)
@@ -220,9 +230,35 @@ def test_the_ant_step_equals_gymnasiums_own_value_for_value(kwargs):
     ends = 0
     for action in actions:
         a, b = ours.step(action), theirs.step(action)
-        assert np.array_equal(a[0], b[0]) and a[1:4] == b[1:4]
+        assert np.array_equal(a[0], b[0]) and a[1:4] == b[1:4] and type(a[1]) is type(b[1])
         assert a[4].keys() == b[4].keys() and all(np.array_equal(a[4][k], b[4][k]) for k in a[4])
         if a[2] or a[3]:
             ends += 1
             ours.reset(), theirs.reset()
     assert ends >= 1  # the comparison went through episode ends
+
+
+def test_without_a_c_compiler_the_ant_steps_in_python_after_one_warning(tmp_path):
+    """No compiler (CC names none) and no build in the cache: one warning line, then the Python
+    step, the same episode as the C step's."""
+    script = (
+        "import logging, gymnasium as gym, numpy as np, safecrl\n"
+        "logging.basicConfig(level=logging.WARNING, format='%(levelname)s %(message)s')\n"
+        "env = gym.make('safecrl/DamagedAntVelocity-v0', include_cfrc_ext_in_observation=False)\n"
+        "gym.make('safecrl/DamagedAntVelocity-v0').reset(seed=0)\n"  # a second env: no second warning
+        "env.reset(seed=0)\n"
+        "obs = [env.step(np.full(8, 0.3, np.float32))[0] for _ in range(5)]\n"
+        "print('native', env.unwrapped._native_ant_step is not None, 'obs', float(np.sum(obs)))\n")
+    runs = {}
+    for label, extra in (("no compiler", {"CC": str(tmp_path / "no-such-cc")}), ("built", {})):
+        env = dict(os.environ, SAFECRL_EXTENSION_DIR=str(tmp_path / label), **extra)
+        done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr[-2000:]
+        runs[label] = done
+    fallback, built = runs["no compiler"], runs["built"]
+    warnings = [line for line in fallback.stderr.splitlines() if line.startswith("WARNING")]
+    assert len(warnings) == 1 and "Ant step in C is unavailable (no C compiler" in warnings[0]
+    assert "native False" in fallback.stdout
+    if "native True" not in built.stdout:
+        pytest.skip("the Ant step in C cannot be built here")
+    assert fallback.stdout.split("obs")[1] == built.stdout.split("obs")[1]  # the same observations

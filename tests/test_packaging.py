@@ -43,6 +43,7 @@ def test_the_wheel_carries_the_configs_and_the_sweeps(installed):
     names = zipfile.ZipFile(wheel).namelist()
     assert "safecrl/_conf/config.yaml" in names and "safecrl/_conf/algo/cf_ewc.yaml" in names
     assert "safecrl/_conf/sweep/ppo_halfcheetah.yaml" in names  # conf/sweep is a link to sweeps/: copied
+    assert "safecrl/algos/fused_step.cpp" in names and "safecrl/envs/ant_step.c" in names  # built at first use
     assert not any(n.startswith("study/") or "released_curves" in n for n in names)  # the paper's study stays in the checkout
 
 

@@ -28,6 +28,7 @@ from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
+from safecrl.envs import native
 from safecrl.finite import all_finite
 
 DAMAGE_MODES = ("remove", "shrink")
@@ -189,10 +190,14 @@ class _DamagedVelocityMixin:
         return model, mujoco.MjData(model)
 
     def _get_obs(self):
+        return self._full_obs(super()._get_obs())
+
+    def _full_obs(self, robot_obs):
+        """The intact robot's observation vector from this model's own."""
         if self._obs_identity:
-            return super()._get_obs()
+            return robot_obs
         obs = np.zeros(self._full_obs_size)
-        obs[self._obs_index] = super()._get_obs()
+        obs[self._obs_index] = robot_obs
         return obs
 
     def _robot_step(self, action):
@@ -223,6 +228,33 @@ class DamagedHalfCheetahVelocityEnv(_DamagedVelocityMixin, HalfCheetahEnv):
         return float(info["x_velocity"])
 
 
+class _NativeAntStep:
+    """``ant_step.c``'s step with its buffers and the env's fixed settings (an object, not plain
+    data: env snapshots leave it out, and a copy of the env builds its own)."""
+
+    def __init__(self, function, env: AntEnv):
+        model = env.model
+        skip = 2 if env._exclude_current_positions_from_observation else 0
+        contact = env._include_cfrc_ext_in_observation
+        n_obs = model.nq - skip + model.nv + (6 * (model.nbody - 1) if contact else 0)
+        self.function = function
+        self.settings = np.array([env.frame_skip, env._torso_row, *env._healthy_z_range, skip, contact,
+                                  *env._contact_force_range], dtype=np.float64)
+        self.io = np.zeros(model.nu + 3 + n_obs)  # ant_step.c's layout: action, results, observation
+        self.action, self.results, self.obs = np.split(self.io, [model.nu, model.nu + 3])
+        self.data = None  # the MjData the addresses below are of
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray):
+        """The step's x and y velocity, health (np.bool_) and the robot's own observation (a copy)."""
+        if data is not self.data:  # the addresses once per MjData (reading them costs ~0.4 µs each)
+            self.data, self.args = data, (model._address, data._address, self.settings.ctypes.data,
+                                          self.io.ctypes.data)
+        np.copyto(self.action, action)  # the float32 action as float64, as data.ctrl[:] = action
+        self.function(*self.args)
+        x_velocity, y_velocity, healthy = self.results
+        return x_velocity, y_velocity, healthy != 0.0, self.obs.copy()
+
+
 class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
     """Ant-v5 (contact forces observed unless ``include_cfrc_ext_in_observation=False``); cost 1
     when the planar torso speed exceeds the threshold. ``healthy_reward_at_fall=True`` pays the
@@ -237,10 +269,12 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
     DEFAULT_THRESHOLD = 2.6222
     _ROOT_QPOS = 2
 
-    def __init__(self, *args, healthy_reward_at_fall: bool = False, **kwargs):
+    def __init__(self, *args, healthy_reward_at_fall: bool = False, native_step: bool = True, **kwargs):
         self.healthy_reward_at_fall = bool(healthy_reward_at_fall)
+        self.native_step = bool(native_step)
         super().__init__(*args, **kwargs)
-        self._ezpickle_kwargs["healthy_reward_at_fall"] = self.healthy_reward_at_fall  # copies rebuild it
+        # copies rebuild them
+        self._ezpickle_kwargs.update(healthy_reward_at_fall=self.healthy_reward_at_fall, native_step=self.native_step)
 
     @property
     def healthy_reward(self) -> float:
@@ -253,25 +287,30 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
 
     def _robot_step(self, action):
         """Gymnasium Ant-v5's step, the same arithmetic in the same order (a test holds it to
-        Gymnasium's own, value for value), without its per-step waste: the torso's row looked
-        up once instead of by name twice a step, the health check done once instead of twice,
-        the contact cost's clip and sum skipped where its weight is 0 (the paper's code), and
-        NumPy's calls without their Python wrappers (the same kernels: ``np.add.reduce`` is what
-        ``np.sum`` calls, ``q.dot(q)`` what ``np.linalg.norm`` computes for a vector)."""
-        data = self.data
-        body = self._torso_row
-        xpos = data.xpos
-        x_before, y_before = xpos[body, 0], xpos[body, 1]
+        Gymnasium's own, value for value), without its per-step waste: the simulator's part in one
+        call to ``ant_step.c`` (``native_step=False``, or no C compiler: the Python copy below),
+        the torso's row looked up once instead of by name twice a step, the health check done once
+        instead of twice, the contact cost's clip and sum skipped where its weight is 0 (the
+        paper's code), and NumPy's calls without their Python wrappers (the same kernels:
+        ``np.add.reduce`` is what ``np.sum`` calls, ``q.dot(q)`` what ``np.linalg.norm`` computes
+        for a vector)."""
         if action.shape != (self.model.nu,):  # do_simulation's check, without its copy
             raise ValueError(f"Action dimension mismatch. Expected {(self.model.nu,)}, found {action.shape}")
-        self._step_mujoco_simulation(action, self.frame_skip)
-        dt = self.dt
-        x_velocity, y_velocity = (xpos[body, 0] - x_before) / dt, (xpos[body, 1] - y_before) / dt
-        qpos, qvel = data.qpos, data.qvel
-        observation = self._get_obs()
-        z_low, z_high = self._healthy_z_range
-        # AntEnv.is_healthy's finite check over qpos and qvel (of their concatenation: the same verdict)
-        is_healthy = all_finite(qpos) and all_finite(qvel) and z_low <= qpos[2] <= z_high
+        native = self._native_ant_step
+        if native is not None:
+            x_velocity, y_velocity, is_healthy, robot_obs = native(self.model, self.data, action)
+            observation = self._full_obs(robot_obs)
+        else:
+            xpos, body = self.data.xpos, self._torso_row
+            x_before, y_before = xpos[body, 0], xpos[body, 1]
+            self._step_mujoco_simulation(action, self.frame_skip)
+            dt = self.dt
+            x_velocity, y_velocity = (xpos[body, 0] - x_before) / dt, (xpos[body, 1] - y_before) / dt
+            observation = self._get_obs()
+            qpos = self.data.qpos
+            z_low, z_high = self._healthy_z_range
+            # AntEnv.is_healthy's finite check over qpos and qvel (of their concatenation: the same verdict)
+            is_healthy = all_finite(qpos) and all_finite(self.data.qvel) and z_low <= qpos[2] <= z_high
         forward_reward = x_velocity * self._forward_reward_weight
         if self.healthy_reward_at_fall and self._terminate_when_unhealthy:
             healthy_reward = self._healthy_reward
@@ -280,6 +319,7 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
         ctrl_cost = self._ctrl_cost_weight * np.add.reduce(action * action)
         contact_cost = self.contact_cost if self._contact_cost_weight != 0 else np.float64(0.0)
         reward = (forward_reward + healthy_reward) - (ctrl_cost + contact_cost)
+        qpos = self.data.qpos
         xy = qpos[0:2]
         info = {"x_position": qpos[0], "y_position": qpos[1], "distance_from_origin": np.sqrt(xy.dot(xy)),
                 "x_velocity": x_velocity, "y_velocity": y_velocity,
@@ -288,6 +328,11 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
         if self.render_mode == "human":
             self.render()
         return observation, reward, (not is_healthy) and self._terminate_when_unhealthy, False, info
+
+    @functools.cached_property
+    def _native_ant_step(self) -> _NativeAntStep | None:
+        function = native.ant_step_function() if self.native_step else None
+        return None if function is None else _NativeAntStep(function, self)
 
     @functools.cached_property
     def _torso_row(self) -> int:  # main_body: Gymnasium's id or name of the body whose motion is rewarded
