@@ -12,7 +12,8 @@ set's own); further overrides come after them. Every phase of the run is timed e
 (time inside a nested phase counts there only):
 
 * simulator: MuJoCo's own steps (``_step_mujoco_simulation``, what Gymnasium's ``do_simulation``
-  and the envs' own steps call: the control write, ``mj_step``, ``mj_rnePostConstraint``) of the
+  and the envs' own steps call: the control write, ``mj_step``, ``mj_rnePostConstraint``; on Ant
+  the call into ``ant_step.c``, which does those and copies out the observation) of the
   training env copies;
 * env code: the rest of an env step: Gymnasium's or Meta-World's step code, safecrl's env classes
   and wrappers, the vector env's bookkeeping;
@@ -124,6 +125,15 @@ def study_overrides(spec: str) -> list[str]:
     return [*study.get("common", []), *study["sets"][set_name].get("overrides", [])]
 
 
+def time_simulator(clock: PhaseClock, raw_env) -> None:
+    """Time ``raw_env``'s MuJoCo steps as the simulator: Gymnasium's ``_step_mujoco_simulation``
+    and, where the env steps in C (Ant: ``ant_step.c``), that call."""
+    clock.wrap(raw_env, "_step_mujoco_simulation", "simulator")
+    native = getattr(raw_env, "_native_ant_step", None)
+    if native is not None:
+        clock.wrap(native, "function", "simulator")
+
+
 def simulator_floor(make_env, task: str, steps: int, seed: int) -> dict:
     """The env alone: ``steps`` steps with actions from a fixed random sequence; MuJoCo's time
     (``_step_mujoco_simulation``) and the whole steps' time."""
@@ -134,7 +144,7 @@ def simulator_floor(make_env, task: str, steps: int, seed: int) -> dict:
     low, high = env.action_space.low, env.action_space.high
     actions = np.random.default_rng(seed).uniform(low, high, size=(steps, len(low))).astype(np.float32)
     clock = PhaseClock()
-    clock.wrap(raw, "_step_mujoco_simulation", "simulator")
+    time_simulator(clock, raw)
     env.reset(seed=seed)
     start = time.perf_counter()
     with clock.phase("env code"):
@@ -169,7 +179,7 @@ def measure(overrides: list[str], steps: int) -> dict:
 
         def instrumented(task):  # the training env copies: MuJoCo's steps apart from the rest
             env = make_env(task)
-            clock.wrap(env.unwrapped, "_step_mujoco_simulation", "simulator")
+            time_simulator(clock, env.unwrapped)
             return env
 
         vec.make_env = instrumented
