@@ -262,3 +262,8 @@ def test_without_a_c_compiler_the_ant_steps_in_python_after_one_warning(tmp_path
     if "native True" not in built.stdout:
         pytest.skip("the Ant step in C cannot be built here")
     assert fallback.stdout.split("obs")[1] == built.stdout.split("obs")[1]  # the same observations
+
+
+def test_native_step_takes_a_bool_only():
+    with pytest.raises(ValueError, match=r"native_step='yes': allowed: true, false"):
+        gym.make("safecrl/DamagedAntVelocity-v0", native_step="yes")

@@ -271,7 +271,9 @@ class DamagedAntVelocityEnv(_DamagedVelocityMixin, AntEnv):
 
     def __init__(self, *args, healthy_reward_at_fall: bool = False, native_step: bool = True, **kwargs):
         self.healthy_reward_at_fall = bool(healthy_reward_at_fall)
-        self.native_step = bool(native_step)
+        if not isinstance(native_step, bool):
+            raise ValueError(f"native_step={native_step!r}: allowed: true, false")
+        self.native_step = native_step
         super().__init__(*args, **kwargs)
         # copies rebuild them
         self._ezpickle_kwargs.update(healthy_reward_at_fall=self.healthy_reward_at_fall, native_step=self.native_step)
