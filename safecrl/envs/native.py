@@ -2,7 +2,8 @@
 installed MuJoCo's own library and headers (the mujoco wheel ships both) into a folder keyed by
 what makes two builds differ, loaded with ctypes. Where that cannot be done (no C compiler, a
 MuJoCo without its headers) ``ant_step_function`` gives None with one warning line and the env
-steps in Python: the same numbers, about 20 µs more a step. Imports nothing of safecrl."""
+steps in Python: the same numbers, 3-8 µs more a step (docs/performance.md, round 17).
+Imports nothing of safecrl."""
 
 from __future__ import annotations
 
