@@ -27,8 +27,11 @@ sets:
   # (docs/reproduction_ant.md). A_1env: set P's PPO with one copy over the first four tasks (faucet-close,
   # button-press, drawer-close, faucet-close), enough for faucet-close's forgetting, with set P's
   # learning rate at every step (its linear decay over the full 12M steps, not over these 8M)
-  A_1env:  # seed 1: whether seed 0's slow relearning of faucet-close is chance (it relearns)
-    seeds: [0, 1]
+  # seed 1: whether seed 0's slow relearning of faucet-close is chance (it relearns); seed 2: with
+  # set P's three 8-copy seeds all forgetting faucet-close less than every one-copy run, a third
+  # one-copy draw of that forgetting
+  A_1env:
+    seeds: [0, 1, 2]
     algos: [ppo]
     overrides: [conventions=paper_code, algo.critic_l2_placement=after_clip, num_envs=1, "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]",
                 algo.lr_schedule_steps=12000000]
@@ -79,3 +82,15 @@ sets:
     seeds: [0, 1]
     algos: [exp_replay]
     overrides: [conventions=paper_code, "task_sequence.tasks=[faucet-close]", algo.lr_schedule_steps=12000000]
+  # Set P's PPO-Lag bursts in cost on the second button-press visit on all three seeds (942 to
+  # 1,770 per epoch), where no released seed does (0 to 260). A candidate: set P's placement of the
+  # critics' L2 term after the clip, which held Safe EWC's critics down here (A_l2); PPO-Lag's cost
+  # critic regresses on costs of up to 90 a step, so the clip binds on it too. A_lag_l2 is set P's
+  # PPO-Lag with the released placement (today's conventions=paper_code) over the first five tasks,
+  # through that visit (10M steps, set P's schedule over 12M)
+  A_lag_l2:
+    seeds: [0]
+    algos: [ppo_lag]
+    overrides: [conventions=paper_code,
+                "task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close,button-press]",
+                algo.lr_schedule_steps=12000000]
