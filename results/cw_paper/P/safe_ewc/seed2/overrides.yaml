@@ -1,0 +1,9 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=safe_ewc
+- seed=2
+- conventions=paper_code
+- algo.critic_l2_placement=after_clip
+- conventions.replay.stored_advantage=epoch
