@@ -346,7 +346,7 @@ def outside_table(env: str, groups: dict[str, list[Run]]) -> str:
     long, count = comparison(env, groups)
     compared = count["cells"]
     for _, cell in (long[long["within 2 stds"] == "no"].iterrows() if len(long) else ()):
-        rows.append({"method": cell["method"], "where": "overall", "what": cell["metric"],
+        rows.append({"method": cell["method"], "where": "overall", "what": overall_metric_name(env, cell["metric"]),
                      "ours": cell["ours"].replace(" ± n/a", ""), "paper": cell["paper"],
                      "z or ratio": f"z {cell['(ours - paper) / paper std']}"})
     names, digits = _per_task_format(env)
@@ -484,6 +484,12 @@ def chance_table(env: str, groups: dict[str, list[Run]]) -> str:
     return tables.to_markdown(pd.DataFrame(rows))
 
 
+def overall_metric_name(env: str, name: str) -> str:
+    """An overall cell's metric as the benchmark's table heads it: Table 3 (Continual World)
+    prints the success rate where Tables 1 and 2 print the final reward."""
+    return "Success rate" if env == "continual_world" and name == "Final reward" else name
+
+
 def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
     """How many cells lie within 2 paper stds, naming each that does not (with its distance)."""
     long, count = comparison(env, groups)
@@ -493,7 +499,7 @@ def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
     outside = long[long["within 2 stds"] == "no"]
     if not len(outside):
         return text + "."
-    names = [f"{r['method']}'s {r['metric'].lower()} ({r['(ours - paper) / paper std']} stds)"
+    names = [f"{r['method']}'s {overall_metric_name(env, r['metric']).lower()} ({r['(ours - paper) / paper std']} stds)"
              for _, r in outside.iterrows()]
     return f"{text}; outside: {', '.join(names)}."
 

@@ -400,6 +400,20 @@ def test_chance_within_is_the_rate_simulated_seeds_of_one_law_fall_within_2_pape
     assert chance_within(1) == pytest.approx(0.822, abs=0.001)  # one seed: 18% outside by chance alone
 
 
+def test_continual_worlds_outside_list_and_sentence_name_the_success_rate_as_table_3_does():
+    """Table 3 prints the success rate where Tables 1-2 print the final reward: an overall
+    success cell outside the band is named so in the outside list and the sentence."""
+    from study.pages import outside_table, runs_by_set, within_sentence
+
+    groups = runs_by_set(ROOT / "results" / "cw_paper")["P"]
+    success = {"safe_ewc": groups["safe_ewc"]}  # its success rate lies beyond 2 stds on three seeds
+    rows = [[c.strip() for c in line.split("|")[1:-1]] for line in outside_table("continual_world", success).splitlines()[2:]]
+    assert ["Safe EWC", "overall", "Success rate"] in [r[:3] for r in rows]
+    assert "Safe EWC's success rate (+" in within_sentence("continual_world", success)
+    assert "final reward" not in within_sentence("continual_world", success).lower()
+    assert "Final reward" not in outside_table("continual_world", success)
+
+
 @pytest.mark.parametrize("env", ["halfcheetah", "ant", "continual_world"])
 def test_the_released_band_over_the_papers_5_seeds_gives_back_its_tables(env):
     """The band rule the released seeds are tested against is the paper's: over seeds 0-4 it gives
