@@ -1,0 +1,11 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=ppo
+- seed=2
+- conventions=paper_code
+- algo.critic_l2_placement=after_clip
+- num_envs=1
+- task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close]
+- algo.lr_schedule_steps=12000000
