@@ -1,0 +1,9 @@
+- env=continual_world
+- progress=false
+- tensorboard=false
+- eval.every_steps=250000
+- algo=ppo_lag
+- seed=0
+- conventions=paper_code
+- task_sequence.tasks=[faucet-close,button-press,drawer-close,faucet-close,button-press]
+- algo.lr_schedule_steps=12000000
