@@ -30,6 +30,14 @@ METRICS = (("final", "Final reward", "final_return_paper_unit"),
            ("total_cost", "Total cost (paper unit)", "total_cost_paper_unit"))
 
 
+def metric_name(env: str, key: str) -> str:
+    """An overall metric as the benchmark's table heads it: Table 3 (Continual World) prints the
+    success rate where Tables 1 and 2 print the final reward."""
+    if key == "final" and env == "continual_world":
+        return "Success rate"
+    return next(name for k, name, _ in METRICS if k == key)
+
+
 def _sample_std(values) -> float | None:
     return float(np.std(values, ddof=1)) if len(values) > 1 else None
 
@@ -83,7 +91,8 @@ def comparison(env: str, groups: dict[str, list[Run]]) -> tuple[pd.DataFrame, di
         paper, mine = paper_row(env, preset), ours(runs)
         if paper is None or not mine:
             continue
-        for key, name, _ in METRICS:
+        for key, _, _ in METRICS:
+            name = metric_name(env, key)
             if key not in mine:
                 continue
             digits = 3 if key == "normalized_forgetting" or (key == "final" and env == "continual_world") else 1

@@ -4,7 +4,8 @@
 analysis) at its markers with what the results in ``results/NAME/`` say, and writes the
 document (e.g. ``docs/reproduction.md``) and its figures:
 
-- ``{{table SET}}``: every method of a set beside the paper's Table 1, in the paper's unit;
+- ``{{table SET}}``: every method of a set beside the paper's table of its benchmark (Tables 1-3),
+  in the paper's unit;
 - ``{{within SET}}``: a sentence saying how many of the set's cells lie within 2 of the paper's stds;
 - ``{{seeds SET}}``: each of our seeds beside the range of the paper's 5 seeds (from its released
   logs), per metric: whether a difference is one of a seed or of the method;
@@ -63,7 +64,7 @@ import pandas as pd
 from study.paper import DATA, DISPLAY, paper_per_task, paper_results
 from safecrl.report import plots, tables
 from study import curves
-from study.beside_paper import METRICS, comparison, ours, paper_row
+from study.beside_paper import METRICS, comparison, metric_name, ours, paper_row
 from study.claims import claim_rows
 from safecrl.report.runs import Run, _choices_and_overrides, find_runs
 
@@ -109,9 +110,9 @@ def wide_table(env: str, groups: dict[str, list[Run]]) -> tuple[str, dict]:
     for method, part in long.groupby("method", sort=False):
         cells = {r["metric"]: r for _, r in part.iterrows()}
         row = {"method": method, "seeds": part["seeds"].iloc[0]}
-        for metric, short in (("Final reward", "final reward"), ("Normalized forgetting", "norm. forgetting"),
-                              ("Total cost (paper unit)", "total cost (paper unit)")):
-            cell = cells.get(metric)
+        for key, short in (("final", "success rate" if env == "continual_world" else "final reward"),
+                           ("normalized_forgetting", "norm. forgetting"), ("total_cost", "total cost (paper unit)")):
+            cell = cells.get(metric_name(env, key))
             row[f"{short}: paper"] = cell["paper"] if cell is not None else "-"
             row[f"{short}: ours"] = cell["ours"] if cell is not None else "-"
             row[f"{short}: (ours - paper) / std"] = (
@@ -120,12 +121,10 @@ def wide_table(env: str, groups: dict[str, list[Run]]) -> tuple[str, dict]:
         ours_cost = cells.get("Total cost (ours: summed step costs)")
         row["total cost (ours)"] = ours_cost["ours"] if ours_cost is not None else "-"
         rows.append(row)
-    table = pd.DataFrame(rows)
-    if env == "continual_world":  # Table 3 prints the success rate where the others print reward
-        table.columns = [c.replace("final reward", "success rate") for c in table.columns]
-    return tables.to_markdown(table), count
+    return tables.to_markdown(pd.DataFrame(rows)), count
 
 
+PAPER_TABLE = {"halfcheetah": 1, "ant": 2, "continual_world": 3}  # the paper's table of each benchmark
 TABLE5 = {"ppo": "PPO", "ppo_ewc": "+EWC", "cf_ewc": "+EWC+Cost Fisher", "safe_ewc": "+EWC+Safe Reward"}
 
 
@@ -346,7 +345,7 @@ def outside_table(env: str, groups: dict[str, list[Run]]) -> str:
     long, count = comparison(env, groups)
     compared = count["cells"]
     for _, cell in (long[long["within 2 stds"] == "no"].iterrows() if len(long) else ()):
-        rows.append({"method": cell["method"], "where": "overall", "what": overall_metric_name(env, cell["metric"]),
+        rows.append({"method": cell["method"], "where": "overall", "what": cell["metric"],
                      "ours": cell["ours"].replace(" ± n/a", ""), "paper": cell["paper"],
                      "z or ratio": f"z {cell['(ours - paper) / paper std']}"})
     names, digits = _per_task_format(env)
@@ -484,12 +483,6 @@ def chance_table(env: str, groups: dict[str, list[Run]]) -> str:
     return tables.to_markdown(pd.DataFrame(rows))
 
 
-def overall_metric_name(env: str, name: str) -> str:
-    """An overall cell's metric as the benchmark's table heads it: Table 3 (Continual World)
-    prints the success rate where Tables 1 and 2 print the final reward."""
-    return "Success rate" if env == "continual_world" and name == "Final reward" else name
-
-
 def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
     """How many cells lie within 2 paper stds, naming each that does not (with its distance)."""
     long, count = comparison(env, groups)
@@ -499,7 +492,7 @@ def within_sentence(env: str, groups: dict[str, list[Run]]) -> str:
     outside = long[long["within 2 stds"] == "no"]
     if not len(outside):
         return text + "."
-    names = [f"{r['method']}'s {overall_metric_name(env, r['metric']).lower()} ({r['(ours - paper) / paper std']} stds)"
+    names = [f"{r['method']}'s {r['metric'].lower()} ({r['(ours - paper) / paper std']} stds)"
              for _, r in outside.iterrows()]
     return f"{text}; outside: {', '.join(names)}."
 
@@ -576,7 +569,7 @@ def claims(groups: dict[str, list[Run]], env: str = "halfcheetah") -> str:
     drawn = [rows(*({m: float(np.mean([seeds[m][key][i] for i in subset])) for m in methods} for key in keys))
              for subset in subsets]
     held = [sum(table[j][1] for table in drawn) for j in range(len(mine))]
-    table_no = {"halfcheetah": 1, "ant": 2, "continual_world": 3}[env]
+    table_no = PAPER_TABLE[env]
     each = "one at a time" if n_ours == 1 else f"means of {len(subsets[0])}"
     lines = [f"| the paper's claim | on its Table {table_no} | on its released seeds, {each}: holds in | on this set "
              "| our numbers (paper unit) |", "|---|---|---|---|---|"]
@@ -621,12 +614,12 @@ def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str
     limit = next(iter(groups.values()))[0].cost_limit
     if draw:
         plots.training_curves(groups, folder / f"{set_name}_curves", f"set {set_name}", cost_limit=limit)
-    rows = []
+    rows, score = [], metric_name(env, "final")
     for algo, runs in groups.items():
         values = ours(runs)
         if "normalized_forgetting" in values:
             row = {"algo": algo, "score": values["final"][0], "score_std": values["final"][1],
-                   "score_name": "Final reward (paper unit)", "forgetting": values["normalized_forgetting"][0],
+                   "score_name": f"{score} (paper unit)", "forgetting": values["normalized_forgetting"][0],
                    "cost": values["total_cost"][0], "cost_std": values["total_cost"][1]}
             paper = paper_row(env, algo)
             if paper is not None:
@@ -634,8 +627,9 @@ def figures(set_name: str, groups: dict[str, list[Run]], folder: Path, link: str
                            paper_cost=paper["total_cost"][0], paper_cost_std=paper["total_cost"][1])
             rows.append(row)
     if rows and draw:
-        plots.tradeoff_2d(rows, folder / f"{set_name}_tradeoff", f"set {set_name}: reward against cost, ours and the "
-                          "paper's", cost_name="total cost (paper unit)")
+        plots.tradeoff_2d(rows, folder / f"{set_name}_tradeoff", f"set {set_name}: {score.lower()} against cost, ours "
+                          "and the paper's", cost_name="total cost (paper unit)",
+                          paper_label=f"the paper (Table {PAPER_TABLE[env]})")
     if draw:
         plots.boundary_cost(groups, folder / f"{set_name}_boundary_cost", f"set {set_name}: cost around switches", 10)
     parts = [f"![set {set_name}: training curves]({link}/{set_name}_curves.png)"]

@@ -257,10 +257,12 @@ def sweep_scatter(values: np.ndarray, objectives: np.ndarray, name: str, path: P
     return save(fig, path)
 
 
-def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "total cost") -> list[Path]:
+def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "total cost",
+                paper_label: str = "the paper") -> list[Path]:
     """Total cost (log) against reward with error bars over seeds; normalized forgetting as the
     points' colour. A row with ``paper_score`` and ``paper_cost`` also draws the paper's value
-    (an open square, its std as error bars) and a thin line from it to ours."""
+    (an open square, its std as error bars, ``paper_label`` in the legend) and a thin line from
+    it to ours."""
     fig, ax = plt.subplots(figsize=(7.5, 5))
     forgetting = [r["forgetting"] for r in rows if r.get("forgetting") is not None]
     low_f, high_f = min(forgetting, default=0.0), max(forgetting, default=1.0)
@@ -283,7 +285,7 @@ def tradeoff_2d(rows: list[dict], path: Path, title: str, cost_name: str = "tota
             paper_cost, paper_std = _log_cost(row["paper_cost"])[0], row.get("paper_cost_std") or 0.0
             ax.errorbar(paper_cost, row["paper_score"], xerr=[[min(paper_std, paper_cost * 0.99)], [paper_std]],
                         yerr=row.get("paper_score_std") or 0.0, fmt="s", ms=7, mfc="none", color="0.35",
-                        ecolor="0.75", capsize=2, label="the paper (Table 1), ± its std" if not paper_drawn else None)
+                        ecolor="0.75", capsize=2, label=f"{paper_label}, ± its std" if not paper_drawn else None)
             ax.plot([paper_cost, cost], [row["paper_score"], row["score"]], color="0.6", lw=0.7, ls=":")
             paper_drawn = True
         same = [r["algo"] for r in rows if (r["cost"], r["score"]) == (row["cost"], row["score"])]
