@@ -29,7 +29,7 @@ sets:
   # learning rate at every step (its linear decay over the full 12M steps, not over these 8M)
   # seed 1: whether seed 0's slow relearning of faucet-close is chance (it relearns); seed 2: with
   # set P's three 8-copy seeds all forgetting faucet-close less than every one-copy run, a third
-  # one-copy draw of that forgetting
+  # one-copy draw of that forgetting (it forgot less than the released seeds too, 0.418)
   A_1env:
     seeds: [0, 1, 2]
     algos: [ppo]
@@ -87,7 +87,8 @@ sets:
   # critics' L2 term after the clip, which held Safe EWC's critics down here (A_l2); PPO-Lag's cost
   # critic regresses on costs of up to 90 a step, so the clip binds on it too. A_lag_l2 is set P's
   # PPO-Lag with the released placement (today's conventions=paper_code) over the first five tasks,
-  # through that visit (10M steps, set P's schedule over 12M)
+  # through that visit (10M steps, set P's schedule over 12M). Its seed 0 did not burst (0 per epoch
+  # there against its set P pair's 1,722): docs/reproduction_cw.md
   A_lag_l2:
     seeds: [0]
     algos: [ppo_lag]
