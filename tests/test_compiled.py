@@ -207,6 +207,27 @@ def test_every_transpose_path_gives_torchs_bytes(path):
             assert out.shape == (cols, rows) and torch.equal(out, src.T.contiguous()), (rows, cols)
 
 
+@pytest.mark.parametrize("path", [1, 2])
+def test_the_step_loops_give_the_plain_loops_bits_at_every_vector_width(path):
+    kernel = compiled_step_kernel("auto")
+    g = torch.Generator().manual_seed(path)
+    constants = [3e-4, 1e-8, 0.37, 1e-3, 0.1, 0.001]  # step size, eps, clip scale, L2, 1 - betas
+    try:
+        kernel.elementwise_by(path, *(torch.zeros(1) for _ in range(5)), constants)
+    except RuntimeError as err:
+        pytest.skip(str(err).splitlines()[0])
+    # Ant's and Continual World's rows of the flat buffer, a hidden layer's output, the edges past
+    # the 16- and 8-lane blocks, one element; the moments' second one positive, as Adam's is
+    for n in (6480, 24576, 16, 37, 1):
+        inputs = [torch.randn(n, generator=g), torch.rand(n, generator=g) * 2 - 1, torch.randn(n, generator=g),
+                  torch.randn(n, generator=g) * 0.1, torch.rand(n, generator=g) * 0.01]
+        plain, wide = [t.clone() for t in inputs], [t.clone() for t in inputs]
+        kernel.elementwise_by(0, *plain, constants)
+        kernel.elementwise_by(path, *wide, constants)
+        assert all(torch.equal(a, b) for a, b in zip(plain, wide)), n
+        assert not torch.equal(plain[2], inputs[2]) and not torch.equal(plain[0], inputs[0])  # both loops ran
+
+
 @pytest.mark.parametrize("obs,hidden,rows", [
     (53, [128, 128], 64),  # Continual World CF-EWC's networks
     (53, [32, 32], 128),   # Continual World PPO's

@@ -165,6 +165,7 @@ class FlatNetworks:
                        [w for w, _ in self.layer_grads], [b for _, b in self.layer_grads])
         self._weight_decay = self.weight_decay.view(-1).tolist()
         self._no_penalty = torch.empty(0)
+        self._minibatch_step = None  # the compiled step's bound arguments (_bind_minibatch_step)
         # 0/1 over the actor's segment (None: all trainable): frozen entries' gradient is zeroed
         # before clipping and Adam, in every step (the mechanisms' actor_gradient_mask)
         self.actor_grad_mask: torch.Tensor | None = None
@@ -338,18 +339,31 @@ class FlatNetworks:
         return losses[1:3], ok
 
     def _compiled_step(self, samples, n, penalty_grad, clip, entropy_coef, critics_only):
-        result = self.kernel.ppo_step(
-            self.params, self.grads, self.exp_avg, self.exp_avg_sq, *self._views, self.segment,
-            self.act_dim, self._activation_code,
-            *(samples[k].contiguous() for k in ("obs", "act", "logp", "adv", "ret_r", "ret_c")), n,
-            self._no_penalty if penalty_grad is None else penalty_grad.contiguous(),
+        step = self._minibatch_step or self._bind_minibatch_step()
+        losses, ok = step.step(
+            samples["obs"], samples["act"], samples["logp"], samples["adv"], samples["ret_r"], samples["ret_c"], n,
+            self._no_penalty if penalty_grad is None else penalty_grad,
             self._no_penalty if self.actor_grad_mask is None else self.actor_grad_mask,
-            clip, entropy_coef, self.max_grad_norm, self.grad_clip == "joint", self.l2_in_loss, self.lr,
-            self._weight_decay, *self.betas, self.eps, self.steps, critics_only, self._matmul_code)
-        ok = result[4] == 1.0
+            clip, entropy_coef, self.lr, self.steps, critics_only)
         if ok:
-            self.steps = [s + int(row >= 1 or not critics_only) for row, s in enumerate(self.steps)]
-        return torch.tensor(result[:4]), ok
+            actor, critic, cost_critic = self.steps
+            self.steps = [actor + (not critics_only), critic + 1, cost_critic + 1]
+        return losses, ok
+
+    def _bind_minibatch_step(self):
+        """The compiled step with what stays for the networks' life bound once (the flat
+        buffers, the layers' views, the optimiser's constants; ``fused_step.cpp``'s
+        ``MinibatchStep``); not copied with the networks (``__getstate__``), bound again on use."""
+        self._minibatch_step = self.kernel.MinibatchStep(
+            self.params, self.grads, self.exp_avg, self.exp_avg_sq, *self._views, self.segment, self.act_dim,
+            self._activation_code, self.max_grad_norm, self.grad_clip == "joint", self.l2_in_loss,
+            self._weight_decay, *self.betas, self.eps, self._matmul_code)
+        return self._minibatch_step
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_minibatch_step"] = None  # a pybind object does not copy: bound again on first use
+        return state
 
     @torch.no_grad()
     def policy_step(self, obs: torch.Tensor) -> torch.Tensor:

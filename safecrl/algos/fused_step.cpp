@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <tuple>
 #include <utility>
 #include <vector>
 #if defined(__SSE2__)
@@ -143,6 +144,64 @@ static double sum_of_squares(const float* g, int64_t n) {
   if (cpu_has_avx2) return sum_of_squares_avx2_(g, n);
 #endif
   return sum_of_squares_in_lanes(g, n);
+}
+
+// The step's elementwise loops: tanh's backward (g *= 1 - h^2) and Adam's update of one row.
+// Each element's operations are the same, in the same order, at every vector width (no
+// contractions: the build has -ffp-contract=off; sqrt and division round exactly), so the
+// versions give the same bits; the wrappers below compile them per instruction set (the build's
+// own SSE2 does four lanes, AVX-512 sixteen) and the CPU picks one at run time.
+static inline __attribute__((always_inline)) void tanh_backward_loop(float* __restrict g, const float* __restrict h,
+                                                                     int64_t n) {
+  for (int64_t k = 0; k < n; ++k) g[k] *= 1.0f - h[k] * h[k];
+}
+
+struct AdamConstants {
+  float step_size, eps_hat, scale, weight_decay, w1, w2;  // w1 = 1 - beta1, w2 = 1 - beta2
+};
+
+// torch's Adam (lerp for weights below 0.5; the bias corrections folded into step_size and
+// eps_hat) on params p, moments m and v, from the raw gradient g times the clip's scale
+static inline __attribute__((always_inline)) void adam_loop(float* __restrict p, float* __restrict m,
+                                                            float* __restrict v, const float* __restrict g,
+                                                            int64_t n, const AdamConstants& c) {
+  for (int64_t j = 0; j < n; ++j) {
+    const float gj = g[j] * c.scale + c.weight_decay * p[j];
+    m[j] += c.w1 * (gj - m[j]);
+    v[j] += c.w2 * (gj * gj - v[j]);
+    p[j] -= c.step_size * m[j] / (std::sqrt(v[j]) + c.eps_hat);
+  }
+}
+
+#if defined(X86_VECTOR_LANES)
+#define WIDE_TARGET __attribute__((target("avx512f,prefer-vector-width=512")))
+WIDE_TARGET static void tanh_backward_avx512_(float* g, const float* h, int64_t n) { tanh_backward_loop(g, h, n); }
+__attribute__((target("avx2"))) static void tanh_backward_avx2_(float* g, const float* h, int64_t n) {
+  tanh_backward_loop(g, h, n);
+}
+WIDE_TARGET static void adam_avx512_(float* p, float* m, float* v, const float* g, int64_t n, const AdamConstants& c) {
+  adam_loop(p, m, v, g, n, c);
+}
+__attribute__((target("avx2"))) static void adam_avx2_(float* p, float* m, float* v, const float* g, int64_t n,
+                                                       const AdamConstants& c) {
+  adam_loop(p, m, v, g, n, c);
+}
+#endif
+
+static void tanh_backward(float* g, const float* h, int64_t n) {
+#if defined(X86_VECTOR_LANES)
+  if (cpu_has_avx512) return tanh_backward_avx512_(g, h, n);
+  if (cpu_has_avx2) return tanh_backward_avx2_(g, h, n);
+#endif
+  tanh_backward_loop(g, h, n);
+}
+
+static void adam(float* p, float* m, float* v, const float* g, int64_t n, const AdamConstants& c) {
+#if defined(X86_VECTOR_LANES)
+  if (cpu_has_avx512) return adam_avx512_(p, m, v, g, n, c);
+  if (cpu_has_avx2) return adam_avx2_(p, m, v, g, n, c);
+#endif
+  adam_loop(p, m, v, g, n, c);
 }
 
 // For the tests: sum_of_squares over a contiguous float tensor.
@@ -302,6 +361,41 @@ static at::Tensor transpose_by(const at::Tensor& src, int64_t path) {
   TORCH_CHECK(false, "transpose_by: path ", path, " is not available on this CPU");
 }
 
+// tanh's backward (g *= 1 - h^2) and Adam's row update through one path, for the tests to hold
+// each to the plain loop's bits: 0 the build's own (SSE2), 1 AVX2, 2 AVX-512 (refused where this
+// CPU lacks it). In place on g, or on p, m and v from g with the constants in adam's order.
+static void elementwise_by(int64_t path, at::Tensor g, at::Tensor h, at::Tensor p, at::Tensor m, at::Tensor v,
+                           std::vector<double> adam_constants) {
+  TORCH_CHECK(adam_constants.size() == 6, "elementwise_by: six Adam constants");
+  for (const at::Tensor* t : {&g, &h, &p, &m, &v})
+    TORCH_CHECK(t->is_contiguous() && t->scalar_type() == at::kFloat && t->numel() == g.numel(),
+                "elementwise_by: contiguous float tensors of one size");
+  const AdamConstants c = {static_cast<float>(adam_constants[0]), static_cast<float>(adam_constants[1]),
+                           static_cast<float>(adam_constants[2]), static_cast<float>(adam_constants[3]),
+                           static_cast<float>(adam_constants[4]), static_cast<float>(adam_constants[5])};
+  float *gp = g.data_ptr<float>(), *pp = p.data_ptr<float>(), *mp = m.data_ptr<float>(), *vp = v.data_ptr<float>();
+  const float* hp = h.data_ptr<float>();
+  const int64_t n = g.numel();
+  if (path == 0) {
+    tanh_backward_loop(gp, hp, n);
+    adam_loop(pp, mp, vp, gp, n, c);
+    return;
+  }
+#if defined(X86_VECTOR_LANES)
+  if (path == 1 && cpu_has_avx2) {
+    tanh_backward_avx2_(gp, hp, n);
+    adam_avx2_(pp, mp, vp, gp, n, c);
+    return;
+  }
+  if (path == 2 && cpu_has_avx512) {
+    tanh_backward_avx512_(gp, hp, n);
+    adam_avx512_(pp, mp, vp, gp, n, c);
+    return;
+  }
+#endif
+  TORCH_CHECK(false, "elementwise_by: path ", path, " is not available on this CPU");
+}
+
 // y (n x O) = x (n x I) Wt (I x O) + bias, all row-major: one net's layer with the micro-kernels
 static void affine_rows(const float* x, int64_t n, int64_t I, const float* Wt, int64_t O,
                         const float* bias, float* y) {
@@ -332,14 +426,14 @@ std::vector<double> ppo_step(
     at::Tensor params, at::Tensor grads, at::Tensor exp_avg, at::Tensor exp_avg_sq,
     // per layer, views of the flat tensors: weights (3, out, in), biases (3, 1, out), and the
     // same views of the flat gradient
-    std::vector<at::Tensor> weights, std::vector<at::Tensor> biases,
-    std::vector<at::Tensor> weight_grads, std::vector<at::Tensor> bias_grads,
+    const std::vector<at::Tensor>& weights, const std::vector<at::Tensor>& biases,
+    const std::vector<at::Tensor>& weight_grads, const std::vector<at::Tensor>& bias_grads,
     int64_t segment, int64_t act_dim, int64_t activation, at::Tensor obs, at::Tensor act,
     at::Tensor logp, at::Tensor adv, at::Tensor ret_r, at::Tensor ret_c, int64_t n_own,
     at::Tensor penalty, at::Tensor actor_mask, double clip, double entropy_coef,
-    double max_grad_norm, bool joint_clip, bool l2_in_loss, std::vector<double> lr, std::vector<double> weight_decay,
-    double beta1, double beta2, double eps, std::vector<int64_t> steps, bool critics_only,
-    int64_t matmul_kind) {
+    double max_grad_norm, bool joint_clip, bool l2_in_loss, const std::vector<double>& lr,
+    const std::vector<double>& weight_decay, double beta1, double beta2, double eps,
+    const std::vector<int64_t>& steps, bool critics_only, int64_t matmul_kind) {
   at::NoGradGuard no_grad;
   const bool brgemm = matmul_kind == MATMUL_BRGEMM;
   TORCH_CHECK(!brgemm || obs.is_contiguous(), "ppo_step: the observations must be contiguous");
@@ -454,7 +548,7 @@ std::vector<double> ppo_step(
       float* gp = go.data_ptr<float>();
       const int64_t count = go.numel();
       if (activation != RELU) {  // tanh' = 1 - tanh^2, of either tanh
-        for (int64_t k = 0; k < count; ++k) gp[k] *= 1.0f - h[k] * h[k];
+        tanh_backward(gp, h, count);
       } else {
         for (int64_t k = 0; k < count; ++k) if (h[k] <= 0.0f) gp[k] = 0.0f;
       }
@@ -517,22 +611,45 @@ std::vector<double> ppo_step(
     const double bc2_sqrt = std::sqrt(1.0 - std::pow(beta2, t));
     const float step_size = static_cast<float>(lr[row] * bc2_sqrt / bc1);
     const float eps_hat = static_cast<float>(eps * bc2_sqrt);
-    const float s = static_cast<float>(scale[row]);
-    const float wd = l2_in_loss ? 0.0f : static_cast<float>(weight_decay[row]);
-    const float w1 = static_cast<float>(1.0 - beta1), w2 = static_cast<float>(1.0 - beta2);
-    float* pr = p + row * S;
-    float* mr = m + row * S;
-    float* vr = v + row * S;
-    const float* gr = grad + row * S;
-    for (int64_t j = 0; j < S; ++j) {
-      const float g = gr[j] * s + wd * pr[j];
-      mr[j] += w1 * (g - mr[j]);  // torch.lerp for a weight below 0.5
-      vr[j] += w2 * (g * g - vr[j]);
-      pr[j] -= step_size * mr[j] / (std::sqrt(vr[j]) + eps_hat);
-    }
+    const AdamConstants c = {step_size, eps_hat, static_cast<float>(scale[row]),
+                             l2_in_loss ? 0.0f : static_cast<float>(weight_decay[row]),
+                             static_cast<float>(1.0 - beta1), static_cast<float>(1.0 - beta2)};
+    adam(p + row * S, m + row * S, v + row * S, grad + row * S, S, c);
   }
   return result;
 }
+
+// ppo_step with what stays for a learner's life bound once (the flat buffers, the layers' views,
+// the optimiser's constants): a minibatch then passes its samples and what moves (the learning
+// rates, the step counts), so pybind converts a dozen arguments a call instead of forty-odd
+// (four lists of views among them), and the losses come back as the float tensor the eager
+// step gives (each double rounded to float, as torch.tensor does), with the step's success.
+struct MinibatchStep {
+  at::Tensor params, grads, exp_avg, exp_avg_sq;
+  std::vector<at::Tensor> weights, biases, weight_grads, bias_grads;
+  int64_t segment, act_dim, activation;
+  double max_grad_norm;
+  bool joint_clip, l2_in_loss;
+  std::vector<double> weight_decay;
+  double beta1, beta2, eps;
+  int64_t matmul_kind;
+
+  std::tuple<at::Tensor, bool> step(const at::Tensor& obs, const at::Tensor& act, const at::Tensor& logp,
+                                    const at::Tensor& adv, const at::Tensor& ret_r, const at::Tensor& ret_c,
+                                    int64_t n_own, const at::Tensor& penalty, const at::Tensor& actor_mask,
+                                    double clip, double entropy_coef, const std::vector<double>& lr,
+                                    const std::vector<int64_t>& steps, bool critics_only) const {
+    const std::vector<double> result = ppo_step(
+        params, grads, exp_avg, exp_avg_sq, weights, biases, weight_grads, bias_grads, segment, act_dim,
+        activation, obs.contiguous(), act.contiguous(), logp.contiguous(), adv.contiguous(), ret_r.contiguous(),
+        ret_c.contiguous(), n_own, penalty.contiguous(), actor_mask, clip, entropy_coef, max_grad_norm,
+        joint_clip, l2_in_loss, lr, weight_decay, beta1, beta2, eps, steps, critics_only, matmul_kind);
+    at::Tensor losses = at::empty({4}, at::TensorOptions().dtype(at::kFloat));
+    float* out = losses.data_ptr<float>();
+    for (int64_t k = 0; k < 4; ++k) out[k] = static_cast<float>(result[k]);
+    return {losses, result[4] == 1.0};
+  }
+};
 
 // The three networks' outputs (3, rows, A) for a batch of observations: actor means in row 0,
 // the critics' values in column 0 of rows 1 and 2.
@@ -875,10 +992,15 @@ struct RolloutStepper {
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("sum_of_squares", &sum_of_squares_of, "the gradient norm's sum of squares (its lanes' order)");
-  m.def("ppo_step", &ppo_step, "safecrl's fused PPO minibatch step (see fused.py)");
+  py::class_<MinibatchStep>(m, "MinibatchStep")
+      .def(py::init<at::Tensor, at::Tensor, at::Tensor, at::Tensor, std::vector<at::Tensor>, std::vector<at::Tensor>,
+                    std::vector<at::Tensor>, std::vector<at::Tensor>, int64_t, int64_t, int64_t, double, bool, bool,
+                    std::vector<double>, double, double, double, int64_t>())
+      .def("step", &MinibatchStep::step, "safecrl's fused PPO minibatch step (see fused.py)");
   m.def("forward", &forward, "the three networks' outputs for a batch of observations");
   m.def("policy_step", &policy_step, "a rollout step's actions, log-probs and values");
   m.def("transpose_by", &transpose_by, "the products' transpose through one path (for the tests)");
+  m.def("elementwise_by", &elementwise_by, "tanh's backward, then Adam, through one path (for the tests)");
   m.def("actor_means", &actor_means, "the actor's means for a large batch (the micro-kernels)");
   py::class_<RolloutStepper>(m, "RolloutStepper")
       .def(py::init([](std::vector<at::Tensor> weights, std::vector<at::Tensor> biases, at::Tensor log_std,
