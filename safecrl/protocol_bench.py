@@ -262,6 +262,7 @@ def measure(overrides: list[str], steps: int) -> dict:
         "floor": floor, "wall_over_simulator_floor": (wall / done) / (floor["simulator_s"] / done),
         "wall_over_env_floor": (wall / done) / (floor["env_step_s"] / done),
         "simulator_in_run_us_per_step": 1e6 * clock.seconds["simulator"] / done,
+        "wall_over_simulator_in_run": wall / clock.seconds["simulator"] if clock.seconds["simulator"] else None,
         "update_passes": passes,
         "update_ms_per_pass": 1e3 * clock.seconds["update"] / sum(passes) if sum(passes) else None,
         "one_evaluation_s": eval_s, "one_checkpoint_s": checkpoint_s, "one_task_switch_s": switch_s,
@@ -282,6 +283,8 @@ def table(result: dict) -> str:
              f"simulator alone {result['floor']['simulator_steps_per_s']:,.0f}/s, whole env steps "
              f"{result['floor']['env_steps_per_s']:,.0f}/s; wall / simulator floor "
              f"{result['wall_over_simulator_floor']:.2f}, wall / env floor {result['wall_over_env_floor']:.2f}",
+             f"wall / the simulator's own time in the run {in_run(result)} (timed over the same span as "
+             "the wall: steadier than the floor where the machine's speed drifts)",
              "", "| phase | s | share | us per env step |", "|---|---|---|---|"]
     for phase, seconds in result["phases_s"].items():
         if seconds > 0:
@@ -298,6 +301,17 @@ def table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def in_run(result: dict) -> str:
+    """Wall time over the simulator's time inside the same run, formatted (from its time per step
+    for rows written before the ratio was; "-" without either). The floor is stepped after
+    training, seconds later; on a shared VM whose speed drifts by a third within minutes this
+    ratio moves less (docs/performance.md)."""
+    ratio = result.get("wall_over_simulator_in_run")
+    if ratio is None and result.get("simulator_in_run_us_per_step"):
+        ratio = 1e6 / result["env_steps_per_s"] / result["simulator_in_run_us_per_step"]
+    return "-" if ratio is None else f"{ratio:.2f}"
+
+
 def run_key(result: dict) -> str:
     """What a protocol.json row ran, for matching rows across checkouts: its overrides."""
     return " ".join(result["overrides"])
@@ -312,8 +326,9 @@ def compare(before: list[dict], after: list[dict]) -> str:
     old = {run_key(r): r for r in before}
     new = {run_key(r): r for r in after}
     lines = ["| run | env-steps/s before | after | x | wall / simulator floor before | after | "
+             "wall / simulator in the run before | after | "
              "projected min before | after | update passes before | after | ms per pass before | after |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def per_pass(row):
         return "-" if row.get("update_ms_per_pass") is None else f"{row['update_ms_per_pass']:.1f}"
@@ -324,7 +339,7 @@ def compare(before: list[dict], after: list[dict]) -> str:
             continue
         lines.append(f"| {key} | {a['env_steps_per_s']:,.0f} | {b['env_steps_per_s']:,.0f} | "
                      f"{b['env_steps_per_s'] / a['env_steps_per_s']:.2f} | {a['wall_over_simulator_floor']:.2f} | "
-                     f"{b['wall_over_simulator_floor']:.2f} | {a['projection']['minutes']:.0f} | "
+                     f"{b['wall_over_simulator_floor']:.2f} | {in_run(a)} | {in_run(b)} | {a['projection']['minutes']:.0f} | "
                      f"{b['projection']['minutes']:.0f} | {sum(a.get('update_passes', [])) or '-'} | "
                      f"{sum(b.get('update_passes', [])) or '-'} | {per_pass(a)} | {per_pass(b)} |")
     if len(lines) == 2:

@@ -68,11 +68,13 @@ def test_the_protocol_benchmark_times_a_runs_first_steps_phase_by_phase(tmp_path
         assert phases[phase] > 0, phase
     assert result["floor"]["steps"] == 2500 and result["floor"]["simulator_s"] < result["floor"]["env_step_s"]
     assert result["wall_over_simulator_floor"] > 1
+    assert result["wall_over_simulator_in_run"] == result["wall_s"] / phases["simulator"] > 1
     assert result["projection"]["total_steps"] == 8 * 1500 and result["projection"]["task_switches"] == 8
     assert result["one_task_switch_s"] > 0  # the first task's start, two crossings: paid per switch, not per step
     assert len(result["update_passes"]) == 3 and all(1 <= n <= 2 for n in result["update_passes"])
     assert result["update_ms_per_pass"] == 1e3 * phases["update"] / sum(result["update_passes"])
     assert "env-steps/s" in proc.stdout and "| simulator |" in proc.stdout and "ms per pass" in proc.stdout
+    assert f"wall / the simulator's own time in the run {result['wall_over_simulator_in_run']:.2f}" in proc.stdout
 
     bad = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--study", f"{study}:Q"],
                          capture_output=True, text=True, timeout=60)
@@ -119,17 +121,20 @@ def test_two_protocol_files_compare_run_by_run(tmp_path):
 
     before = [row(["env=ant", "algo=ppo"], 2000.0, 3.0, 66.0), row(["env=ant", "algo=cpo"], 1000.0, 5.0, 130.0),
               row(["env=ant", "algo=ppo"], 2500.0, 2.4, 53.0),  # measured twice: the last row counts
-              {**row(["env=cw", "algo=ppo"], 1000.0, 4.0, 200.0), "update_passes": [2, 2], "update_ms_per_pass": 20.0}]
+              {**row(["env=cw", "algo=ppo"], 1000.0, 4.0, 200.0), "update_passes": [2, 2], "update_ms_per_pass": 20.0,
+              "simulator_in_run_us_per_step": 400.0}]  # an older row: the in-run ratio from this, 1000 / 400
     after = [row(["env=ant", "algo=ppo"], 3000.0, 2.0, 44.0), row(["env=hc", "algo=ppo"], 9000.0, 9.0, 15.0),
-             {**row(["env=cw", "algo=ppo"], 900.0, 3.6, 220.0), "update_passes": [3, 4], "update_ms_per_pass": 12.34}]
+             {**row(["env=cw", "algo=ppo"], 900.0, 3.6, 220.0), "update_passes": [3, 4], "update_ms_per_pass": 12.34,
+              "wall_over_simulator_in_run": 2.345}]
     (tmp_path / "a.json").write_text(json.dumps(before))
     (tmp_path / "b.json").write_text(json.dumps(after))
     out = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--compare", str(tmp_path / "a.json"),
                           str(tmp_path / "b.json")], capture_output=True, text=True, check=True).stdout
     rows = [line for line in out.splitlines() if line.startswith("| env=")]
-    assert rows == ["| env=ant algo=ppo | 2,500 | 3,000 | 1.20 | 2.40 | 2.00 | 53 | 44 | - | - | - | - |",  # in both
-                    # slower per env step, faster per pass: its KL stop came later
-                    "| env=cw algo=ppo | 1,000 | 900 | 0.90 | 4.00 | 3.60 | 200 | 220 | 4 | 7 | 20.0 | 12.3 |"]
+    assert rows == ["| env=ant algo=ppo | 2,500 | 3,000 | 1.20 | 2.40 | 2.00 | - | - | 53 | 44 | - | - | - | - |",  # in both
+                    # slower per env step, faster per pass: its KL stop came later; the in-run ratio
+                    # recorded, or from an older row's simulator time per step ("-" without either)
+                    "| env=cw algo=ppo | 1,000 | 900 | 0.90 | 4.00 | 3.60 | 2.50 | 2.35 | 200 | 220 | 4 | 7 | 20.0 | 12.3 |"]
     none = subprocess.run([sys.executable, "-m", "safecrl.bench", "protocol", "--compare", str(tmp_path / "b.json"),
                            str(tmp_path / "b.json").replace("b.json", "c.json")], capture_output=True, text=True)
     assert none.returncode != 0 and "no such file" in none.stderr
