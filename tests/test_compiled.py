@@ -417,6 +417,11 @@ def test_a_compiled_learner_copies_and_round_trips_its_state():
     clone = copy.deepcopy(compiled)  # nothing unpicklable hangs off the learner
     assert clone.nets.compiled
     torch.testing.assert_close(clone.nets.params, compiled.nets.params)
+    # the copy's steps move its own buffers (its bound step is its own), never the original's
+    before = compiled.nets.params.clone()
+    clone.nets.train_step(batch(1, 64, clone), 0.2)
+    assert torch.equal(compiled.nets.params, before) and not torch.equal(clone.nets.params, before)
+    assert clone.nets._minibatch_step is not compiled.nets._minibatch_step
 
 
 def test_the_build_is_keyed_by_what_makes_two_builds_differ_and_loads_without_writing(monkeypatch):
