@@ -47,6 +47,17 @@ MECHANISM_HOOKS = ("on_task_start", "on_task_end", "before_update", "after_updat
                    "actor_penalty_gradient", "log_values")
 
 
+def defines(mechanism, hook: str) -> bool:
+    """Whether the mechanism's own class defines ``hook`` (an older commit's mechanisms, in
+    side-by-side runs, lack newer hooks). The hooks' base defaults do nothing a phase should
+    show, and the base calls several a minibatch: timing each would add the clock's own
+    microsecond a call (about 5 µs an env step on Ant's EWC family) to what a run costs."""
+    for klass in type(mechanism).__mro__:
+        if hook in vars(klass):
+            return klass.__name__ != "Mechanism"
+    return False
+
+
 class PhaseClock:
     """Exclusive wall time per phase: entering a phase pauses the one it is nested in."""
 
@@ -198,7 +209,7 @@ def measure(overrides: list[str], steps: int) -> dict:
         clock.wrap(learner, "on_task_end", "task switches")
         for mechanism in learner.mechanisms:
             for hook in MECHANISM_HOOKS:
-                if hasattr(mechanism, hook):  # an older commit's mechanisms (side-by-side runs) lack newer hooks
+                if defines(mechanism, hook):
                     clock.wrap(mechanism, hook, "mechanisms")
         clock.wrap(runner, "_save", "checkpoints")
         patched = [(RunLog, name, "logging") for name in ("episode", "update", "evaluation", "flush", "say")]

@@ -81,6 +81,19 @@ def test_the_protocol_benchmark_times_a_runs_first_steps_phase_by_phase(tmp_path
     assert bad.returncode != 0 and "no set 'Q'" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
 
 
+def test_the_protocol_clock_times_the_hooks_a_mechanism_defines_and_not_the_bases_defaults():
+    from safecrl.continual.cf_ewc import CostFisherEWC
+    from safecrl.continual.ewc import EWC
+    from safecrl.protocol_bench import defines
+    from safecrl.safety.none import NoSafety
+
+    assert defines(EWC(), "actor_penalty_gradient") and defines(EWC(), "on_task_end")
+    assert defines(CostFisherEWC(), "on_task_end")  # inherited from EWC: still the mechanism's own work
+    # the base's no-op defaults, called several times a minibatch: left to the update's phase
+    assert not defines(EWC(), "surrogate_samples") and not defines(NoSafety(), "actor_penalty_gradient")
+    assert not defines(NoSafety(), "no_such_hook")
+
+
 def test_a_profiles_summary_counts_each_sample_once_per_function(tmp_path):
     """py-spy's raw stacks -> self and inclusive shares per function, a function's lines added
     up, a recursive function counted once per sample; the command prints both tables."""
