@@ -110,8 +110,8 @@ def wide_table(env: str, groups: dict[str, list[Run]]) -> tuple[str, dict]:
     for method, part in long.groupby("method", sort=False):
         cells = {r["metric"]: r for _, r in part.iterrows()}
         row = {"method": method, "seeds": part["seeds"].iloc[0]}
-        for key, short in (("final", "success rate" if env == "continual_world" else "final reward"),
-                           ("normalized_forgetting", "norm. forgetting"), ("total_cost", "total cost (paper unit)")):
+        for key, short in (("final", metric_name(env, "final").lower()), ("normalized_forgetting", "norm. forgetting"),
+                           ("total_cost", "total cost (paper unit)")):
             cell = cells.get(metric_name(env, key))
             row[f"{short}: paper"] = cell["paper"] if cell is not None else "-"
             row[f"{short}: ours"] = cell["ours"] if cell is not None else "-"
